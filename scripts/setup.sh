@@ -1,0 +1,92 @@
+#!/usr/bin/env bash
+# Installs everything nge needs on a Debian machine, links it for cargo, builds nge and runs a short
+# demo. Idempotent: a second run takes seconds. Everything heavy goes to a machine-level folder
+# (NGE_HOME, default /opt/nge), so a fresh clone on the same machine reuses it.
+#
+#   scripts/setup.sh          install, build (release), run the demo into runs/quickstart/
+#   scripts/setup.sh --deps   install and link only (what scripts/test.sh needs)
+set -euo pipefail
+
+NGE_HOME=${NGE_HOME:-/opt/nge}
+VENV="$NGE_HOME/venv"
+TORCH_VERSION=2.13.0
+MUJOCO_VERSION=3.17.0
+RERUN_VERSION=0.36.3
+PY_PKGS_NODEPS="torch==$TORCH_VERSION nvidia-cuda-runtime==13.0.96 nvidia-cuda-cupti==13.0.85"
+PY_PKGS="mujoco==$MUJOCO_VERSION rerun-sdk==$RERUN_VERSION"
+DEBIAN_PKGS="build-essential pkg-config ca-certificates libmujoco-samples libgl1 libegl1 libosmesa6"
+STAMP="$VENV/.nge-stamp"
+STAMP_TEXT="$PY_PKGS_NODEPS $PY_PKGS"
+
+cd "$(dirname "$0")/.."
+step() { printf '==> %s\n' "$*"; }
+fail() { printf 'scripts/setup.sh: %s\n' "$*" >&2; exit 1; }
+
+debian_packages() {
+  local missing=()
+  for p in $DEBIAN_PKGS; do
+    dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q 'install ok installed' || missing+=("$p")
+  done
+  [ ${#missing[@]} -eq 0 ] && return 0
+  step "installing Debian packages: ${missing[*]}"
+  command -v apt-get >/dev/null || fail "apt-get not found: this script needs Debian or Ubuntu"
+  local sudo=""; [ "$(id -u)" -eq 0 ] || sudo="sudo"
+  $sudo apt-get update -q || fail "apt-get update failed"
+  DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -q "${missing[@]}" || fail "apt-get install ${missing[*]} failed"
+}
+
+python_venv() {
+  if [ -f "$STAMP" ] && [ "$(cat "$STAMP")" = "$STAMP_TEXT" ]; then return 0; fi
+  step "installing torch $TORCH_VERSION (CPU libraries), mujoco $MUJOCO_VERSION, rerun-sdk $RERUN_VERSION into $VENV"
+  mkdir -p "$NGE_HOME" || fail "cannot create $NGE_HOME (set NGE_HOME to a writable folder)"
+  if [ ! -x "$VENV/bin/python" ]; then
+    python3 -m venv "$VENV" || fail "python3 -m venv failed (install python3-venv)"
+  fi
+  "$VENV/bin/pip" install -q --upgrade pip || fail "pip upgrade failed"
+  # torch's CUDA dependencies are left out on purpose: libtorch_cpu needs only cudart and cupti.
+  # shellcheck disable=SC2086
+  "$VENV/bin/pip" install -q --no-deps $PY_PKGS_NODEPS || fail "pip install torch failed"
+  # shellcheck disable=SC2086
+  "$VENV/bin/pip" install -q $PY_PKGS || fail "pip install mujoco rerun-sdk failed"
+  "$VENV/bin/rerun" analytics disable >/dev/null 2>&1 || true
+  printf '%s' "$STAMP_TEXT" > "$STAMP"
+}
+
+link_deps() {
+  local site torch mujoco
+  site=$("$VENV/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])') || fail "venv python is broken"
+  torch="$site/torch"; mujoco="$site/mujoco/libmujoco.so.$MUJOCO_VERSION"
+  [ -f "$torch/lib/libtorch_cpu.so" ] || fail "$torch/lib/libtorch_cpu.so missing: remove $STAMP and rerun"
+  [ -f "$mujoco" ] || fail "$mujoco missing: remove $STAMP and rerun"
+  mkdir -p .deps/mujoco "$NGE_HOME/bin"
+  ln -sfn "$torch" .deps/torch
+  ln -sfn "$mujoco" .deps/mujoco/libmujoco.so
+  ln -sfn "$VENV/bin/rerun" "$NGE_HOME/bin/rerun"
+  ln -sfn "$VENV/bin/python" "$NGE_HOME/bin/python"
+}
+
+rust_toolchain() {
+  command -v cargo >/dev/null || fail "cargo not found: install Rust 1.95 or newer (rustup)"
+  if ! cargo fmt --version >/dev/null 2>&1 || ! cargo clippy --version >/dev/null 2>&1; then
+    command -v rustup >/dev/null && rustup component add rustfmt clippy >/dev/null 2>&1 || true
+  fi
+}
+
+demo() {
+  step "building nge (release; the first build takes about 12 minutes on 2 cores)"
+  cargo build --release --locked || fail "cargo build failed"
+  local nge; nge="$(cargo metadata --format-version 1 --no-deps | "$VENV/bin/python" -c 'import json,sys; print(json.load(sys.stdin)["target_directory"])')/release/nge"
+  mkdir -p runs/quickstart
+  step "demo: check, inspect and mutate the bundled fish into runs/quickstart/"
+  "$nge" check assets/fish.xml
+  "$nge" inspect assets/fish.xml --json > runs/quickstart/fish-graph.json
+  "$nge" mutate assets/fish.xml --op random --count 5 --seed 1 -o runs/quickstart/fish-mutant.xml
+  "$nge" check runs/quickstart/fish-mutant.xml
+  step "done: see runs/quickstart/"
+}
+
+debian_packages
+python_venv
+link_deps
+rust_toolchain
+if [ "${1:-}" != "--deps" ]; then demo; fi

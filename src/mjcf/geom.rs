@@ -1,0 +1,160 @@
+//! A geom's shape summarized in its body's frame: type, half-extents along the geom's own axes,
+//! center and orientation (from `pos`/`quat`/... or `fromto`), and mass. Used for the node
+//! attributes A(u) and for placing new limbs.
+
+use super::doc::Element;
+use super::error::Result;
+use super::view::{View, bad};
+use nalgebra::{UnitQuaternion, Vector3};
+use std::f64::consts::PI;
+
+/// The geom types the body graph understands; others are kept but opaque.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Shape {
+    /// `sphere`.
+    Sphere,
+    /// `capsule`.
+    Capsule,
+    /// `ellipsoid`.
+    Ellipsoid,
+    /// `cylinder`.
+    Cylinder,
+    /// `box`.
+    Box,
+    /// `mesh`, `plane`, `hfield`, `sdf`: kept, treated as opaque.
+    Other,
+}
+
+impl Shape {
+    /// Parses an MJCF geom type.
+    pub fn parse(s: &str) -> Shape {
+        match s {
+            "sphere" => Shape::Sphere,
+            "capsule" => Shape::Capsule,
+            "ellipsoid" => Shape::Ellipsoid,
+            "cylinder" => Shape::Cylinder,
+            "box" => Shape::Box,
+            _ => Shape::Other,
+        }
+    }
+
+    /// The MJCF name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Shape::Sphere => "sphere",
+            Shape::Capsule => "capsule",
+            Shape::Ellipsoid => "ellipsoid",
+            Shape::Cylinder => "cylinder",
+            Shape::Box => "box",
+            Shape::Other => "other",
+        }
+    }
+
+    /// Index for a one-hot code (0..6).
+    pub fn index(self) -> usize {
+        self as usize
+    }
+}
+
+/// A geom in its body's frame.
+#[derive(Debug, Clone)]
+pub struct GeomInfo {
+    /// The shape.
+    pub shape: Shape,
+    /// Half-extents along the geom frame's x, y, z.
+    pub extents: [f64; 3],
+    /// Center in the body frame.
+    pub pos: Vector3<f64>,
+    /// Orientation of the geom frame in the body frame.
+    pub rot: UnitQuaternion<f64>,
+    /// Mass (from `mass`, else density × volume).
+    pub mass: f64,
+}
+
+impl GeomInfo {
+    /// Reads a `<geom>` through the view (defaults applied).
+    pub fn read(view: &View, e: &Element, cc: Option<&str>) -> Result<GeomInfo> {
+        let shape = Shape::parse(view.get(e, cc, "type").unwrap_or("sphere"));
+        let size = view.nums(e, cc, "size")?.unwrap_or_default();
+        let s = |i: usize| size.get(i).copied().unwrap_or(0.0);
+        let fromto = view.nums(e, cc, "fromto")?.filter(|_| shape != Shape::Sphere);
+        let has_fromto = fromto.is_some();
+        let (pos, rot, half) = match fromto {
+            Some(ft) => from_to(e, &ft)?,
+            None => {
+                let p = view.vec(e, cc, "pos", [0.0; 3])?;
+                (Vector3::from(p), view.orientation(e, cc)?, s(1))
+            }
+        };
+        let extents = match shape {
+            Shape::Sphere => [s(0); 3],
+            Shape::Capsule => [s(0), s(0), half + s(0)],
+            Shape::Cylinder => [s(0), s(0), half],
+            Shape::Ellipsoid | Shape::Box if has_fromto => [s(0), s(1).max(s(0)), half],
+            Shape::Ellipsoid | Shape::Box => [s(0), s(1), s(2)],
+            Shape::Other => [s(0).max(0.01), s(1).max(0.01), s(2).max(0.01)],
+        };
+        let mut g = GeomInfo { shape, extents, pos, rot, mass: 0.0 };
+        g.mass = match view.nums(e, cc, "mass")? {
+            Some(m) if !m.is_empty() => m[0],
+            _ => view.nums(e, cc, "density")?.and_then(|d| d.first().copied()).unwrap_or(1000.0) * g.volume(),
+        };
+        Ok(g)
+    }
+
+    /// Volume of the shape.
+    pub fn volume(&self) -> f64 {
+        let [a, b, c] = self.extents;
+        match self.shape {
+            Shape::Sphere | Shape::Ellipsoid | Shape::Other => 4.0 / 3.0 * PI * a * b * c,
+            Shape::Capsule => PI * a * a * 2.0 * (c - a) + 4.0 / 3.0 * PI * a.powi(3),
+            Shape::Cylinder => PI * a * a * 2.0 * c,
+            Shape::Box => 8.0 * a * b * c,
+        }
+    }
+
+    /// The geom's long axis in the body frame (z for capsules and cylinders).
+    pub fn main_axis(&self) -> Vector3<f64> {
+        let local = match self.shape {
+            Shape::Capsule | Shape::Cylinder => 2,
+            _ => (0..3).max_by(|&i, &j| self.extents[i].total_cmp(&self.extents[j])).unwrap_or(2),
+        };
+        self.rot * Vector3::ith(local, 1.0)
+    }
+
+    /// Half-length along the main axis.
+    pub fn half_length(&self) -> f64 {
+        match self.shape {
+            Shape::Capsule | Shape::Cylinder => self.extents[2],
+            _ => self.extents.iter().copied().fold(0.0, f64::max),
+        }
+    }
+
+    /// The far end of the geom along its main axis, pointing away from the body origin.
+    pub fn tip(&self) -> Vector3<f64> {
+        let axis = self.main_axis();
+        let sign = if axis.dot(&self.pos) < 0.0 { -1.0 } else { 1.0 };
+        self.pos + axis * (sign * self.half_length())
+    }
+
+    /// A point on the geom's surface (approximated by its bounding ellipsoid) in direction `dir`
+    /// (body frame) from the center.
+    pub fn surface_point(&self, dir: &Vector3<f64>) -> Vector3<f64> {
+        let local = self.rot.inverse() * dir;
+        let [a, b, c] = self.extents.map(|x| x.max(1e-6));
+        let k = ((local.x / a).powi(2) + (local.y / b).powi(2) + (local.z / c).powi(2)).sqrt();
+        if k < 1e-12 { self.pos } else { self.pos + dir / k }
+    }
+}
+
+fn from_to(e: &Element, ft: &[f64]) -> Result<(Vector3<f64>, UnitQuaternion<f64>, f64)> {
+    if ft.len() < 6 {
+        return Err(bad(e, "fromto", e.attr("fromto").unwrap_or(""), "expected 6 numbers"));
+    }
+    let a = Vector3::new(ft[0], ft[1], ft[2]);
+    let b = Vector3::new(ft[3], ft[4], ft[5]);
+    let d = b - a;
+    let rot = UnitQuaternion::rotation_between(&Vector3::z(), &d)
+        .unwrap_or_else(|| UnitQuaternion::from_axis_angle(&Vector3::x_axis(), PI));
+    Ok(((a + b) / 2.0, rot, d.norm() / 2.0))
+}

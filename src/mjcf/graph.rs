@@ -1,0 +1,542 @@
+//! The body graph of a robot: nodes of kind root / body / joint / tendon, typed undirected edges
+//! along the kinematic tree, the node that drives each actuator, and a fixed-length, normalized
+//! attribute vector A(u) per node kind. Built from a flattened document through the [`View`], so
+//! defaults and compiler settings apply but nothing is rewritten.
+
+use super::doc::{Document, Element};
+use super::error::{MjcfError, Result};
+use super::geom::{GeomInfo, Shape};
+use super::view::{ACTUATOR_TAGS, View};
+use nalgebra::{UnitQuaternion, Vector3};
+use serde::Serialize;
+use std::collections::HashMap;
+
+/// Length of A(u) for body nodes.
+pub const BODY_ATTRS: usize = 16;
+/// Length of A(u) for the root node.
+pub const ROOT_ATTRS: usize = BODY_ATTRS + 2;
+/// Length of A(u) for joint nodes.
+pub const JOINT_ATTRS: usize = 12;
+/// Length of A(u) for tendon nodes.
+pub const TENDON_ATTRS: usize = 4;
+
+/// The kind of a graph node; each kind has its own encoders in the policy.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum NodeKind {
+    /// The body carrying the free or planar root joints.
+    Root,
+    /// Any other body of the robot.
+    Body,
+    /// A non-root joint, with its actuator if it has one.
+    Joint,
+    /// A tendon that an actuator drives.
+    Tendon,
+}
+
+/// How the root moves.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RootKind {
+    /// A free joint.
+    Free,
+    /// Slide-slide-hinge (a 2D robot).
+    Planar,
+    /// Other joints on the root body.
+    Other,
+    /// No joint: the robot is bolted to the world.
+    Fixed,
+}
+
+/// A typed edge; the type names the two kinds it joins.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum EdgeKind {
+    /// A body (or the root) and a joint inside its child.
+    BodyJoint,
+    /// A joint and the body it moves.
+    JointBody,
+    /// A parent body and a child welded to it (no joint).
+    BodyBody,
+    /// A tendon and a joint it couples.
+    TendonJoint,
+    /// A spatial tendon and a body one of its sites is on.
+    TendonBody,
+}
+
+/// One node.
+#[derive(Debug, Clone, Serialize)]
+pub struct GraphNode {
+    /// Index in [`BodyGraph::nodes`].
+    pub id: usize,
+    /// Kind.
+    pub kind: NodeKind,
+    /// The element's name, or a generated one (`body3`, `joint5`).
+    pub name: String,
+    /// The parent node along the kinematic tree.
+    pub parent: Option<usize>,
+    /// Path of the element in the flattened document.
+    #[serde(skip)]
+    pub path: Vec<usize>,
+    /// MuJoCo's id of the body (body, root) or joint (joint) or tendon (tendon).
+    pub mj_id: usize,
+    /// A(u), normalized to about [-1, 1].
+    pub attributes: Vec<f32>,
+}
+
+/// An actuator and the node whose output drives it.
+#[derive(Debug, Clone, Serialize)]
+pub struct ActuatorOutput {
+    /// MuJoCo's actuator id (document order).
+    pub index: usize,
+    /// Name, if any.
+    pub name: Option<String>,
+    /// Tag (`motor`, `position`, ...).
+    pub tag: String,
+    /// The driving node.
+    pub node: usize,
+}
+
+/// A joint of the root body (not a node of its own).
+#[derive(Debug, Clone, Serialize)]
+pub struct RootJoint {
+    /// MuJoCo's joint id.
+    pub mj_id: usize,
+    /// Name, if any.
+    pub name: Option<String>,
+    /// Joint type.
+    pub kind: String,
+    /// Axis in the root frame.
+    pub axis: [f64; 3],
+}
+
+/// The graph of one robot.
+#[derive(Debug, Clone, Serialize)]
+pub struct BodyGraph {
+    /// Nodes; the root is node 0.
+    pub nodes: Vec<GraphNode>,
+    /// Undirected edges (a, b, kind).
+    pub edges: Vec<(usize, usize, EdgeKind)>,
+    /// One entry per actuator, in MuJoCo's actuator order.
+    pub actuators: Vec<ActuatorOutput>,
+    /// How the root moves.
+    pub root_kind: RootKind,
+    /// The root body's joints.
+    pub root_joints: Vec<RootJoint>,
+}
+
+/// A frame (position, orientation) relative to a parent body.
+#[derive(Debug, Clone, Copy)]
+struct Pose {
+    pos: Vector3<f64>,
+    rot: UnitQuaternion<f64>,
+}
+
+impl Pose {
+    fn identity() -> Pose {
+        Pose { pos: Vector3::zeros(), rot: UnitQuaternion::identity() }
+    }
+    fn then(&self, inner: &Pose) -> Pose {
+        Pose { pos: self.pos + self.rot * inner.pos, rot: self.rot * inner.rot }
+    }
+}
+
+/// Something found inside a body, with its frame relative to that body.
+struct Item<'a> {
+    elem: &'a Element,
+    path: Vec<usize>,
+    cc: Option<&'a str>,
+    pose: Pose,
+}
+
+/// The direct contents of a body (looking through `<frame>`s).
+#[derive(Default)]
+struct Contents<'a> {
+    bodies: Vec<Item<'a>>,
+    joints: Vec<Item<'a>>,
+    geoms: Vec<Item<'a>>,
+    sites: Vec<Item<'a>>,
+}
+
+impl<'a> Contents<'a> {
+    fn collect(view: &View, e: &'a Element, path: &[usize], cc: Option<&'a str>, pose: Pose) -> Result<Contents<'a>> {
+        let mut c = Contents::default();
+        c.add(view, e, path, cc, pose)?;
+        Ok(c)
+    }
+
+    fn add(&mut self, view: &View, e: &'a Element, path: &[usize], cc: Option<&'a str>, pose: Pose) -> Result<()> {
+        for (i, child) in e.indexed() {
+            let mut p = path.to_vec();
+            p.push(i);
+            let item = |pose| Item { elem: child, path: p.clone(), cc, pose };
+            match child.tag.as_str() {
+                "body" => self.bodies.push(item(pose.then(&local_pose(view, child, cc)?))),
+                "joint" | "freejoint" => self.joints.push(item(pose)),
+                "geom" => self.geoms.push(item(pose)),
+                "site" => self.sites.push(item(pose)),
+                "frame" => {
+                    let inner = pose.then(&local_pose(view, child, cc)?);
+                    self.add(view, child, &p, child.attr("childclass").or(cc), inner)?;
+                }
+                "replicate" | "attach" | "composite" | "flexcomp" => {
+                    return Err(MjcfError::Unsupported {
+                        pos: child.at(),
+                        feature: format!("<{}> inside a body", child.tag),
+                        hint: "compile the model and save it with MuJoCo (mj_saveLastXML) to expand it".into(),
+                    });
+                }
+                _ => {}
+            }
+        }
+        Ok(())
+    }
+}
+
+fn local_pose(view: &View, e: &Element, cc: Option<&str>) -> Result<Pose> {
+    let pos = view.vec(e, cc, "pos", [0.0; 3])?;
+    Ok(Pose { pos: Vector3::from(pos), rot: view.orientation(e, cc)? })
+}
+
+/// Builds graphs; holds the running MuJoCo id counters.
+struct Builder<'a> {
+    view: &'a View,
+    graph: BodyGraph,
+    next_body: usize,
+    next_joint: usize,
+    joint_by_name: HashMap<String, usize>,
+    body_by_name: HashMap<String, usize>,
+    site_body: HashMap<String, usize>,
+    /// Joint info needed for A(u): node -> (joint element, cc, body pose).
+    joint_elems: Vec<(usize, &'a Element, Option<&'a str>, Pose)>,
+}
+
+impl BodyGraph {
+    /// Builds the graph of a flattened document.
+    pub fn build(doc: &Document, view: &View) -> Result<BodyGraph> {
+        if doc.has_includes() {
+            return Err(MjcfError::Invalid { pos: doc.root.at(), message: "flatten includes before building the graph".into() });
+        }
+        let (wb_index, worldbody) = doc.root.indexed().find(|(_, e)| e.tag == "worldbody").ok_or_else(|| {
+            MjcfError::Invalid { pos: doc.root.at(), message: "the model has no <worldbody>".into() }
+        })?;
+        let mut b = Builder::new(view);
+        let top = Contents::collect(view, worldbody, &[wb_index], None, Pose::identity())?;
+        let root_at = pick_root(&top);
+        for (i, item) in top.bodies.iter().enumerate() {
+            if Some(i) == root_at {
+                b.root(item)?;
+            } else {
+                b.skip_static(view, item)?;
+            }
+        }
+        if b.graph.nodes.is_empty() {
+            return Err(MjcfError::Invalid { pos: worldbody.at(), message: "the worldbody has no body: no robot to work on".into() });
+        }
+        b.actuators(doc)?;
+        b.finish_joint_attrs(doc)?;
+        Ok(b.graph)
+    }
+
+    /// The ids of the nodes of one kind.
+    pub fn of_kind(&self, kind: NodeKind) -> Vec<usize> {
+        self.nodes.iter().filter(|n| n.kind == kind).map(|n| n.id).collect()
+    }
+
+    /// The neighbours of a node.
+    pub fn neighbours(&self, id: usize) -> Vec<usize> {
+        let other = |&(a, b, _): &(usize, usize, EdgeKind)| if a == id { Some(b) } else if b == id { Some(a) } else { None };
+        self.edges.iter().filter_map(other).collect()
+    }
+
+    /// Number of body nodes, the root included.
+    pub fn body_count(&self) -> usize {
+        self.nodes.iter().filter(|n| matches!(n.kind, NodeKind::Root | NodeKind::Body)).count()
+    }
+}
+
+/// The first top-level body with a free joint, else with any joint, else the first.
+fn pick_root(top: &Contents) -> Option<usize> {
+    let has = |item: &Item, free: bool| {
+        item.elem.elements().iter().any(|c| {
+            c.tag == "freejoint" || (c.tag == "joint" && (!free || c.attr("type") == Some("free")))
+        })
+    };
+    let first = |free| top.bodies.iter().position(|b| has(b, free));
+    first(true).or_else(|| first(false)).or(if top.bodies.is_empty() { None } else { Some(0) })
+}
+
+impl<'a> Builder<'a> {
+    fn new(view: &'a View) -> Builder<'a> {
+        let graph = BodyGraph {
+            nodes: Vec::new(),
+            edges: Vec::new(),
+            actuators: Vec::new(),
+            root_kind: RootKind::Fixed,
+            root_joints: Vec::new(),
+        };
+        Builder {
+            view,
+            graph,
+            next_body: 1,
+            next_joint: 0,
+            joint_by_name: HashMap::new(),
+            body_by_name: HashMap::new(),
+            site_body: HashMap::new(),
+            joint_elems: Vec::new(),
+        }
+    }
+
+    fn add_node(&mut self, kind: NodeKind, name: Option<&str>, parent: Option<usize>, path: Vec<usize>, mj_id: usize) -> usize {
+        let id = self.graph.nodes.len();
+        let fallback = match kind {
+            NodeKind::Root | NodeKind::Body => format!("body{mj_id}"),
+            NodeKind::Joint => format!("joint{mj_id}"),
+            NodeKind::Tendon => format!("tendon{mj_id}"),
+        };
+        let name = name.map(str::to_string).unwrap_or(fallback);
+        self.graph.nodes.push(GraphNode { id, kind, name, parent, path, mj_id, attributes: Vec::new() });
+        id
+    }
+
+    /// Counts the bodies and joints of a top-level body that is not the robot.
+    fn skip_static(&mut self, view: &View, item: &Item<'a>) -> Result<()> {
+        let c = Contents::collect(view, item.elem, &item.path, item.elem.attr("childclass").or(item.cc), Pose::identity())?;
+        self.next_body += 1;
+        self.next_joint += c.joints.len();
+        for b in &c.bodies {
+            self.skip_static(view, b)?;
+        }
+        Ok(())
+    }
+
+    fn root(&mut self, item: &Item<'a>) -> Result<()> {
+        let cc = item.elem.attr("childclass").or(item.cc);
+        let c = Contents::collect(self.view, item.elem, &item.path, cc, Pose::identity())?;
+        let mj = self.next_body;
+        self.next_body += 1;
+        let id = self.add_node(NodeKind::Root, item.elem.attr("name"), None, item.path.clone(), mj);
+        self.register_body(id, item.elem, &c);
+        for j in &c.joints {
+            self.root_joint(id, j)?;
+        }
+        self.graph.root_kind = root_kind(&self.graph.root_joints);
+        let mut attrs = body_attrs(self.view, &c, &item.pose)?;
+        let rk = self.graph.root_kind;
+        attrs.extend([(rk == RootKind::Free) as u8 as f32, (rk == RootKind::Planar) as u8 as f32]);
+        self.graph.nodes[id].attributes = attrs;
+        for child in &c.bodies {
+            self.body(id, child)?;
+        }
+        Ok(())
+    }
+
+    fn register_body(&mut self, id: usize, e: &Element, c: &Contents) {
+        if let Some(n) = e.attr("name") {
+            self.body_by_name.insert(n.to_string(), id);
+        }
+        for s in c.sites.iter().filter_map(|s| s.elem.attr("name")) {
+            self.site_body.insert(s.to_string(), id);
+        }
+    }
+
+    fn root_joint(&mut self, root: usize, j: &Item<'a>) -> Result<()> {
+        let mj_id = self.next_joint;
+        self.next_joint += 1;
+        let kind = joint_type(self.view, j)?;
+        let axis = self.view.vec(j.elem, j.cc, "axis", [0.0, 0.0, 1.0])?;
+        let axis = (j.pose.rot * Vector3::from(axis)).into();
+        let name = j.elem.attr("name").map(str::to_string);
+        if let Some(n) = &name {
+            self.joint_by_name.insert(n.clone(), root);
+        }
+        self.graph.root_joints.push(RootJoint { mj_id, name, kind, axis });
+        Ok(())
+    }
+
+    fn body(&mut self, parent: usize, item: &Item<'a>) -> Result<()> {
+        let cc = item.elem.attr("childclass").or(item.cc);
+        let c = Contents::collect(self.view, item.elem, &item.path, cc, Pose::identity())?;
+        let mj = self.next_body;
+        self.next_body += 1;
+        let joint_ids: Vec<usize> = c.joints.iter().map(|j| self.joint(parent, j, item.pose)).collect();
+        let graph_parent = joint_ids.last().copied().unwrap_or(parent);
+        let id = self.add_node(NodeKind::Body, item.elem.attr("name"), Some(graph_parent), item.path.clone(), mj);
+        self.register_body(id, item.elem, &c);
+        if joint_ids.is_empty() {
+            self.graph.edges.push((parent, id, EdgeKind::BodyBody));
+        }
+        for j in joint_ids {
+            self.graph.edges.push((j, id, EdgeKind::JointBody));
+        }
+        self.graph.nodes[id].attributes = body_attrs(self.view, &c, &item.pose)?;
+        for child in &c.bodies {
+            self.body(id, child)?;
+        }
+        Ok(())
+    }
+
+    fn joint(&mut self, parent: usize, j: &Item<'a>, body_pose: Pose) -> usize {
+        let mj = self.next_joint;
+        self.next_joint += 1;
+        let id = self.add_node(NodeKind::Joint, j.elem.attr("name"), Some(parent), j.path.clone(), mj);
+        if let Some(n) = j.elem.attr("name") {
+            self.joint_by_name.insert(n.to_string(), id);
+        }
+        self.graph.edges.push((parent, id, EdgeKind::BodyJoint));
+        self.joint_elems.push((id, j.elem, j.cc, body_pose.then(&j.pose)));
+        id
+    }
+
+    fn actuators(&mut self, doc: &'a Document) -> Result<()> {
+        let sections = doc.root.elements().into_iter().filter(|e| e.tag == "actuator");
+        let acts: Vec<&Element> = sections.flat_map(|s| s.elements()).collect();
+        let tendons = tendon_elements(doc);
+        for (index, a) in acts.into_iter().enumerate() {
+            let node = self.actuator_node(a, &tendons)?;
+            let name = a.attr("name").map(str::to_string);
+            self.graph.actuators.push(ActuatorOutput { index, name, tag: a.tag.clone(), node });
+        }
+        Ok(())
+    }
+
+    fn actuator_node(&mut self, a: &Element, tendons: &[(usize, &'a Element)]) -> Result<usize> {
+        let (attr, value) = ["joint", "jointinparent", "tendon", "site", "cranksite", "body"]
+            .into_iter()
+            .find_map(|t| a.attr(t).map(|v| (t, v)))
+            .ok_or_else(|| MjcfError::Invalid { pos: a.at(), message: format!("<{}> has no transmission target", a.tag) })?;
+        let found = match attr {
+            "joint" | "jointinparent" => self.joint_by_name.get(value).copied(),
+            "site" | "cranksite" => self.site_body.get(value).copied(),
+            "body" => self.body_by_name.get(value).copied(),
+            _ => self.tendon_node(value, tendons)?,
+        };
+        found.ok_or_else(|| MjcfError::Invalid {
+            pos: a.at(),
+            message: format!("<{} {attr}=\"{value}\">: no such {attr} on the robot", a.tag),
+        })
+    }
+
+    fn tendon_node(&mut self, name: &str, tendons: &[(usize, &'a Element)]) -> Result<Option<usize>> {
+        if let Some(n) = self.graph.nodes.iter().find(|n| n.kind == NodeKind::Tendon && n.name == name) {
+            return Ok(Some(n.id));
+        }
+        let Some(&(mj, t)) = tendons.iter().find(|(_, t)| t.attr("name") == Some(name)) else { return Ok(None) };
+        let id = self.add_node(NodeKind::Tendon, Some(name), None, Vec::new(), mj);
+        let mut count = 0;
+        for part in t.elements() {
+            let link = match (part.tag.as_str(), part.attr("joint"), part.attr("site")) {
+                ("joint", Some(j), _) => self.joint_by_name.get(j).map(|&n| (n, EdgeKind::TendonJoint)),
+                ("site", _, Some(s)) => self.site_body.get(s).map(|&n| (n, EdgeKind::TendonBody)),
+                _ => None,
+            };
+            if let Some((n, kind)) = link.filter(|(n, _)| !self.graph.edges.contains(&(id, *n, EdgeKind::TendonBody))) {
+                self.graph.edges.push((id, n, kind));
+                count += 1;
+            }
+        }
+        self.graph.nodes[id].attributes = tendon_attrs(self.view, t, count)?;
+        Ok(Some(id))
+    }
+
+    fn finish_joint_attrs(&mut self, doc: &Document) -> Result<()> {
+        let acts: Vec<&Element> = doc.root.elements().into_iter().filter(|e| e.tag == "actuator").flat_map(|s| s.elements()).collect();
+        for (id, e, cc, pose) in std::mem::take(&mut self.joint_elems) {
+            let act = self.graph.actuators.iter().find(|a| a.node == id).map(|a| acts[a.index]);
+            self.graph.nodes[id].attributes = joint_attrs(self.view, e, cc, &pose, act)?;
+        }
+        Ok(())
+    }
+}
+
+fn tendon_elements(doc: &Document) -> Vec<(usize, &Element)> {
+    let sections = doc.root.elements().into_iter().filter(|e| e.tag == "tendon");
+    sections.flat_map(|s| s.elements()).filter(|t| matches!(t.tag.as_str(), "fixed" | "spatial")).enumerate().collect()
+}
+
+fn joint_type(view: &View, j: &Item) -> Result<String> {
+    if j.elem.tag == "freejoint" {
+        return Ok("free".into());
+    }
+    let t = view.get(j.elem, j.cc, "type").unwrap_or("hinge");
+    match t {
+        "hinge" | "slide" | "ball" | "free" => Ok(t.to_string()),
+        _ => Err(super::view::bad(j.elem, "type", t, "expected hinge, slide, ball or free")),
+    }
+}
+
+fn root_kind(joints: &[RootJoint]) -> RootKind {
+    let kinds: Vec<&str> = joints.iter().map(|j| j.kind.as_str()).collect();
+    match kinds.as_slice() {
+        [] => RootKind::Fixed,
+        ks if ks.contains(&"free") => RootKind::Free,
+        ks if ks.iter().filter(|k| **k == "slide").count() == 2 && ks.contains(&"hinge") && ks.len() == 3 => RootKind::Planar,
+        _ => RootKind::Other,
+    }
+}
+
+/// Maps a positive size to about [-1, 1] (0.5 mm .. 5 m).
+pub fn norm_size(x: f64) -> f32 {
+    ((x.max(1e-4) / 0.05).log10() / 2.0).clamp(-1.5, 1.5) as f32
+}
+
+/// Maps a non-negative magnitude (gear, damping, ...) to about [-1, 1] on a log scale.
+pub fn norm_log(x: f64) -> f32 {
+    if x <= 0.0 { -1.0 } else { ((x.log10() + 1.0) / 3.0).clamp(-1.0, 1.5) as f32 }
+}
+
+fn body_attrs(view: &View, c: &Contents, pose: &Pose) -> Result<Vec<f32>> {
+    let geoms: Vec<GeomInfo> = c.geoms.iter().map(|g| GeomInfo::read(view, g.elem, g.cc)).collect::<Result<_>>()?;
+    let main = geoms.iter().find(|g| g.shape != Shape::Other).or(geoms.first());
+    let mut v = vec![0.0f32; BODY_ATTRS];
+    if let Some(g) = main {
+        v[g.shape.index()] = 1.0;
+        for i in 0..3 {
+            v[6 + i] = norm_size(g.extents[i]);
+            v[12 + i] = g.main_axis()[i] as f32;
+        }
+    }
+    for i in 0..3 {
+        v[9 + i] = (pose.pos[i] / 0.5).tanh() as f32;
+    }
+    let mass: f64 = geoms.iter().map(|g| g.mass).sum();
+    v[15] = ((mass.max(1e-6)).log10() / 3.0).clamp(-2.0, 2.0) as f32;
+    Ok(v)
+}
+
+fn joint_attrs(view: &View, e: &Element, cc: Option<&str>, pose: &Pose, act: Option<&Element>) -> Result<Vec<f32>> {
+    let mut v = vec![0.0f32; JOINT_ATTRS];
+    let t = view.get(e, cc, "type").unwrap_or("hinge");
+    v[match t { "slide" => 1, "ball" => 2, _ => 0 }] = 1.0;
+    let axis = pose.rot * Vector3::from(view.vec(e, cc, "axis", [0.0, 0.0, 1.0])?);
+    let axis = axis.try_normalize(1e-12).unwrap_or(Vector3::z());
+    for i in 0..3 {
+        v[3 + i] = axis[i] as f32;
+    }
+    let limited = view.get(e, cc, "limited").unwrap_or("auto") != "false";
+    if let (true, Some(r)) = (limited, view.nums(e, cc, "range")?) {
+        let scale = if t == "slide" { 1.0 } else { std::f64::consts::PI };
+        let conv = |x: f64| if t == "slide" { x } else { view.compiler.angle(x) };
+        v[6] = (conv(*r.first().unwrap_or(&0.0)) / scale).clamp(-2.0, 2.0) as f32;
+        v[7] = (conv(*r.get(1).unwrap_or(&0.0)) / scale).clamp(-2.0, 2.0) as f32;
+    }
+    if let Some(a) = act {
+        let gear = view.nums(a, cc, "gear")?.and_then(|g| g.first().copied()).unwrap_or(1.0);
+        v[8] = norm_log(gear.abs());
+        v[11] = 1.0;
+    }
+    let first = |attr| -> Result<f64> { Ok(view.nums(e, cc, attr)?.and_then(|x| x.first().copied()).unwrap_or(0.0)) };
+    v[9] = norm_log(first("damping")?);
+    v[10] = norm_log(first("stiffness")?);
+    Ok(v)
+}
+
+fn tendon_attrs(view: &View, t: &Element, joints: usize) -> Result<Vec<f32>> {
+    let first = |attr| -> Result<f64> { Ok(view.nums(t, None, attr)?.and_then(|x| x.first().copied()).unwrap_or(0.0)) };
+    Ok(vec![norm_log(first("stiffness")?), norm_log(first("damping")?), (t.tag == "spatial") as u8 as f32, joints as f32 / 10.0])
+}
+
+/// Whether a tag names an actuator.
+pub fn is_actuator(tag: &str) -> bool {
+    ACTUATOR_TAGS.contains(&tag) || tag == "plugin"
+}

@@ -1,0 +1,17 @@
+//! MJCF documents: reading (roxmltree, with file:line:col in every error and limits against hostile
+//! input), `<include>` resolution, the computed view of defaults and compiler settings, writing
+//! (quick-xml), the body graph, the design space and the four mutation operators. Knows nothing of
+//! MuJoCo or torch: MuJoCo compiles what this module writes, in `sim`.
+
+pub mod doc;
+pub mod error;
+pub mod geom;
+pub mod graph;
+pub mod validate;
+pub mod view;
+pub mod write;
+
+pub use doc::{Document, Element, Limits, Node};
+pub use error::{MjcfError, Result, SrcPos};
+pub use graph::{BodyGraph, NodeKind};
+pub use view::View;
