@@ -1,4 +1,5 @@
+//! The `nge` binary: parses the command line and reports errors; the work is in `nge::cli`.
+
 fn main() {
-    let t = tch::Tensor::from_slice(&[1.0f32, 2.0]);
-    println!("{}", t.sum(tch::Kind::Float).double_value(&[]));
+    std::process::exit(nge::cli::main());
 }

@@ -333,11 +333,8 @@ impl<'a> Reader<'a> {
 
     fn include(&mut self, element: Element, dir: &Path) -> Result<Include> {
         let file = element.attr("file").unwrap_or("").to_string();
-        let refuse = |reason: &str| MjcfError::Include {
-            pos: element.at(),
-            file: file.clone(),
-            reason: reason.to_string(),
-        };
+        let refuse =
+            |reason: &str| MjcfError::Include { pos: element.at(), file: file.clone(), reason: reason.to_string() };
         if file.is_empty() {
             return Err(refuse("the include has no file attribute"));
         }
@@ -427,5 +424,26 @@ fn qualified(ns: Option<&str>, name: &str, n: roxmltree::Node) -> String {
     match ns.and_then(|uri| n.lookup_prefix(uri)) {
         Some(prefix) if !prefix.is_empty() => format!("{prefix}:{name}"),
         _ => name.to_string(),
+    }
+}
+
+impl Document {
+    /// A copy whose `<compiler>` names absolute mesh and texture folders, so the XML can be
+    /// compiled from memory and still find its assets. Only for compiling; never written back.
+    pub fn with_absolute_asset_dirs(&self, base: &Path) -> Document {
+        let mut doc = self.clone();
+        let idx = doc.root.indexed().find(|(_, e)| e.tag == "compiler").map(|(i, _)| i);
+        let idx = idx.unwrap_or_else(|| {
+            doc.root.children.insert(0, Node::Element(Element::new("compiler")));
+            0
+        });
+        let Node::Element(c) = &mut doc.root.children[idx] else { return doc };
+        let base = std::fs::canonicalize(base).unwrap_or_else(|_| base.to_path_buf());
+        let asset = c.remove_attr("assetdir");
+        for attr in ["meshdir", "texturedir"] {
+            let rel = c.attr(attr).map(str::to_string).or_else(|| asset.clone()).unwrap_or_default();
+            c.set_attr(attr, base.join(rel).display().to_string());
+        }
+        doc
     }
 }

@@ -115,11 +115,7 @@ impl GeomInfo {
 
     /// The geom's long axis in the body frame (z for capsules and cylinders).
     pub fn main_axis(&self) -> Vector3<f64> {
-        let local = match self.shape {
-            Shape::Capsule | Shape::Cylinder => 2,
-            _ => (0..3).max_by(|&i, &j| self.extents[i].total_cmp(&self.extents[j])).unwrap_or(2),
-        };
-        self.rot * Vector3::ith(local, 1.0)
+        self.rot * Vector3::ith(self.main_index(), 1.0)
     }
 
     /// Half-length along the main axis.
@@ -127,6 +123,30 @@ impl GeomInfo {
         match self.shape {
             Shape::Capsule | Shape::Cylinder => self.extents[2],
             _ => self.extents.iter().copied().fold(0.0, f64::max),
+        }
+    }
+
+    /// Index of the geom-frame axis the limb runs along (z for capsules and cylinders).
+    pub fn main_index(&self) -> usize {
+        match self.shape {
+            Shape::Capsule | Shape::Cylinder => 2,
+            _ => (0..3).max_by(|&i, &j| self.extents[i].total_cmp(&self.extents[j])).unwrap_or(2),
+        }
+    }
+
+    /// The limb half-length a design space bounds: a capsule's cylinder part, else the main extent.
+    pub fn limb_length(&self) -> f64 {
+        match self.shape {
+            Shape::Capsule => self.extents[2] - self.extents[0],
+            _ => self.extents[self.main_index()],
+        }
+    }
+
+    /// The limb radii a design space bounds: the extents across the main axis.
+    pub fn limb_radii(&self) -> Vec<f64> {
+        match self.shape {
+            Shape::Capsule | Shape::Cylinder | Shape::Sphere => vec![self.extents[0]],
+            _ => (0..3).filter(|&i| i != self.main_index()).map(|i| self.extents[i]).collect(),
         }
     }
 

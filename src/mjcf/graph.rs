@@ -215,11 +215,16 @@ impl BodyGraph {
     /// Builds the graph of a flattened document.
     pub fn build(doc: &Document, view: &View) -> Result<BodyGraph> {
         if doc.has_includes() {
-            return Err(MjcfError::Invalid { pos: doc.root.at(), message: "flatten includes before building the graph".into() });
+            return Err(MjcfError::Invalid {
+                pos: doc.root.at(),
+                message: "flatten includes before building the graph".into(),
+            });
         }
-        let (wb_index, worldbody) = doc.root.indexed().find(|(_, e)| e.tag == "worldbody").ok_or_else(|| {
-            MjcfError::Invalid { pos: doc.root.at(), message: "the model has no <worldbody>".into() }
-        })?;
+        let (wb_index, worldbody) = doc
+            .root
+            .indexed()
+            .find(|(_, e)| e.tag == "worldbody")
+            .ok_or_else(|| MjcfError::Invalid { pos: doc.root.at(), message: "the model has no <worldbody>".into() })?;
         let mut b = Builder::new(view);
         let top = Contents::collect(view, worldbody, &[wb_index], None, Pose::identity())?;
         let root_at = pick_root(&top);
@@ -231,7 +236,10 @@ impl BodyGraph {
             }
         }
         if b.graph.nodes.is_empty() {
-            return Err(MjcfError::Invalid { pos: worldbody.at(), message: "the worldbody has no body: no robot to work on".into() });
+            return Err(MjcfError::Invalid {
+                pos: worldbody.at(),
+                message: "the worldbody has no body: no robot to work on".into(),
+            });
         }
         b.actuators(doc)?;
         b.finish_joint_attrs(doc)?;
@@ -245,7 +253,15 @@ impl BodyGraph {
 
     /// The neighbours of a node.
     pub fn neighbours(&self, id: usize) -> Vec<usize> {
-        let other = |&(a, b, _): &(usize, usize, EdgeKind)| if a == id { Some(b) } else if b == id { Some(a) } else { None };
+        let other = |&(a, b, _): &(usize, usize, EdgeKind)| {
+            if a == id {
+                Some(b)
+            } else if b == id {
+                Some(a)
+            } else {
+                None
+            }
+        };
         self.edges.iter().filter_map(other).collect()
     }
 
@@ -258,9 +274,10 @@ impl BodyGraph {
 /// The first top-level body with a free joint, else with any joint, else the first.
 fn pick_root(top: &Contents) -> Option<usize> {
     let has = |item: &Item, free: bool| {
-        item.elem.elements().iter().any(|c| {
-            c.tag == "freejoint" || (c.tag == "joint" && (!free || c.attr("type") == Some("free")))
-        })
+        item.elem
+            .elements()
+            .iter()
+            .any(|c| c.tag == "freejoint" || (c.tag == "joint" && (!free || c.attr("type") == Some("free"))))
     };
     let first = |free| top.bodies.iter().position(|b| has(b, free));
     first(true).or_else(|| first(false)).or(if top.bodies.is_empty() { None } else { Some(0) })
@@ -287,7 +304,14 @@ impl<'a> Builder<'a> {
         }
     }
 
-    fn add_node(&mut self, kind: NodeKind, name: Option<&str>, parent: Option<usize>, path: Vec<usize>, mj_id: usize) -> usize {
+    fn add_node(
+        &mut self,
+        kind: NodeKind,
+        name: Option<&str>,
+        parent: Option<usize>,
+        path: Vec<usize>,
+        mj_id: usize,
+    ) -> usize {
         let id = self.graph.nodes.len();
         let fallback = match kind {
             NodeKind::Root | NodeKind::Body => format!("body{mj_id}"),
@@ -301,7 +325,8 @@ impl<'a> Builder<'a> {
 
     /// Counts the bodies and joints of a top-level body that is not the robot.
     fn skip_static(&mut self, view: &View, item: &Item<'a>) -> Result<()> {
-        let c = Contents::collect(view, item.elem, &item.path, item.elem.attr("childclass").or(item.cc), Pose::identity())?;
+        let c =
+            Contents::collect(view, item.elem, &item.path, item.elem.attr("childclass").or(item.cc), Pose::identity())?;
         self.next_body += 1;
         self.next_joint += c.joints.len();
         for b in &c.bodies {
@@ -404,7 +429,10 @@ impl<'a> Builder<'a> {
         let (attr, value) = ["joint", "jointinparent", "tendon", "site", "cranksite", "body"]
             .into_iter()
             .find_map(|t| a.attr(t).map(|v| (t, v)))
-            .ok_or_else(|| MjcfError::Invalid { pos: a.at(), message: format!("<{}> has no transmission target", a.tag) })?;
+            .ok_or_else(|| MjcfError::Invalid {
+                pos: a.at(),
+                message: format!("<{}> has no transmission target", a.tag),
+            })?;
         let found = match attr {
             "joint" | "jointinparent" => self.joint_by_name.get(value).copied(),
             "site" | "cranksite" => self.site_body.get(value).copied(),
@@ -440,7 +468,8 @@ impl<'a> Builder<'a> {
     }
 
     fn finish_joint_attrs(&mut self, doc: &Document) -> Result<()> {
-        let acts: Vec<&Element> = doc.root.elements().into_iter().filter(|e| e.tag == "actuator").flat_map(|s| s.elements()).collect();
+        let acts: Vec<&Element> =
+            doc.root.elements().into_iter().filter(|e| e.tag == "actuator").flat_map(|s| s.elements()).collect();
         for (id, e, cc, pose) in std::mem::take(&mut self.joint_elems) {
             let act = self.graph.actuators.iter().find(|a| a.node == id).map(|a| acts[a.index]);
             self.graph.nodes[id].attributes = joint_attrs(self.view, e, cc, &pose, act)?;
@@ -470,7 +499,9 @@ fn root_kind(joints: &[RootJoint]) -> RootKind {
     match kinds.as_slice() {
         [] => RootKind::Fixed,
         ks if ks.contains(&"free") => RootKind::Free,
-        ks if ks.iter().filter(|k| **k == "slide").count() == 2 && ks.contains(&"hinge") && ks.len() == 3 => RootKind::Planar,
+        ks if ks.iter().filter(|k| **k == "slide").count() == 2 && ks.contains(&"hinge") && ks.len() == 3 => {
+            RootKind::Planar
+        }
         _ => RootKind::Other,
     }
 }
@@ -507,7 +538,11 @@ fn body_attrs(view: &View, c: &Contents, pose: &Pose) -> Result<Vec<f32>> {
 fn joint_attrs(view: &View, e: &Element, cc: Option<&str>, pose: &Pose, act: Option<&Element>) -> Result<Vec<f32>> {
     let mut v = vec![0.0f32; JOINT_ATTRS];
     let t = view.get(e, cc, "type").unwrap_or("hinge");
-    v[match t { "slide" => 1, "ball" => 2, _ => 0 }] = 1.0;
+    v[match t {
+        "slide" => 1,
+        "ball" => 2,
+        _ => 0,
+    }] = 1.0;
     let axis = pose.rot * Vector3::from(view.vec(e, cc, "axis", [0.0, 0.0, 1.0])?);
     let axis = axis.try_normalize(1e-12).unwrap_or(Vector3::z());
     for i in 0..3 {
@@ -533,7 +568,12 @@ fn joint_attrs(view: &View, e: &Element, cc: Option<&str>, pose: &Pose, act: Opt
 
 fn tendon_attrs(view: &View, t: &Element, joints: usize) -> Result<Vec<f32>> {
     let first = |attr| -> Result<f64> { Ok(view.nums(t, None, attr)?.and_then(|x| x.first().copied()).unwrap_or(0.0)) };
-    Ok(vec![norm_log(first("stiffness")?), norm_log(first("damping")?), (t.tag == "spatial") as u8 as f32, joints as f32 / 10.0])
+    Ok(vec![
+        norm_log(first("stiffness")?),
+        norm_log(first("damping")?),
+        (t.tag == "spatial") as u8 as f32,
+        joints as f32 / 10.0,
+    ])
 }
 
 /// Whether a tag names an actuator.

@@ -8,15 +8,58 @@ use super::view::{bad, parse_nums};
 
 /// Attributes that hold numbers wherever they appear.
 const NUMERIC: &[&str] = &[
-    "pos", "quat", "axisangle", "euler", "xyaxes", "zaxis", "fromto", "size", "axis", "range", "ctrlrange",
-    "forcerange", "actuatorfrcrange", "gear", "kp", "kv", "mass", "density", "damping", "stiffness",
-    "armature", "frictionloss", "margin", "gap", "timestep", "gravity", "ref", "springref", "diaginertia",
-    "fullinertia", "friction", "solref", "solimp", "rgba", "viscosity", "wind", "magnetic", "ipos", "iquat",
-    "springdamper", "lengthrange", "qpos", "qvel", "ctrl", "act", "mpos", "mquat",
+    "pos",
+    "quat",
+    "axisangle",
+    "euler",
+    "xyaxes",
+    "zaxis",
+    "fromto",
+    "size",
+    "axis",
+    "range",
+    "ctrlrange",
+    "forcerange",
+    "actuatorfrcrange",
+    "gear",
+    "kp",
+    "kv",
+    "mass",
+    "density",
+    "damping",
+    "stiffness",
+    "armature",
+    "frictionloss",
+    "margin",
+    "gap",
+    "timestep",
+    "gravity",
+    "ref",
+    "springref",
+    "diaginertia",
+    "fullinertia",
+    "friction",
+    "solref",
+    "solimp",
+    "rgba",
+    "viscosity",
+    "wind",
+    "magnetic",
+    "ipos",
+    "iquat",
+    "springdamper",
+    "lengthrange",
+    "qpos",
+    "qvel",
+    "ctrl",
+    "act",
+    "mpos",
+    "mquat",
 ];
 
 /// Attributes that may not be negative.
-const NON_NEGATIVE: &[&str] = &["size", "mass", "density", "damping", "armature", "frictionloss", "timestep", "diaginertia"];
+const NON_NEGATIVE: &[&str] =
+    &["size", "mass", "density", "damping", "armature", "frictionloss", "timestep", "diaginertia"];
 
 /// Checks the numbers of this element and everything below it.
 pub fn check_numbers(root: &Element) -> Result<()> {
@@ -28,7 +71,7 @@ pub fn check_numbers(root: &Element) -> Result<()> {
 
 fn check_element(e: &Element) -> Result<()> {
     for (k, v) in &e.attrs {
-        if !NUMERIC.contains(&k.as_str()) || is_keyword(k, v) {
+        if !NUMERIC.contains(&k.as_str()) || is_keyword(&e.tag, k, v) {
             continue;
         }
         let nums = parse_nums(v).map_err(|m| bad(e, k, v, &m))?;
@@ -39,9 +82,9 @@ fn check_element(e: &Element) -> Result<()> {
     Ok(())
 }
 
-/// Attributes in the numeric list that take keywords on some elements.
-fn is_keyword(attr: &str, value: &str) -> bool {
-    attr == "range" && value.trim().is_empty()
+/// Attributes in the numeric list that take keywords on some elements (`<flag gravity="disable">`).
+fn is_keyword(tag: &str, attr: &str, value: &str) -> bool {
+    tag == "flag" || (attr == "range" && value.trim().is_empty())
 }
 
 /// Where MuJoCo allows a negative value for an otherwise non-negative name.

@@ -8,10 +8,8 @@ use nalgebra::{Unit, UnitQuaternion, Vector3};
 use std::collections::HashMap;
 
 /// The actuator tags of MJCF; they share one default slot, as in MuJoCo.
-pub const ACTUATOR_TAGS: &[&str] = &[
-    "general", "motor", "position", "velocity", "intvelocity", "damper", "cylinder", "muscle", "adhesion",
-    "dcmotor",
-];
+pub const ACTUATOR_TAGS: &[&str] =
+    &["general", "motor", "position", "velocity", "intvelocity", "damper", "cylinder", "muscle", "adhesion", "dcmotor"];
 
 /// `<compiler>` settings that change how attributes are read.
 #[derive(Debug, Clone)]
@@ -188,7 +186,13 @@ impl View {
     }
 
     /// A numeric attribute with exactly `N` numbers, or `default`.
-    pub fn vec<const N: usize>(&self, e: &Element, cc: Option<&str>, attr: &str, default: [f64; N]) -> Result<[f64; N]> {
+    pub fn vec<const N: usize>(
+        &self,
+        e: &Element,
+        cc: Option<&str>,
+        attr: &str,
+        default: [f64; N],
+    ) -> Result<[f64; N]> {
         let Some(v) = self.nums(e, cc, attr)? else { return Ok(default) };
         if v.len() < N {
             let raw = self.get(e, cc, attr).unwrap_or("");
@@ -295,16 +299,83 @@ pub fn fmt_num(x: f64) -> String {
         return "0".to_string();
     }
     if x.abs() < 1e-3 {
-        let s = format!("{x:.5e}");
+        let s = format!("{x:.8e}");
         let (mant, exp) = s.split_once('e').unwrap_or((&s, "0"));
         let mant = mant.trim_end_matches('0').trim_end_matches('.');
         return format!("{mant}e{exp}");
     }
-    let s = format!("{x:.6}");
+    let s = format!("{x:.9}");
     s.trim_end_matches('0').trim_end_matches('.').to_string()
 }
 
 /// Formats numbers as an MJCF list.
 pub fn fmt_nums(v: &[f64]) -> String {
     v.iter().map(|&x| fmt_num(x)).collect::<Vec<_>>().join(" ")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn numbers_format_compactly_and_round_trip() {
+        assert_eq!(fmt_num(0.0), "0");
+        assert_eq!(fmt_num(-1e-15), "0");
+        assert_eq!(fmt_num(0.1 + 0.2), "0.3");
+        assert_eq!(fmt_num(-2.5), "-2.5");
+        assert_eq!(fmt_num(5e-4), "5e-4");
+        for x in [1.234567891, -0.000123456, 42.0, 0.012] {
+            let back: f64 = fmt_num(x).parse().unwrap();
+            assert!((back - x).abs() <= 1e-9 * x.abs().max(1.0), "{x} -> {}", fmt_num(x));
+        }
+        assert_eq!(parse_nums(" 1  2\n3 ").unwrap(), vec![1.0, 2.0, 3.0]);
+        assert!(parse_nums("1 nan").is_err() && parse_nums("1 x").is_err());
+    }
+
+    fn view_of(compiler: &str) -> View {
+        let doc = Document::parse_str(&format!("<mujoco>{compiler}<worldbody/></mujoco>"), "v.xml").unwrap();
+        View::new(&doc).unwrap()
+    }
+
+    #[test]
+    fn euler_sequences_follow_mujoco_intrinsic_and_extrinsic_rules() {
+        let e = Element::new("geom").with("euler", "90 90 0");
+        let intrinsic = view_of("").orientation(&e, None).unwrap();
+        let extrinsic = view_of(r#"<compiler eulerseq="XYZ"/>"#).orientation(&e, None).unwrap();
+        let rx = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2);
+        let ry = UnitQuaternion::from_axis_angle(&Vector3::y_axis(), std::f64::consts::FRAC_PI_2);
+        assert!(intrinsic.angle_to(&(rx * ry)) < 1e-9);
+        assert!(extrinsic.angle_to(&(ry * rx)) < 1e-9);
+        let rad = view_of(r#"<compiler angle="radian"/>"#);
+        let aa = Element::new("geom").with("axisangle", "0 0 1 3.14159265358979");
+        let q = rad.orientation(&aa, None).unwrap();
+        assert!((q * Vector3::x() + Vector3::x()).norm() < 1e-9);
+    }
+
+    #[test]
+    fn xyaxes_and_zaxis_give_the_frames_they_name() {
+        let v = view_of("");
+        let q = v.orientation(&Element::new("geom").with("xyaxes", "0 1 0 -1 0 0"), None).unwrap();
+        assert!((q * Vector3::x() - Vector3::y()).norm() < 1e-9);
+        let z = v.orientation(&Element::new("geom").with("zaxis", "1 0 0"), None).unwrap();
+        assert!((z * Vector3::z() - Vector3::x()).norm() < 1e-9);
+        let flip = v.orientation(&Element::new("geom").with("zaxis", "0 0 -1"), None).unwrap();
+        assert!((flip * Vector3::z() + Vector3::z()).norm() < 1e-9);
+    }
+
+    #[test]
+    fn nested_default_classes_inherit_from_their_parents() {
+        let doc = Document::parse_str(
+            r#"<mujoco><default><joint damping="1"/><default class="a"><joint stiffness="2"/>
+               <default class="b"><joint damping="3"/></default></default></default><worldbody/></mujoco>"#,
+            "d.xml",
+        )
+        .unwrap();
+        let d = Defaults::from_doc(&doc).unwrap();
+        assert_eq!(d.lookup("b", "joint", "damping"), Some("3"));
+        assert_eq!(d.lookup("b", "joint", "stiffness"), Some("2"));
+        assert_eq!(d.lookup("a", "joint", "damping"), Some("1"));
+        assert_eq!(d.lookup("main", "joint", "stiffness"), None);
+        assert!(!d.has("c"));
+    }
 }

@@ -1,0 +1,72 @@
+//! The command line (clap derive): the only place that prints for humans. Each subcommand is a
+//! small function over the library; errors become one clear line on stderr and exit code 1.
+
+mod model;
+
+use clap::{Parser, Subcommand};
+
+/// nge: Neural Graph Evolution for MuJoCo robots.
+///
+/// Co-evolves a robot's body and its controller. Takes any MJCF file (or grows creatures from the
+/// bundled templates: fish, walker, cheetah) and writes back plain MJCF.
+#[derive(Debug, Parser)]
+#[command(name = "nge", version, about, long_about = None, propagate_version = true)]
+#[command(
+    after_help = "Examples:\n  nge check assets/fish.xml\n  nge inspect assets/walker.xml --json\n  nge mutate assets/fish.xml --op add-graph --mirror --seed 3 -o fish2.xml"
+)]
+pub struct Cli {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Compile a model in MuJoCo and print nbody, njnt, ngeom, nu and total mass.
+    #[command(after_help = "Example:\n  nge check assets/cheetah.xml --json")]
+    Check(model::CheckArgs),
+    /// Print the body graph: nodes (id, kind, name, parent, attributes), edges and actuators.
+    #[command(after_help = "Example:\n  nge inspect assets/fish.xml --json | jq '.nodes | length'")]
+    Inspect(model::InspectArgs),
+    /// Write the model as one standalone file, includes inlined.
+    #[command(after_help = "Example:\n  nge flatten robot/scene.xml -o scene_flat.xml")]
+    Flatten(model::FlattenArgs),
+    /// Apply mutations (Add-Node, Add-Graph, Del-Graph, Pert-Graph) and write the result.
+    #[command(
+        after_help = "Examples:\n  nge mutate assets/fish.xml --op add-node --seed 1 -o out.xml\n  nge mutate my_robot.xml --op random --count 10 --seed 7 -o out.xml\n  nge mutate assets/walker.xml --op add-graph --mirror -o out.xml"
+    )]
+    Mutate(model::MutateArgs),
+}
+
+/// Runs the command line; returns the process exit code.
+pub fn main() -> i32 {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Check(a) => model::check(a),
+        Command::Inspect(a) => model::inspect(a),
+        Command::Flatten(a) => model::flatten(a),
+        Command::Mutate(a) => model::mutate(a),
+    };
+    match result {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            1
+        }
+    }
+}
+
+/// Writes a file atomically: a temporary file beside it, then a rename. Nothing is left behind
+/// on failure.
+pub fn write_atomic(path: &std::path::Path, bytes: &[u8]) -> anyhow::Result<()> {
+    use anyhow::Context;
+    let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(std::path::Path::new("."));
+    let name = path.file_name().context("output path has no file name")?.to_string_lossy();
+    let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
+    let res = std::fs::write(&tmp, bytes).and_then(|_| std::fs::rename(&tmp, path));
+    if res.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    res.with_context(|| format!("cannot write {}", path.display()))
+}

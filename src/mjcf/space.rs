@@ -1,0 +1,358 @@
+//! The design space a species lives in: the limb primitive new bodies are built from, attribute
+//! bounds, body-count limits, the symmetry plane used by mirroring, and the mutation mix. Templates
+//! ship one as `design.toml`; for an imported robot it is inferred from the robot's own limbs.
+
+use super::doc::{Document, Element};
+use super::error::{MjcfError, Result};
+use super::geom::{GeomInfo, Shape};
+use super::graph::{BodyGraph, NodeKind, RootKind};
+use super::view::View;
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// Where a new limb attaches to its parent body.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Attach {
+    /// A random point on the parent geom's surface.
+    Surface,
+    /// The far end of the parent geom (the root still uses its surface).
+    Tip,
+}
+
+/// The actuator new joints get: a tag and attributes (without `name` and `joint`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ActuatorSpec {
+    /// `motor`, `position`, `general`, ...
+    pub tag: String,
+    /// Attributes, e.g. `ctrlrange = "-1 1"`.
+    #[serde(default)]
+    pub attrs: BTreeMap<String, String>,
+}
+
+impl ActuatorSpec {
+    /// The actuator element for a joint.
+    pub fn element(&self, name: &str, joint: &str) -> Element {
+        let mut e = Element::new(&self.tag).with("name", name).with("joint", joint);
+        for (k, v) in &self.attrs {
+            e.set_attr(k, v.clone());
+        }
+        e
+    }
+}
+
+/// What a new body is made of.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Limb {
+    /// Geom type of the limb (capsule, ellipsoid, ...).
+    pub geom: String,
+    /// One hinge per axis, in the limb's body frame.
+    pub joint_axes: Vec<[f64; 3]>,
+    /// Directions stay in the x-z plane and hinges turn about y (a 2D robot).
+    #[serde(default)]
+    pub planar: bool,
+    /// Where limbs attach.
+    pub attach: Attach,
+    /// Extra geom attributes (density, rgba, contype, ...).
+    #[serde(default)]
+    pub geom_attrs: BTreeMap<String, String>,
+    /// Extra joint attributes (damping, armature, ...).
+    #[serde(default)]
+    pub joint_attrs: BTreeMap<String, String>,
+    /// The actuator each new joint gets.
+    pub actuator: ActuatorSpec,
+}
+
+/// Bounds of the attributes mutations sample and perturb.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Bounds {
+    /// Limb radius (capsule radius; ellipsoid minor half-axes), metres.
+    pub radius: [f64; 2],
+    /// Limb half-length along its axis, metres.
+    pub length: [f64; 2],
+    /// Full width of a hinge's range, degrees.
+    pub joint_range_deg: [f64; 2],
+    /// Actuator gear; `None` leaves the actuator's gear alone.
+    #[serde(default)]
+    pub gear: Option<[f64; 2]>,
+}
+
+/// Probabilities of the four operators (normalized when sampled).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MutationMix {
+    /// Add-Node.
+    pub add_node: f64,
+    /// Add-Graph.
+    pub add_graph: f64,
+    /// Del-Graph.
+    pub del_graph: f64,
+    /// Pert-Graph.
+    pub pert_graph: f64,
+    /// Probability that Add-Graph mirrors the copy.
+    pub mirror: f64,
+    /// Relative standard deviation of Pert-Graph's noise.
+    pub pert_sigma: f64,
+}
+
+impl Default for MutationMix {
+    fn default() -> Self {
+        MutationMix { add_node: 0.1, add_graph: 0.1, del_graph: 0.2, pert_graph: 0.6, mirror: 0.5, pert_sigma: 0.1 }
+    }
+}
+
+/// A design space.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DesignSpace {
+    /// The limb primitive.
+    pub limb: Limb,
+    /// Attribute bounds.
+    pub bounds: Bounds,
+    /// Fewest bodies (the root counts).
+    pub min_bodies: usize,
+    /// Most bodies (the root counts).
+    pub max_bodies: usize,
+    /// Normal of the symmetry plane, in the root body's frame.
+    pub symmetry_normal: [f64; 3],
+    /// Operator probabilities.
+    #[serde(default)]
+    pub mutation: MutationMix,
+}
+
+impl DesignSpace {
+    /// Reads a `design.toml`.
+    pub fn load(path: &Path) -> Result<DesignSpace> {
+        let text =
+            std::fs::read_to_string(path).map_err(|source| MjcfError::Io { path: path.to_path_buf(), source })?;
+        let space: DesignSpace = toml::from_str(&text)
+            .map_err(|e| MjcfError::DesignSpace { path: path.to_path_buf(), message: e.to_string() })?;
+        space.check().map_err(|message| MjcfError::DesignSpace { path: path.to_path_buf(), message })?;
+        Ok(space)
+    }
+
+    /// Checks that bounds are ordered and positive.
+    pub fn check(&self) -> std::result::Result<(), String> {
+        let ordered = |name: &str, b: [f64; 2]| {
+            if b[0].is_finite() && b[1].is_finite() && 0.0 < b[0] && b[0] <= b[1] {
+                Ok(())
+            } else {
+                Err(format!("{name} bounds {b:?} must be positive and ordered"))
+            }
+        };
+        ordered("radius", self.bounds.radius)?;
+        ordered("length", self.bounds.length)?;
+        ordered("joint_range_deg", self.bounds.joint_range_deg)?;
+        if let Some(g) = self.bounds.gear {
+            ordered("gear", g)?;
+        }
+        if self.min_bodies < 1 || self.min_bodies > self.max_bodies {
+            return Err(format!("min_bodies {} / max_bodies {} are not ordered", self.min_bodies, self.max_bodies));
+        }
+        if Vector3::from(self.symmetry_normal).norm() < 1e-9 {
+            return Err("symmetry_normal has zero length".into());
+        }
+        Ok(())
+    }
+
+    /// The symmetry plane's unit normal (root frame).
+    pub fn normal(&self) -> Vector3<f64> {
+        Vector3::from(self.symmetry_normal).normalize()
+    }
+
+    /// Infers a design space from a robot's own limbs: their shape, 0.5x-2x their sizes, the
+    /// joints and actuator of its first actuated limb, its planarity and its best symmetry plane.
+    pub fn infer(doc: &Document, view: &View, graph: &BodyGraph) -> Result<DesignSpace> {
+        let limbs: Vec<GeomInfo> = limb_geoms(doc, view, graph)?.into_iter().map(|(_, g)| g).collect();
+        let shape = most_common_shape(&limbs).unwrap_or(Shape::Capsule);
+        let span = |xs: Vec<f64>, default: [f64; 2]| match (
+            xs.iter().copied().reduce(f64::min),
+            xs.iter().copied().reduce(f64::max),
+        ) {
+            (Some(lo), Some(hi)) if lo > 0.0 => [lo * 0.5, hi * 2.0],
+            _ => default,
+        };
+        let radius = span(limbs.iter().flat_map(GeomInfo::limb_radii).collect(), [0.02, 0.08]);
+        let length = span(limbs.iter().map(GeomInfo::limb_length).collect(), [0.05, 0.3]);
+        let planar = graph.root_kind == RootKind::Planar;
+        let (joint_axes, actuator, range, gear) = joint_prototype(doc, view, graph, planar)?;
+        let n = graph.body_count();
+        Ok(DesignSpace {
+            limb: Limb {
+                geom: shape.name().to_string(),
+                joint_axes,
+                planar,
+                attach: if matches!(shape, Shape::Capsule | Shape::Cylinder) { Attach::Tip } else { Attach::Surface },
+                geom_attrs: BTreeMap::new(),
+                joint_attrs: BTreeMap::new(),
+                actuator,
+            },
+            bounds: Bounds { radius, length, joint_range_deg: range, gear },
+            min_bodies: 1.max(n / 2),
+            max_bodies: (2 * n).max(n + 4),
+            symmetry_normal: symmetry_normal(doc, view, graph, planar)?,
+            mutation: MutationMix::default(),
+        })
+    }
+}
+
+impl DesignSpace {
+    /// What in a robot lies outside this design space (empty: the robot is a valid species):
+    /// body count, limb shapes and sizes, hinge range widths and actuator gears.
+    pub fn violations(&self, doc: &Document, view: &View, graph: &BodyGraph) -> Result<Vec<String>> {
+        let mut out = Vec::new();
+        let n = graph.body_count();
+        if n < self.min_bodies || n > self.max_bodies {
+            out.push(format!("{n} bodies, outside {}..={}", self.min_bodies, self.max_bodies));
+        }
+        let within = |x: f64, b: [f64; 2]| x >= b[0] * (1.0 - 1e-9) && x <= b[1] * (1.0 + 1e-9);
+        for (id, g) in limb_geoms(doc, view, graph)? {
+            let node = &graph.nodes[id];
+            if g.shape.name() != self.limb.geom {
+                out.push(format!(
+                    "{}: geom is a {}, the limb primitive a {}",
+                    node.name,
+                    g.shape.name(),
+                    self.limb.geom
+                ));
+            }
+            if !within(g.limb_length(), self.bounds.length) {
+                out.push(format!("{}: half-length {:.4} outside {:?}", node.name, g.limb_length(), self.bounds.length));
+            }
+            for r in g.limb_radii().into_iter().filter(|&r| !within(r, self.bounds.radius)) {
+                out.push(format!("{}: radius {r:.4} outside {:?}", node.name, self.bounds.radius));
+            }
+        }
+        out.extend(self.joint_violations(doc, view, graph)?);
+        Ok(out)
+    }
+
+    fn joint_violations(&self, doc: &Document, view: &View, graph: &BodyGraph) -> Result<Vec<String>> {
+        let mut out = Vec::new();
+        let acts: Vec<&Element> =
+            doc.root.elements().into_iter().filter(|e| e.tag == "actuator").flat_map(|s| s.elements()).collect();
+        for n in graph.nodes.iter().filter(|n| n.kind == NodeKind::Joint) {
+            let Some(j) = doc.root.at_path(&n.path) else { continue };
+            let cc = super::mutate::childclass_at(doc, &n.path);
+            if let Some(r) = view.nums(j, cc.as_deref(), "range")?.filter(|r| r.len() >= 2) {
+                let w = if view.compiler.degrees { r[1] - r[0] } else { (r[1] - r[0]).to_degrees() };
+                let b = self.bounds.joint_range_deg;
+                if w < b[0] - 1e-6 || w > b[1] + 1e-6 {
+                    out.push(format!("{}: range width {w:.1} deg outside {b:?}", n.name));
+                }
+            }
+            let gear = graph.actuators.iter().find(|a| a.node == n.id).map(|a| acts[a.index]);
+            match (gear, self.bounds.gear) {
+                (None, _) => out.push(format!("{}: no actuator", n.name)),
+                (Some(a), Some(b)) => {
+                    let g = view.nums(a, cc.as_deref(), "gear")?.and_then(|g| g.first().copied()).unwrap_or(1.0).abs();
+                    if g < b[0] - 1e-9 || g > b[1] + 1e-9 {
+                        out.push(format!("{}: gear {g} outside {b:?}", n.name));
+                    }
+                }
+                _ => {}
+            }
+        }
+        Ok(out)
+    }
+}
+
+/// The primary geom of every non-root body that has one, with the body's node id.
+fn limb_geoms(doc: &Document, view: &View, graph: &BodyGraph) -> Result<Vec<(usize, GeomInfo)>> {
+    let mut out = Vec::new();
+    for n in graph.nodes.iter().filter(|n| n.kind == NodeKind::Body) {
+        let Some(body) = doc.root.at_path(&n.path) else { continue };
+        if let Some(g) = body.elements().into_iter().find(|e| e.tag == "geom") {
+            let cc = super::mutate::childclass_at(doc, &n.path);
+            out.push((n.id, GeomInfo::read(view, g, cc.as_deref())?));
+        }
+    }
+    Ok(out)
+}
+
+fn most_common_shape(geoms: &[GeomInfo]) -> Option<Shape> {
+    let mut counts: Vec<(Shape, usize)> = Vec::new();
+    for g in geoms.iter().filter(|g| g.shape != Shape::Other) {
+        match counts.iter_mut().find(|(s, _)| *s == g.shape) {
+            Some(c) => c.1 += 1,
+            None => counts.push((g.shape, 1)),
+        }
+    }
+    counts.into_iter().max_by_key(|&(_, c)| c).map(|(s, _)| s)
+}
+
+type JointPrototype = (Vec<[f64; 3]>, ActuatorSpec, [f64; 2], Option<[f64; 2]>);
+
+/// Joint axes, actuator, range width and gear bounds copied from the robot's actuated joints.
+fn joint_prototype(doc: &Document, view: &View, graph: &BodyGraph, planar: bool) -> Result<JointPrototype> {
+    let acts: Vec<&Element> =
+        doc.root.elements().into_iter().filter(|e| e.tag == "actuator").flat_map(|s| s.elements()).collect();
+    let mut widths = Vec::new();
+    let mut gears = Vec::new();
+    let mut axes: Option<Vec<[f64; 3]>> = None;
+    let mut spec = None;
+    for n in graph.nodes.iter().filter(|n| n.kind == NodeKind::Joint) {
+        let Some(j) = doc.root.at_path(&n.path) else { continue };
+        let cc = super::mutate::childclass_at(doc, &n.path);
+        if let Some(r) = view.nums(j, cc.as_deref(), "range")?.filter(|r| r.len() >= 2 && r[1] > r[0]) {
+            let w = if view.compiler.degrees { r[1] - r[0] } else { (r[1] - r[0]).to_degrees() };
+            widths.push(w);
+        }
+        if axes.is_none() {
+            let body = &n.path[..n.path.len() - 1];
+            let siblings = doc.root.at_path(body).map(|b| b.elements()).unwrap_or_default();
+            let hinges = siblings
+                .iter()
+                .filter(|e| e.tag == "joint")
+                .map(|e| view.vec(e, cc.as_deref(), "axis", [0.0, 0.0, 1.0]));
+            axes = Some(hinges.collect::<Result<Vec<_>>>()?);
+        }
+        if let Some(a) = graph.actuators.iter().find(|a| a.node == n.id).map(|a| acts[a.index]) {
+            if let Some(g) = view.nums(a, cc.as_deref(), "gear")?.and_then(|g| g.first().copied()) {
+                gears.push(g.abs());
+            }
+            spec.get_or_insert_with(|| prototype_of(a));
+        }
+    }
+    let default_axis = if planar { [0.0, 1.0, 0.0] } else { [0.0, 0.0, 1.0] };
+    let axes = axes.filter(|a| !a.is_empty()).unwrap_or(vec![default_axis]);
+    let spec = spec.unwrap_or_else(|| ActuatorSpec {
+        tag: "motor".into(),
+        attrs: [("ctrlrange".to_string(), "-1 1".to_string()), ("ctrllimited".into(), "true".into())].into(),
+    });
+    let range = match (widths.iter().copied().reduce(f64::min), widths.iter().copied().reduce(f64::max)) {
+        (Some(lo), Some(hi)) => [(lo * 0.5).max(1.0), (hi * 2.0).min(360.0).max(lo * 0.5 + 1.0)],
+        _ => [30.0, 120.0],
+    };
+    let gear = match (gears.iter().copied().reduce(f64::min), gears.iter().copied().reduce(f64::max)) {
+        (Some(lo), Some(hi)) if lo > 0.0 => Some([lo * 0.5, hi * 2.0]),
+        _ => None,
+    };
+    Ok((axes, spec, range, gear))
+}
+
+fn prototype_of(a: &Element) -> ActuatorSpec {
+    let skip = ["name", "joint", "jointinparent", "tendon", "site", "body", "cranksite", "slidersite", "refsite"];
+    let attrs = a.attrs.iter().filter(|(k, _)| !skip.contains(&k.as_str())).cloned().collect();
+    ActuatorSpec { tag: a.tag.clone(), attrs }
+}
+
+/// The root-frame axis whose mirror plane maps the most body positions onto other bodies.
+fn symmetry_normal(doc: &Document, view: &View, graph: &BodyGraph, planar: bool) -> Result<[f64; 3]> {
+    let positions = super::mutate::body_positions_in_root(doc, view, graph)?;
+    let score = |axis: usize| {
+        positions
+            .iter()
+            .filter(|p| p[axis].abs() > 1e-6)
+            .filter(|p| {
+                let mut m = **p;
+                m[axis] = -m[axis];
+                positions.iter().any(|q| (q - m).norm() < 1e-3 * (1.0 + m.norm()))
+            })
+            .count()
+    };
+    // A 2D robot's left and right limbs coincide in x-z: mirroring about y makes such pairs.
+    let candidates: &[usize] = if planar { &[1, 0] } else { &[1, 0, 2] };
+    let best = candidates.iter().copied().max_by_key(|&a| (score(a), a == 1)).unwrap_or(1);
+    Ok(Vector3::ith(best, 1.0).into())
+}

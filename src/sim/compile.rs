@@ -1,0 +1,116 @@
+//! Compiling MJCF with MuJoCo: from a file (MuJoCo reads includes and assets itself) or from a
+//! [`Document`] (written to XML with asset folders made absolute, so meshes still resolve).
+
+use crate::mjcf::{Document, MjcfError};
+use mujoco_rs::prelude::*;
+use serde::Serialize;
+use std::path::Path;
+
+/// Errors of the `sim` module.
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    /// MuJoCo refused the model.
+    #[error("{pos}: MuJoCo: {message}")]
+    Compile {
+        /// file:line:col (or the file alone when MuJoCo gives no line).
+        pos: String,
+        /// MuJoCo's message.
+        message: String,
+    },
+    /// The document itself is invalid.
+    #[error(transparent)]
+    Mjcf(#[from] MjcfError),
+}
+
+/// The numbers `nge check` prints.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ModelStats {
+    /// Bodies, the world included.
+    pub nbody: usize,
+    /// Joints.
+    pub njnt: usize,
+    /// Geoms.
+    pub ngeom: usize,
+    /// Actuators (controls).
+    pub nu: usize,
+    /// Total mass, kg.
+    pub total_mass: f64,
+}
+
+/// The statistics of a compiled model.
+pub fn stats(m: &MjModel) -> ModelStats {
+    ModelStats {
+        nbody: m.nbody() as usize,
+        njnt: m.njnt() as usize,
+        ngeom: m.ngeom() as usize,
+        nu: m.nu() as usize,
+        total_mass: m.totalmass(),
+    }
+}
+
+/// Compiles a model file.
+pub fn compile_file(path: &Path) -> Result<MjModel, SimError> {
+    let fail = |message: String| SimError::Compile { pos: locate(path, &message), message: tidy(&message) };
+    if path.to_str().is_none_or(|s| s.contains('\0')) {
+        return Err(fail("the path is not valid UTF-8".into()));
+    }
+    MjModel::from_xml(path).map_err(|e| fail(error_text(e)))
+}
+
+/// Compiles an in-memory document (includes must be flattened; asset paths resolve against the
+/// document's own folder).
+pub fn compile_doc(doc: &Document) -> Result<MjModel, SimError> {
+    let flat = if doc.has_includes() { doc.flattened() } else { doc.clone() };
+    let written = match doc.base_dir() {
+        Some(dir) => flat.with_absolute_asset_dirs(&dir),
+        None => flat,
+    };
+    let xml = written.to_xml();
+    MjModel::from_xml_string(&xml).map_err(|e| {
+        let message = error_text(e);
+        let pos = number_after(&message, "line ").and_then(|l| origin_of_line(&written, &xml, l));
+        let pos = pos.unwrap_or_else(|| doc.path.as_ref().map_or("<generated>".into(), |p| p.display().to_string()));
+        SimError::Compile { pos, message: tidy(&message) }
+    })
+}
+
+/// Maps a line of the XML we wrote back to the source position of the element written there.
+fn origin_of_line(written: &Document, xml: &str, line: u32) -> Option<String> {
+    let reparsed = Document::parse_str(xml, "<generated>").ok()?;
+    let order = reparsed.root.descendants();
+    let idx = order.iter().position(|e| e.pos.as_ref().is_some_and(|p| p.line == line))?;
+    let original = written.root.descendants();
+    original.get(idx).and_then(|e| e.pos.as_ref()).map(ToString::to_string)
+}
+
+fn error_text(e: mujoco_rs::error::MjModelError) -> String {
+    match e {
+        mujoco_rs::error::MjModelError::LoadFailed(m) => m,
+        other => format!("{other:?}"),
+    }
+}
+
+fn tidy(message: &str) -> String {
+    message.trim().replace('\n', "; ")
+}
+
+/// `file:line:col` for a MuJoCo message that names a line (the column comes from our own parse
+/// of the same line when there is one).
+fn locate(path: &Path, message: &str) -> String {
+    let Some(line) = number_after(message, "line ") else { return format!("{}", path.display()) };
+    let col = column_in_file(path, line).unwrap_or(1);
+    format!("{}:{line}:{col}", path.display())
+}
+
+fn number_after(text: &str, key: &str) -> Option<u32> {
+    let at = text.rfind(key)? + key.len();
+    let digits: String = text[at..].chars().take_while(char::is_ascii_digit).collect();
+    digits.parse().ok()
+}
+
+/// The column of the first `<` on a line of a file.
+fn column_in_file(path: &Path, line: u32) -> Option<u32> {
+    let text = std::fs::read_to_string(path).ok()?;
+    let l = text.lines().nth(line.checked_sub(1)? as usize)?;
+    l.find('<').map(|c| c as u32 + 1)
+}

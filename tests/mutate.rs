@@ -1,0 +1,219 @@
+//! The four mutations: every result compiles in MuJoCo (long random chains on every template and
+//! asset, proptest), results are deterministic for a seed, bookkeeping repairs what refers to
+//! removed parts, and mirrored copies are the exact reflection in MuJoCo's compiled positions.
+
+mod common;
+use common::*;
+use nalgebra::Vector3;
+use nge::mjcf::mutate::{mutate, mutate_chain};
+use nge::mjcf::{BodyGraph, DesignSpace, Document, Op, Request, View};
+use nge::sim;
+use proptest::prelude::*;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+fn space_for(path: &std::path::Path) -> DesignSpace {
+    nge::templates::get(task_of(path)).unwrap().space().unwrap()
+}
+
+fn with_op(op: Op) -> Request {
+    Request { op: Some(op), ..Request::default() }
+}
+
+fn compiles(doc: &Document, what: &str) -> mujoco_rs::prelude::MjModel {
+    sim::compile_doc(doc).unwrap_or_else(|e| panic!("{what}: {e}\n{}", doc.to_xml()))
+}
+
+#[test]
+fn each_operator_on_each_bundled_model_compiles_and_changes_what_it_should() {
+    for path in all_models() {
+        let doc = load(&path);
+        let space = space_for(&path);
+        let before = sim::stats(&compiles(&doc, "original"));
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let (grown, _) = mutate(&doc, &space, with_op(Op::AddNode), &mut rng).unwrap();
+        let s = sim::stats(&compiles(&grown, "add-node"));
+        assert_eq!(s.nbody, before.nbody + 1, "{}", path.display());
+        assert_eq!(s.nu, before.nu + space.limb.joint_axes.len());
+        assert_eq!(s.njnt, before.njnt + space.limb.joint_axes.len());
+        let (copied, m) = mutate(&grown, &space, with_op(Op::AddGraph), &mut rng).unwrap();
+        let s2 = sim::stats(&compiles(&copied, "add-graph"));
+        assert_eq!(s2.nbody, s.nbody + m.added.len());
+        assert!(s2.nu > s.nu, "copied joints get actuators");
+        let (smaller, m) = mutate(&copied, &space, with_op(Op::DelGraph), &mut rng).unwrap();
+        let s3 = sim::stats(&compiles(&smaller, "del-graph"));
+        assert_eq!(s3.nbody, s2.nbody - m.removed.len());
+        let (perturbed, _) = mutate(&smaller, &space, with_op(Op::PertGraph), &mut rng).unwrap();
+        let s4 = sim::stats(&compiles(&perturbed, "pert-graph"));
+        assert_eq!((s4.nbody, s4.njnt, s4.nu), (s3.nbody, s3.njnt, s3.nu), "pert keeps the topology");
+    }
+}
+
+#[test]
+fn mutations_are_deterministic_for_a_seed() {
+    let path = &assets()[1];
+    let doc = load(path);
+    let space = space_for(path);
+    let run = |seed| {
+        mutate_chain(&doc, &space, Request::default(), 8, &mut ChaCha8Rng::seed_from_u64(seed)).unwrap().0.to_xml()
+    };
+    assert_eq!(run(3), run(3));
+    assert_ne!(run(3), run(4));
+}
+
+#[test]
+fn the_inferred_design_space_of_an_imported_robot_is_usable() {
+    for path in assets() {
+        let doc = load(&path);
+        let view = View::new(&doc).unwrap();
+        let graph = BodyGraph::build(&doc, &view).unwrap();
+        let space = DesignSpace::infer(&doc, &view, &graph).unwrap();
+        space.check().unwrap();
+        let (out, _) = mutate_chain(&doc, &space, Request::default(), 12, &mut ChaCha8Rng::seed_from_u64(1)).unwrap();
+        compiles(&out, &format!("inferred chain on {}", path.display()));
+    }
+    let fish = load(&assets()[0]);
+    let view = View::new(&fish).unwrap();
+    let space = DesignSpace::infer(&fish, &view, &BodyGraph::build(&fish, &view).unwrap()).unwrap();
+    assert_eq!(space.symmetry_normal, [1.0, 0.0, 0.0], "the fish's fins mirror about x");
+    assert_eq!(space.limb.geom, "ellipsoid");
+    assert_eq!(space.limb.joint_axes.len(), 3);
+}
+
+const BOOKKEEPING: &str = r#"<mujoco>
+  <worldbody>
+    <body name="torso" pos="0 0 1">
+      <freejoint name="root"/>
+      <geom name="torso" type="capsule" fromto="-0.3 0 0 0.3 0 0" size="0.05"/>
+      <body name="leg" pos="0.3 0 0">
+        <joint name="hip" axis="0 1 0" range="-45 45"/>
+        <geom name="leg" type="capsule" fromto="0 0 0 0 0 -0.3" size="0.04"/>
+        <site name="foot_site" pos="0 0 -0.3"/>
+        <body name="foot" pos="0 0 -0.3">
+          <joint name="ankle" axis="0 1 0" range="-30 30"/>
+          <geom name="foot" type="capsule" fromto="0 0 0 0.1 0 0" size="0.03"/>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+  <contact><exclude body1="torso" body2="foot"/><pair geom1="torso" geom2="foot"/></contact>
+  <tendon><fixed name="t"><joint joint="hip" coef="1"/><joint joint="ankle" coef="1"/></fixed></tendon>
+  <equality><joint joint1="hip" joint2="ankle"/></equality>
+  <actuator><motor name="m_hip" joint="hip"/><motor name="m_ankle" joint="ankle"/><motor name="m_t" tendon="t"/></actuator>
+  <sensor><jointpos joint="ankle"/><touch site="foot_site"/><actuatorfrc actuator="m_hip"/></sensor>
+  <keyframe><key name="k" qpos="0 0 1 1 0 0 0 0.1 0.2" ctrl="1 2 3"/></keyframe>
+</mujoco>"#;
+
+fn small_space() -> DesignSpace {
+    let mut s = nge::templates::get("walker").unwrap().space().unwrap();
+    s.limb.planar = false;
+    s.min_bodies = 1;
+    s
+}
+
+#[test]
+fn deleting_a_subtree_repairs_actuators_sensors_tendons_contacts_equalities_and_keys() {
+    let doc = Document::parse_str(BOOKKEEPING, "b.xml").unwrap();
+    compiles(&doc, "original");
+    let space = small_space();
+    // Try seeds until Del-Graph removes the foot only (the leg alone would take everything).
+    for seed in 0..50 {
+        let (out, m) = mutate(&doc, &space, with_op(Op::DelGraph), &mut ChaCha8Rng::seed_from_u64(seed)).unwrap();
+        compiles(&out, "del-graph");
+        let xml = out.to_xml();
+        if m.removed == vec!["foot".to_string()] {
+            assert!(!xml.contains("exclude") && !xml.contains("<pair"), "{xml}");
+            assert!(xml.contains(r#"<joint joint="hip" coef="1"/>"#) && !xml.contains(r#"joint="ankle""#), "{xml}");
+            assert!(!xml.contains("<equality>\n    <joint"), "{xml}");
+            assert!(xml.contains("m_hip") && xml.contains("m_t") && !xml.contains("m_ankle"), "{xml}");
+            assert!(xml.contains("foot_site") && xml.contains("actuatorfrc"), "{xml}");
+            assert!(xml.contains(r#"qpos="0 0 1 1 0 0 0 0.1""#), "qpos keeps the hip's value: {xml}");
+            assert!(xml.contains(r#"ctrl="1 3""#), "ctrl keeps the remaining actuators: {xml}");
+            return;
+        }
+    }
+    panic!("no seed removed the foot alone");
+}
+
+#[test]
+fn adding_to_a_model_with_keyframes_extends_them() {
+    let doc = Document::parse_str(BOOKKEEPING, "b.xml").unwrap();
+    let (out, _) = mutate(&doc, &small_space(), with_op(Op::AddNode), &mut ChaCha8Rng::seed_from_u64(2)).unwrap();
+    let model = compiles(&out, "add-node");
+    assert_eq!(model.nq(), 10);
+    assert!(out.to_xml().contains(r#"qpos="0 0 1 1 0 0 0 0.1 0.2 0""#), "{}", out.to_xml());
+}
+
+/// A mirrored Add-Graph copy is the exact reflection of its source in MuJoCo's compiled body
+/// frames, in the frame of the parent it is attached to.
+#[test]
+fn mirrored_copies_are_exact_reflections_in_mujoco() {
+    use nalgebra::{Matrix3, Quaternion, UnitQuaternion};
+    let frame = |f: &([f64; 3], [f64; 4])| {
+        (Vector3::from(f.0), UnitQuaternion::from_quaternion(Quaternion::new(f.1[0], f.1[1], f.1[2], f.1[3])))
+    };
+    for path in assets() {
+        let doc = load(&path);
+        let mut space = space_for(&path);
+        space.max_bodies = 40;
+        let mut checked = 0;
+        for seed in 0..6 {
+            let req = Request { op: Some(Op::AddGraph), mirror: Some(true), keep_topology: false };
+            let (out, m) = mutate(&doc, &space, req, &mut ChaCha8Rng::seed_from_u64(seed)).unwrap();
+            assert!(m.mirrored);
+            let model = compiles(&out, "mirror");
+            let frames = sim::stability::body_frames(&model);
+            let id = |name: &str| sim::stability::body_id(&model, name).unwrap_or_else(|| panic!("no body {name}"));
+            let (pp, pr) = frame(&frames[id(&m.target)]);
+            let root = BodyGraph::build(&out, &View::new(&out).unwrap()).unwrap().nodes[0].mj_id;
+            let n = pr.inverse() * (frame(&frames[root]).1 * Vector3::from(space.symmetry_normal).normalize());
+            let mirror = Matrix3::identity() - 2.0 * n * n.transpose();
+            for (src, copy) in m.copied_from.iter().zip(&m.added) {
+                let (sp, sr) = frame(&frames[id(src)]);
+                let (cp, cr) = frame(&frames[id(copy)]);
+                let expected = mirror * (pr.inverse() * (sp - pp));
+                let got = pr.inverse() * (cp - pp);
+                assert!((got - expected).norm() < 1e-7, "{}: {copy} at {got:?}, expected {expected:?}", path.display());
+                let want_rot = mirror * (pr.inverse() * sr).to_rotation_matrix().matrix() * mirror;
+                let got_rot = (pr.inverse() * cr).to_rotation_matrix().into_inner();
+                assert!((got_rot - want_rot).norm() < 1e-7, "{}: {copy} orientation", path.display());
+                checked += 1;
+            }
+        }
+        assert!(checked >= 6, "{}: only {checked} mirrored bodies checked", path.display());
+    }
+}
+
+fn chain_strategy() -> impl Strategy<Value = (usize, u64, usize)> {
+    (0..all_models().len(), any::<u64>(), 5usize..40)
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+
+    /// Long random chains of mutations on every template and asset always compile.
+    #[test]
+    fn random_mutation_chains_always_compile((model, seed, len) in chain_strategy()) {
+        let path = &all_models()[model];
+        let space = space_for(path);
+        let mut doc = load(path);
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        for step in 0..len {
+            match mutate(&doc, &space, Request::default(), &mut rng) {
+                Ok((next, _)) => doc = next,
+                Err(nge::mjcf::MjcfError::Mutation { .. }) => continue,
+                Err(e) => panic!("{}: step {step}: {e}", path.display()),
+            }
+            let model = compiles(&doc, &format!("{} step {step}", path.display()));
+            let n = BodyGraph::build(&doc, &View::new(&doc).unwrap()).unwrap().body_count();
+            prop_assert!(n >= space.min_bodies && n <= space.max_bodies);
+            prop_assert_eq!(model.nbody() as usize - 1 - static_bodies(&doc), n);
+        }
+    }
+}
+
+/// Bodies of the worldbody that are not part of the robot.
+fn static_bodies(doc: &Document) -> usize {
+    let wb = doc.root.child("worldbody").unwrap();
+    wb.elements().iter().filter(|e| e.tag == "body").count() - 1
+}
