@@ -2,6 +2,7 @@
 //! small function over the library; errors become one clear line on stderr and exit code 1.
 
 mod model;
+mod simulate;
 
 use clap::{Parser, Subcommand};
 
@@ -37,6 +38,14 @@ pub enum Command {
         after_help = "Examples:\n  nge mutate assets/fish.xml --op add-node --seed 1 -o out.xml\n  nge mutate my_robot.xml --op random --count 10 --seed 7 -o out.xml\n  nge mutate assets/walker.xml --op add-graph --mirror -o out.xml"
     )]
     Mutate(model::MutateArgs),
+    /// Simulate episodes of a fixed policy (zero or random) and print returns and lengths.
+    #[command(
+        after_help = "Examples:\n  nge rollout assets/fish.xml --task fish --episodes 3 --json\n  nge rollout my_ant.xml --task forward --axis x --policy random"
+    )]
+    Rollout(simulate::RolloutArgs),
+    /// Benchmarks (JSON with --json).
+    #[command(subcommand)]
+    Bench(simulate::BenchCommand),
 }
 
 /// Runs the command line; returns the process exit code.
@@ -47,6 +56,8 @@ pub fn main() -> i32 {
         Command::Inspect(a) => model::inspect(a),
         Command::Flatten(a) => model::flatten(a),
         Command::Mutate(a) => model::mutate(a),
+        Command::Rollout(a) => simulate::run_rollout(a),
+        Command::Bench(simulate::BenchCommand::Sim(a)) => simulate::run_bench_sim(a),
     };
     match result {
         Ok(code) => code,

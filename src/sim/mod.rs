@@ -6,3 +6,10 @@ pub mod compile;
 pub mod stability;
 
 pub use compile::{ModelStats, SimError, compile_doc, compile_file, stats};
+pub mod env;
+pub mod obs;
+pub mod rollout;
+pub mod task;
+
+pub use env::{Episode, Species, VecEnv};
+pub use task::{Axis, TaskConfig};

@@ -1,0 +1,107 @@
+//! `rollout` and `bench sim`: commands that simulate a robot in a task.
+
+use crate::mjcf::Document;
+use crate::sim::rollout::{FixedPolicy, bench, rollout};
+use crate::sim::{Axis, Species, TaskConfig};
+use anyhow::{Result, bail};
+use clap::{Args, Subcommand};
+use std::path::PathBuf;
+
+/// `nge rollout`.
+#[derive(Debug, Args)]
+pub struct RolloutArgs {
+    /// The robot (MJCF).
+    pub file: PathBuf,
+    /// The task: fish, walker, cheetah (the robot in that template's world) or forward (the
+    /// robot's own world, rewarded for root velocity along --axis).
+    #[arg(long)]
+    pub task: String,
+    /// Direction of progress (default: y for fish, x otherwise).
+    #[arg(long, value_enum)]
+    pub axis: Option<Axis>,
+    /// The policy: zero or random.
+    #[arg(long, value_enum, default_value = "zero")]
+    pub policy: FixedPolicy,
+    /// Episodes to run.
+    #[arg(long, default_value_t = 1)]
+    pub episodes: usize,
+    /// Seed of the reset noise and the random policy.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Print one JSON object: returns, lengths, invalid.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `nge bench ...`.
+#[derive(Debug, Subcommand)]
+pub enum BenchCommand {
+    /// Raw mj_step rate against the VecEnv's env-steps per second, in one process.
+    #[command(after_help = "Example:\n  nge bench sim assets/cheetah.xml --task cheetah --envs 8 --json")]
+    Sim(BenchSimArgs),
+}
+
+/// `nge bench sim`.
+#[derive(Debug, Args)]
+pub struct BenchSimArgs {
+    /// The robot (MJCF).
+    pub file: PathBuf,
+    /// The task (fish, walker, cheetah, forward).
+    #[arg(long)]
+    pub task: String,
+    /// Direction of progress for --task forward.
+    #[arg(long, value_enum)]
+    pub axis: Option<Axis>,
+    /// Environments stepped in lockstep.
+    #[arg(long, default_value_t = 8)]
+    pub envs: usize,
+    /// Seconds per measurement.
+    #[arg(long, default_value_t = 3.0)]
+    pub seconds: f64,
+    /// Print one JSON object.
+    #[arg(long)]
+    pub json: bool,
+}
+
+fn species(file: &std::path::Path, task: &str, axis: Option<Axis>) -> Result<(Species, TaskConfig)> {
+    let task = TaskConfig::named(task, axis)?;
+    let doc = Document::load(file)?;
+    Ok((Species::new(&doc, &task)?, task))
+}
+
+/// `nge rollout FILE --task T`.
+pub fn run_rollout(a: RolloutArgs) -> Result<i32> {
+    if a.episodes == 0 {
+        bail!("--episodes must be at least 1");
+    }
+    let (s, task) = species(&a.file, &a.task, a.axis)?;
+    let r = rollout(&s, &task, a.policy, a.episodes, a.seed);
+    if a.json {
+        println!("{}", serde_json::to_string(&r)?);
+    } else {
+        for (i, (ret, len)) in r.returns.iter().zip(&r.lengths).enumerate() {
+            println!("episode {i}: return {ret:.3} over {len} steps");
+        }
+        if let Some(why) = &r.invalid {
+            println!("invalid: {why}");
+        }
+    }
+    Ok(if r.invalid.is_some() { 3 } else { 0 })
+}
+
+/// `nge bench sim FILE --task T`.
+pub fn run_bench_sim(a: BenchSimArgs) -> Result<i32> {
+    if a.envs == 0 || !a.seconds.is_finite() || a.seconds <= 0.0 {
+        bail!("--envs and --seconds must be positive");
+    }
+    let (s, task) = species(&a.file, &a.task, a.axis)?;
+    let b = bench(&s, &task, a.envs, a.seconds);
+    if a.json {
+        println!("{}", serde_json::to_string(&b)?);
+    } else {
+        println!("raw mj_step: {:.0} steps/s", b.raw_mj_steps_per_s);
+        println!("VecEnv ({} envs, frame_skip {}): {:.0} env-steps/s", b.envs, b.frame_skip, b.env_steps_per_s);
+        println!("overhead: {:.1}%", b.overhead * 100.0);
+    }
+    Ok(0)
+}

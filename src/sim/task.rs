@@ -1,0 +1,189 @@
+//! Tasks: a world plus a reward. `fish`, `walker` and `cheetah` put a species into their bundled
+//! template world; `forward` keeps the robot's own world and rewards the root's velocity along an
+//! axis. Timesteps, substeps, episode lengths and rewards default to the reference
+//! implementation's and can each be overridden.
+
+use crate::mjcf::graph::{BodyGraph, NodeKind};
+use crate::mjcf::{Document, Element, MjcfError, Node, View};
+use serde::{Deserialize, Serialize};
+
+/// The direction of progress.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Axis {
+    /// World x.
+    X,
+    /// World y.
+    Y,
+}
+
+impl Axis {
+    /// Index into a position vector.
+    pub fn index(self) -> usize {
+        match self {
+            Axis::X => 0,
+            Axis::Y => 1,
+        }
+    }
+}
+
+/// What is rewarded.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Progress {
+    /// Velocity of the root body's origin along the axis.
+    RootVelocity,
+    /// Velocity of the root's subtree centre of mass along the axis, clipped to ±`clip`.
+    SubtreeVelocity {
+        /// Clip bound (m/s).
+        clip: f64,
+    },
+}
+
+/// A task's settings; every field can be overridden in a config.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TaskConfig {
+    /// `fish`, `walker`, `cheetah` or `forward`.
+    pub name: String,
+    /// Direction of progress.
+    pub axis: Axis,
+    /// Simulation timestep (s); `None` keeps the model's.
+    pub timestep: Option<f64>,
+    /// MuJoCo steps per action.
+    pub frame_skip: usize,
+    /// Actions per episode (then the episode is truncated).
+    pub episode_steps: usize,
+    /// What is rewarded.
+    pub progress: Progress,
+    /// Weight of the control cost Σa².
+    pub ctrl_cost: f64,
+    /// The episode terminates when the root falls below this height (m).
+    pub fall_height: Option<f64>,
+    /// Half-width of the uniform noise added to qpos and qvel at reset.
+    pub reset_noise: f64,
+}
+
+impl TaskConfig {
+    /// The default configuration of a named task.
+    pub fn named(name: &str, axis: Option<Axis>) -> Result<TaskConfig, MjcfError> {
+        let walk = |n: &str| TaskConfig {
+            name: n.into(),
+            axis: axis.unwrap_or(Axis::X),
+            timestep: Some(0.0025),
+            frame_skip: 10,
+            episode_steps: 1000,
+            progress: Progress::SubtreeVelocity { clip: 10.0 },
+            ctrl_cost: 1e-3,
+            fall_height: None,
+            reset_noise: 0.01,
+        };
+        Ok(match name {
+            "fish" => TaskConfig {
+                name: "fish".into(),
+                axis: axis.unwrap_or(Axis::Y),
+                timestep: Some(0.004),
+                frame_skip: 10,
+                episode_steps: 1000,
+                progress: Progress::RootVelocity,
+                ctrl_cost: 0.0,
+                fall_height: None,
+                reset_noise: 0.01,
+            },
+            "walker" | "cheetah" => walk(name),
+            "forward" => {
+                TaskConfig { timestep: None, frame_skip: 5, progress: Progress::RootVelocity, ..walk("forward") }
+            }
+            other => {
+                return Err(MjcfError::Invalid {
+                    pos: "--task".into(),
+                    message: format!("unknown task '{other}': expected fish, walker, cheetah or forward"),
+                });
+            }
+        })
+    }
+
+    /// Whether the task brings its own world (a bundled template).
+    pub fn template(&self) -> Option<&'static crate::templates::Template> {
+        crate::templates::get(&self.name)
+    }
+
+    /// Simulated seconds per action, given the model's timestep.
+    pub fn action_dt(&self, model_timestep: f64) -> f64 {
+        self.timestep.unwrap_or(model_timestep) * self.frame_skip as f64
+    }
+}
+
+/// Sections of a species that travel with its body tree into a task's world.
+const CARRIED: &[&str] = &["default", "actuator", "tendon", "sensor", "contact", "equality", "keyframe", "compiler"];
+
+/// The MJCF the task simulates: the species' body tree in the task's world (or the robot's own
+/// world for `forward`), with the task's timestep.
+pub fn compose(species: &Document, task: &TaskConfig) -> Result<Document, MjcfError> {
+    let species = species.flattened();
+    let mut doc = match task.template() {
+        Some(t) => into_world(&species, &t.document()?)?,
+        None => species,
+    };
+    if let Some(dt) = task.timestep {
+        set_timestep(&mut doc, dt);
+    }
+    Ok(doc)
+}
+
+fn into_world(species: &Document, world: &Document) -> Result<Document, MjcfError> {
+    let robot = root_body(species)?;
+    let mut doc = world.clone();
+    doc.path = species.path.clone();
+    let template_root = root_body_path(world)?;
+    let (idx, parent) = template_root.split_last().expect("a body is below <worldbody>");
+    if let Some(p) = doc.root.at_path_mut(parent) {
+        p.children[*idx] = Node::Element(robot);
+    }
+    doc.root.children.retain(|n| !matches!(n, Node::Element(e) if CARRIED.contains(&e.tag.as_str())));
+    let wb = doc.root.indexed().find(|(_, e)| e.tag == "worldbody").map(|(i, _)| i).unwrap_or(0);
+    let carried: Vec<Node> = species
+        .root
+        .children
+        .iter()
+        .filter(|n| matches!(n, Node::Element(e) if CARRIED.contains(&e.tag.as_str()) && e.tag != "keyframe"))
+        .cloned()
+        .collect();
+    let (before, after): (Vec<Node>, Vec<Node>) =
+        carried.into_iter().partition(|n| matches!(n, Node::Element(e) if e.tag == "compiler" || e.tag == "default"));
+    let at = wb.min(doc.root.children.len());
+    doc.root.children.splice(at..at, before);
+    doc.root.children.extend(after);
+    for asset in species.root.elements().into_iter().filter(|e| e.tag == "asset") {
+        doc.root.children.insert(0, Node::Element(asset.clone()));
+    }
+    Ok(doc)
+}
+
+fn root_body_path(doc: &Document) -> Result<Vec<usize>, MjcfError> {
+    let view = View::new(doc)?;
+    let graph = BodyGraph::build(doc, &view)?;
+    Ok(graph.nodes.iter().find(|n| n.kind == NodeKind::Root).map(|n| n.path.clone()).unwrap_or_default())
+}
+
+fn root_body(doc: &Document) -> Result<Element, MjcfError> {
+    let path = root_body_path(doc)?;
+    doc.root
+        .at_path(&path)
+        .cloned()
+        .ok_or_else(|| MjcfError::Invalid { pos: doc.root.at(), message: "no root body".into() })
+}
+
+fn set_timestep(doc: &mut Document, dt: f64) {
+    let idx = doc.root.indexed().find(|(_, e)| e.tag == "option").map(|(i, _)| i);
+    match idx {
+        Some(i) => {
+            if let Node::Element(o) = &mut doc.root.children[i] {
+                o.set_attr("timestep", crate::mjcf::view::fmt_num(dt));
+            }
+        }
+        None => {
+            let opt = Element::new("option").with("timestep", crate::mjcf::view::fmt_num(dt));
+            doc.root.children.insert(0, Node::Element(opt));
+        }
+    }
+}

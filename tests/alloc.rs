@@ -1,0 +1,45 @@
+//! Stepping allocates nothing: a counting global allocator watches 200 VecEnv steps (no episode
+//! ends in between, which record the finished episode).
+
+mod common;
+use common::*;
+use nge::mjcf::Document;
+use nge::sim::{Species, TaskConfig, VecEnv};
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+struct Counting;
+static ALLOCS: AtomicUsize = AtomicUsize::new(0);
+
+// SAFETY: forwards to the system allocator and only counts.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        // SAFETY: same contract as the caller's.
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: same contract as the caller's.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+#[test]
+fn stepping_allocates_nothing() {
+    for path in assets() {
+        let task = TaskConfig { episode_steps: 10_000, ..TaskConfig::named(task_of(&path), None).unwrap() };
+        let s = Species::new(&Document::load(&path).unwrap(), &task).unwrap();
+        let mut env = VecEnv::new(&s, &task, 4, 0);
+        let actions = vec![0.3f32; env.envs() * env.nu()];
+        env.step(&actions);
+        let before = ALLOCS.load(Ordering::Relaxed);
+        for _ in 0..200 {
+            env.step(&actions);
+        }
+        let after = ALLOCS.load(Ordering::Relaxed);
+        assert_eq!(after - before, 0, "{}: {} allocations in 200 steps", path.display(), after - before);
+    }
+}

@@ -1,0 +1,205 @@
+//! Tasks, the VecEnv and per-node observations on real MuJoCo: determinism, index tables against
+//! MuJoCo's own named access, termination and truncation, unstable robots, imported robots,
+//! parallel rollouts.
+
+mod common;
+use common::*;
+use mujoco_rs::prelude::*;
+use nge::mjcf::{Document, NodeKind};
+use nge::sim::obs::{BODY_OBS, JOINT_OBS, ROOT_OBS};
+use nge::sim::rollout::{FixedPolicy, rollout, rollout_many};
+use nge::sim::{Species, TaskConfig, VecEnv};
+
+fn species(path: &std::path::Path, task: &TaskConfig) -> Species {
+    Species::new(&Document::load(path).unwrap(), task).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+fn short(name: &str, steps: usize) -> TaskConfig {
+    TaskConfig { episode_steps: steps, ..TaskConfig::named(name, None).unwrap() }
+}
+
+#[test]
+fn zero_policy_returns_are_deterministic_for_a_seed() {
+    for path in assets() {
+        let task = short(task_of(&path), 60);
+        let s = species(&path, &task);
+        let a = rollout(&s, &task, FixedPolicy::Zero, 2, 5);
+        let b = rollout(&s, &task, FixedPolicy::Zero, 2, 5);
+        let c = rollout(&s, &task, FixedPolicy::Zero, 2, 6);
+        assert_eq!(a.returns, b.returns, "{}", path.display());
+        assert_ne!(a.returns, c.returns, "reset noise depends on the seed");
+        assert_eq!(a.lengths, vec![60, 60]);
+        assert!(a.invalid.is_none() && a.returns.iter().all(|r| r.is_finite()));
+    }
+}
+
+#[test]
+fn observation_tables_match_mujoco_named_access() {
+    for path in assets() {
+        let task = short(task_of(&path), 1000);
+        let s = species(&path, &task);
+        let mut env = VecEnv::new(&s, &task, 3, 1);
+        let actions: Vec<f32> = (0..env.envs() * env.nu()).map(|i| ((i % 7) as f32 - 3.0) / 3.0).collect();
+        for _ in 0..5 {
+            env.step(&actions);
+        }
+        let model = env.model().clone();
+        let joints: Vec<_> = s.graph.nodes.iter().filter(|n| n.kind == NodeKind::Joint).collect();
+        let bodies: Vec<_> = s.graph.nodes.iter().filter(|n| n.kind == NodeKind::Body).collect();
+        for e in 0..env.envs() {
+            let data = env.data(e);
+            for (k, n) in joints.iter().enumerate() {
+                let q = data.joint(&n.name).unwrap().view(data).qpos[0];
+                let v = data.joint(&n.name).unwrap().view(data).qvel[0];
+                let o = &env.obs.joint[(e * joints.len() + k) * JOINT_OBS..][..JOINT_OBS];
+                assert!(
+                    (o[0] as f64 - q.sin()).abs() < 1e-5 && (o[1] as f64 - q.cos()).abs() < 1e-5,
+                    "{} {}",
+                    path.display(),
+                    n.name
+                );
+                assert!((o[2] as f64 - v).abs() < 1e-4 * (1.0 + v.abs()), "{}", n.name);
+            }
+            let root = model.name_to_id(MjtObjBase::mjOBJ_BODY, &s.graph.nodes[0].name).unwrap();
+            let r = &env.obs.root[e * ROOT_OBS..][..ROOT_OBS];
+            assert!((r[0] as f64 - data.xpos()[root][2]).abs() < 1e-5);
+            for (k, n) in bodies.iter().enumerate() {
+                let id = model.name_to_id(MjtObjBase::mjOBJ_BODY, &n.name).unwrap();
+                let o = &env.obs.body[(e * bodies.len() + k) * BODY_OBS..][..BODY_OBS];
+                for (i, &x) in o[..3].iter().enumerate() {
+                    assert!((x as f64 - (data.xpos()[id][i] - data.xpos()[root][i])).abs() < 1e-5, "{}", n.name);
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn time_limits_truncate_and_fall_heights_terminate() {
+    let path = &assets()[1];
+    let task = short("walker", 5);
+    let s = species(path, &task);
+    let mut env = VecEnv::new(&s, &task, 2, 0);
+    let a = vec![0.0; env.envs() * env.nu()];
+    for step in 1..=5 {
+        env.step(&a);
+        assert_eq!(env.truncated, vec![step == 5; 2]);
+        assert_eq!(env.terminated, vec![false; 2]);
+    }
+    assert_eq!(env.episodes.len(), 2);
+    assert!(env.obs.root[0] > env.terminal_obs.root[0] - 1.0, "a new episode started");
+    let falls = TaskConfig { fall_height: Some(5.0), ..task };
+    let mut env = VecEnv::new(&s, &falls, 1, 0);
+    env.step(&a[..env.nu()]);
+    assert!(env.terminated[0] && !env.truncated[0]);
+}
+
+const UNSTABLE: &str = r#"<mujoco><option timestep="0.01"/><worldbody>
+  <body name="torso"><freejoint/><geom size="0.01" mass="1e-9"/>
+    <body pos="0.02 0 0"><joint name="j" axis="0 0 1"/><geom size="0.01" mass="1e-9"/></body></body>
+</worldbody><actuator><motor joint="j" gear="1e12"/></actuator></mujoco>"#;
+
+#[test]
+fn an_unstable_robot_is_invalid_not_a_panic() {
+    let dir = tempdir();
+    let f = write(dir.path(), "boom.xml", UNSTABLE);
+    let task = TaskConfig::named("forward", None).unwrap();
+    let s = species(&f, &task);
+    let r = rollout(&s, &task, FixedPolicy::Random, 2, 0);
+    assert!(r.invalid.is_some(), "{r:?}");
+    let out = nge()
+        .args(["rollout", f.to_str().unwrap(), "--task", "forward", "--policy", "random", "--json"])
+        .output()
+        .unwrap();
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(v["invalid"].is_string(), "{v}");
+    assert_eq!(out.status.code(), Some(3));
+}
+
+const ANT: &str = r#"<mujoco model="ant">
+  <default><joint limited="true" damping="1"/><geom type="capsule" size="0.08" density="5"/><motor ctrlrange="-1 1" ctrllimited="true" gear="15"/></default>
+  <worldbody>
+    <geom name="floor" type="plane" size="20 20 0.1"/>
+    <body name="torso" pos="0 0 0.75">
+      <freejoint name="root"/>
+      <geom type="sphere" size="0.25"/>
+      <body name="front_left" pos="0.2 0.2 0"><joint name="hip1" axis="0 0 1" range="-30 30"/><geom fromto="0 0 0 0.2 0.2 0"/>
+        <body pos="0.2 0.2 0"><joint name="ankle1" axis="-1 1 0" range="30 70"/><geom fromto="0 0 0 0.4 0.4 0"/></body></body>
+      <body name="front_right" pos="-0.2 0.2 0"><joint name="hip2" axis="0 0 1" range="-30 30"/><geom fromto="0 0 0 -0.2 0.2 0"/>
+        <body pos="-0.2 0.2 0"><joint name="ankle2" axis="1 1 0" range="-70 -30"/><geom fromto="0 0 0 -0.4 0.4 0"/></body></body>
+      <body name="back_left" pos="-0.2 -0.2 0"><joint name="hip3" axis="0 0 1" range="-30 30"/><geom fromto="0 0 0 -0.2 -0.2 0"/>
+        <body pos="-0.2 -0.2 0"><joint name="ankle3" axis="-1 1 0" range="-70 -30"/><geom fromto="0 0 0 -0.4 -0.4 0"/></body></body>
+      <body name="back_right" pos="0.2 -0.2 0"><joint name="hip4" axis="0 0 1" range="-30 30"/><geom fromto="0 0 0 0.2 -0.2 0"/>
+        <body pos="0.2 -0.2 0"><joint name="ankle4" axis="1 1 0" range="30 70"/><geom fromto="0 0 0 0.4 -0.4 0"/></body></body>
+    </body>
+  </worldbody>
+  <actuator><motor joint="hip1"/><motor joint="ankle1"/><motor joint="hip2"/><motor joint="ankle2"/>
+    <motor joint="hip3"/><motor joint="ankle3"/><motor joint="hip4"/><motor joint="ankle4"/></actuator>
+</mujoco>"#;
+
+#[test]
+fn forward_task_runs_imported_free_and_planar_robots() {
+    let dir = tempdir();
+    let ant = write(dir.path(), "ant.xml", ANT);
+    for (path, axis) in
+        [(ant, nge::sim::Axis::X), (assets()[3].clone(), nge::sim::Axis::X), (assets()[0].clone(), nge::sim::Axis::Y)]
+    {
+        let task = TaskConfig { episode_steps: 100, ..TaskConfig::named("forward", Some(axis)).unwrap() };
+        let s = species(&path, &task);
+        let r = rollout(&s, &task, FixedPolicy::Random, 2, 3);
+        assert!(r.invalid.is_none(), "{}: {r:?}", path.display());
+        assert_eq!(r.lengths, vec![100, 100]);
+        assert!(r.returns.iter().all(|x| x.is_finite()));
+    }
+}
+
+#[test]
+fn template_grown_creatures_compose_into_their_world() {
+    for task_name in ["fish", "walker", "cheetah"] {
+        let tpl = nge::templates::get(task_name).unwrap();
+        let space = tpl.space().unwrap();
+        let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(4);
+        let req = nge::mjcf::Request { op: Some(nge::mjcf::Op::AddNode), ..Default::default() };
+        let (doc, _) = nge::mjcf::mutate::mutate_chain(&tpl.document().unwrap(), &space, req, 3, &mut rng).unwrap();
+        let task = short(task_name, 50);
+        let s = Species::new(&doc, &task).unwrap();
+        assert_eq!(s.model.nu() as usize, 3 * space.limb.joint_axes.len(), "{task_name}");
+        let r = rollout(&s, &task, FixedPolicy::Random, 1, 0);
+        assert!(r.invalid.is_none(), "{task_name}: {r:?}");
+    }
+}
+
+#[test]
+fn many_species_roll_out_in_parallel_with_the_same_results() {
+    let docs: Vec<Document> = assets()[1..].iter().map(|p| Document::load(p).unwrap()).collect();
+    let task = short("walker", 40);
+    let par = rollout_many(&docs, &task, FixedPolicy::Zero, 2, 9);
+    for (doc, r) in docs.iter().zip(par) {
+        let seq = rollout(&Species::new(doc, &task).unwrap(), &task, FixedPolicy::Zero, 2, 9);
+        assert_eq!(r.unwrap().returns, seq.returns);
+    }
+}
+
+#[test]
+fn rollout_and_bench_commands_print_json() {
+    let fish = root().join("assets/fish.xml");
+    let out = nge()
+        .args(["rollout", fish.to_str().unwrap(), "--task", "fish", "--episodes", "2", "--json"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["returns"].as_array().unwrap().len(), 2);
+    assert_eq!(v["lengths"][0], 1000);
+    assert!(v["invalid"].is_null());
+    let out = nge()
+        .args(["bench", "sim", fish.to_str().unwrap(), "--task", "fish", "--envs", "2", "--seconds", "0.3", "--json"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    for key in ["raw_mj_steps_per_s", "env_steps_per_s", "frame_skip", "envs", "overhead"] {
+        assert!(v.get(key).is_some(), "missing {key}: {v}");
+    }
+    assert_eq!(v["frame_skip"], 10);
+}
