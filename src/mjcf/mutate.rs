@@ -386,20 +386,7 @@ impl Ctx<'_> {
             copy.set_attr("pos", fmt_nums(point.as_slice()));
             self.graph.nodes[t].path.clone()
         };
-        let added = copy
-            .descendants()
-            .iter()
-            .filter(|e| e.tag == "body")
-            .filter_map(|e| e.attr("name"))
-            .map(str::to_string)
-            .collect();
-        let copied_from = original
-            .descendants()
-            .iter()
-            .filter(|e| e.tag == "body")
-            .filter_map(|e| e.attr("name"))
-            .map(str::to_string)
-            .collect();
+        let (added, copied_from) = (body_names(&copy), body_names(&original));
         duplicate_actuators(doc, &renames, &mut self.names);
         doc.root
             .at_path_mut(&target_path)
@@ -459,6 +446,11 @@ impl Ctx<'_> {
         }
         Ok(())
     }
+}
+
+/// Names of the bodies in a sub-tree, depth-first.
+fn body_names(e: &Element) -> Vec<String> {
+    e.descendants().iter().filter(|e| e.tag == "body").filter_map(|e| e.attr("name")).map(str::to_string).collect()
 }
 
 /// The childclass in effect for the children of the element at `path`.
