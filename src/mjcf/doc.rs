@@ -166,7 +166,7 @@ impl Element {
         at(&self.pos)
     }
 
-    /// This element and every element below it, depth-first, looking through includes.
+    /// This element and every element below it (breadth-first), looking through includes.
     pub fn descendants(&self) -> Vec<&Element> {
         let mut out = vec![self];
         let mut i = 0;

@@ -448,7 +448,7 @@ impl Ctx<'_> {
     }
 }
 
-/// Names of the bodies in a sub-tree, depth-first.
+/// Names of the bodies in a sub-tree, in `descendants` order (the same for a tree and its copy).
 fn body_names(e: &Element) -> Vec<String> {
     e.descendants().iter().filter(|e| e.tag == "body").filter_map(|e| e.attr("name")).map(str::to_string).collect()
 }
