@@ -203,3 +203,53 @@ fn rollout_and_bench_commands_print_json() {
     }
     assert_eq!(v["frame_skip"], 10);
 }
+
+const HUMANOID: &str = r#"<mujoco model="mini-humanoid">
+  <default><joint damping="2" armature="0.02" limited="true"/><geom type="capsule" size="0.05" density="500"/>
+    <motor ctrlrange="-1 1" ctrllimited="true" gear="40"/></default>
+  <worldbody>
+    <geom name="floor" type="plane" size="10 10 0.1"/>
+    <body name="torso" pos="0 0 1.3">
+      <freejoint name="root"/>
+      <geom fromto="0 -0.07 0 0 0.07 0" size="0.07"/>
+      <body name="head" pos="0 0 0.19"><joint name="neck" type="ball" range="0 30"/><geom type="sphere" size="0.09"/></body>
+      <body name="pelvis" pos="0 0 -0.3"><joint name="abdomen" axis="0 1 0" range="-45 45"/><geom fromto="0 -0.07 0 0 0.07 0" size="0.09"/>
+        <body name="thigh_r" pos="0 -0.1 -0.04"><joint name="hip_r_x" axis="1 0 0" range="-25 5"/><joint name="hip_r_y" axis="0 1 0" range="-110 20"/>
+          <geom fromto="0 0 0 0 0.01 -0.34"/>
+          <body name="shin_r" pos="0 0.01 -0.4"><joint name="knee_r" axis="0 -1 0" range="-160 -2"/><geom fromto="0 0 0 0 0 -0.3" size="0.049"/></body></body>
+        <body name="thigh_l" pos="0 0.1 -0.04"><joint name="hip_l_x" axis="-1 0 0" range="-25 5"/><joint name="hip_l_y" axis="0 1 0" range="-110 20"/>
+          <geom fromto="0 0 0 0 -0.01 -0.34"/>
+          <body name="shin_l" pos="0 -0.01 -0.4"><joint name="knee_l" axis="0 -1 0" range="-160 -2"/><geom fromto="0 0 0 0 0 -0.3" size="0.049"/></body></body>
+      </body>
+    </body>
+  </worldbody>
+  <actuator><motor joint="abdomen"/><motor joint="hip_r_x"/><motor joint="hip_r_y"/><motor joint="knee_r"/>
+    <motor joint="hip_l_x"/><motor joint="hip_l_y"/><motor joint="knee_l"/></actuator>
+</mujoco>"#;
+
+#[test]
+fn a_humanoid_with_a_ball_joint_runs_the_forward_task() {
+    let dir = tempdir();
+    let f = write(dir.path(), "humanoid.xml", HUMANOID);
+    let task = TaskConfig { episode_steps: 80, ..TaskConfig::named("forward", None).unwrap() };
+    let s = species(&f, &task);
+    let mut env = VecEnv::new(&s, &task, 2, 0);
+    let a = vec![0.2; env.envs() * env.nu()];
+    env.step(&a);
+    let neck = s.graph.nodes.iter().filter(|n| n.kind == NodeKind::Joint).position(|n| n.name == "neck").unwrap();
+    let q = &env.obs.joint[neck * JOINT_OBS..][..4];
+    let norm: f32 = q.iter().map(|x| x * x).sum();
+    assert!((norm - 1.0).abs() < 1e-4, "a ball joint's features are its quaternion: {q:?}");
+    let r = rollout(&s, &task, FixedPolicy::Random, 2, 1);
+    assert!(r.invalid.is_none() && r.lengths == vec![80, 80], "{r:?}");
+}
+
+#[test]
+fn task_settings_can_be_overridden_from_toml() {
+    let base = TaskConfig::named("walker", None).unwrap();
+    let t = base.clone().with_overrides("frame_skip = 4\nepisode_steps = 20\nfall_height = 0.5\n", "t.toml").unwrap();
+    assert_eq!((t.frame_skip, t.episode_steps, t.fall_height), (4, 20, Some(0.5)));
+    assert_eq!(t.ctrl_cost, base.ctrl_cost);
+    let err = base.with_overrides("frameskip = 4", "t.toml").unwrap_err().to_string();
+    assert!(err.contains("unknown key 'frameskip'"), "{err}");
+}

@@ -3,7 +3,7 @@
 use crate::mjcf::Document;
 use crate::sim::rollout::{FixedPolicy, bench, rollout};
 use crate::sim::{Axis, Species, TaskConfig};
-use anyhow::{Result, bail};
+use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand};
 use std::path::PathBuf;
 
@@ -19,6 +19,10 @@ pub struct RolloutArgs {
     /// Direction of progress (default: y for fish, x otherwise).
     #[arg(long, value_enum)]
     pub axis: Option<Axis>,
+    /// A TOML file overriding the task's settings (frame_skip, episode_steps, timestep,
+    /// ctrl_cost, fall_height, reset_noise, progress).
+    #[arg(long)]
+    pub task_config: Option<PathBuf>,
     /// The policy: zero or random.
     #[arg(long, value_enum, default_value = "zero")]
     pub policy: FixedPolicy,
@@ -52,6 +56,9 @@ pub struct BenchSimArgs {
     /// Direction of progress for --task forward.
     #[arg(long, value_enum)]
     pub axis: Option<Axis>,
+    /// A TOML file overriding the task's settings.
+    #[arg(long)]
+    pub task_config: Option<PathBuf>,
     /// Environments stepped in lockstep.
     #[arg(long, default_value_t = 8)]
     pub envs: usize,
@@ -63,8 +70,17 @@ pub struct BenchSimArgs {
     pub json: bool,
 }
 
-fn species(file: &std::path::Path, task: &str, axis: Option<Axis>) -> Result<(Species, TaskConfig)> {
-    let task = TaskConfig::named(task, axis)?;
+fn species(
+    file: &std::path::Path,
+    task: &str,
+    axis: Option<Axis>,
+    config: Option<&std::path::Path>,
+) -> Result<(Species, TaskConfig)> {
+    let mut task = TaskConfig::named(task, axis)?;
+    if let Some(p) = config {
+        let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
+        task = task.with_overrides(&text, &p.display().to_string())?;
+    }
     let doc = Document::load(file)?;
     Ok((Species::new(&doc, &task)?, task))
 }
@@ -74,7 +90,7 @@ pub fn run_rollout(a: RolloutArgs) -> Result<i32> {
     if a.episodes == 0 {
         bail!("--episodes must be at least 1");
     }
-    let (s, task) = species(&a.file, &a.task, a.axis)?;
+    let (s, task) = species(&a.file, &a.task, a.axis, a.task_config.as_deref())?;
     let r = rollout(&s, &task, a.policy, a.episodes, a.seed);
     if a.json {
         println!("{}", serde_json::to_string(&r)?);
@@ -94,7 +110,7 @@ pub fn run_bench_sim(a: BenchSimArgs) -> Result<i32> {
     if a.envs == 0 || !a.seconds.is_finite() || a.seconds <= 0.0 {
         bail!("--envs and --seconds must be positive");
     }
-    let (s, task) = species(&a.file, &a.task, a.axis)?;
+    let (s, task) = species(&a.file, &a.task, a.axis, a.task_config.as_deref())?;
     let b = bench(&s, &task, a.envs, a.seconds);
     if a.json {
         println!("{}", serde_json::to_string(&b)?);

@@ -12,8 +12,9 @@ pub const ROOT_OBS: usize = 11;
 /// Body features: position relative to the root (3, world axes), linear (3) and angular (3)
 /// velocity, touching something (1).
 pub const BODY_OBS: usize = 10;
-/// Joint features: sin and cos of the angle (slide: position and 1), velocity, position within
-/// the range in [-1, 1] (0 when unlimited).
+/// Joint features: hinge: sin and cos of the angle, velocity, position within the range in
+/// [-1, 1] (0 when unlimited); slide: position, 1, velocity, position within the range; ball:
+/// the orientation quaternion.
 pub const JOINT_OBS: usize = 4;
 /// Tendon features: length and velocity.
 pub const TENDON_OBS: usize = 2;
@@ -35,10 +36,21 @@ pub struct JointIdx {
     pub qpos: usize,
     /// `jnt_dofadr`.
     pub dof: usize,
-    /// Hinge (true) or slide.
-    pub hinge: bool,
+    /// Joint type.
+    pub kind: JointKind,
     /// Range centre and half-width; half-width 0 when unlimited.
     pub range: (f64, f64),
+}
+
+/// The joint types a joint node can have.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum JointKind {
+    /// One rotational degree of freedom.
+    Hinge,
+    /// One translational degree of freedom.
+    Slide,
+    /// A quaternion.
+    Ball,
 }
 
 /// Index tables from a compiled model to graph nodes, per kind in graph order.
@@ -74,11 +86,15 @@ impl ObsLayout {
 }
 
 fn joint_idx(model: &MjModel, j: usize) -> JointIdx {
-    let hinge = model.jnt_type()[j] == MjtJoint::mjJNT_HINGE;
+    let kind = match model.jnt_type()[j] {
+        MjtJoint::mjJNT_HINGE => JointKind::Hinge,
+        MjtJoint::mjJNT_SLIDE => JointKind::Slide,
+        _ => JointKind::Ball,
+    };
     let [lo, hi] = model.jnt_range()[j];
     let limited = model.jnt_limited()[j] && hi > lo;
     let range = if limited { ((lo + hi) / 2.0, (hi - lo) / 2.0) } else { (0.0, 0.0) };
-    JointIdx { qpos: model.jnt_qposadr()[j] as usize, dof: model.jnt_dofadr()[j] as usize, hinge, range }
+    JointIdx { qpos: model.jnt_qposadr()[j] as usize, dof: model.jnt_dofadr()[j] as usize, kind, range }
 }
 
 /// Observation buffers for B environments, one contiguous `[B, n, F]` block per kind.
@@ -192,8 +208,14 @@ fn write_body<M: ModelType>(out: &mut [f32], body: usize, root: &RootFrame, touc
 }
 
 fn write_joint<M: ModelType>(out: &mut [f32], j: &JointIdx, data: &MjData<M>) {
+    if j.kind == JointKind::Ball {
+        for (o, q) in out.iter_mut().zip(&data.qpos()[j.qpos..j.qpos + 4]) {
+            *o = *q as f32;
+        }
+        return;
+    }
     let q = data.qpos()[j.qpos];
-    let (a, b) = if j.hinge { (q.sin(), q.cos()) } else { (q, 1.0) };
+    let (a, b) = if j.kind == JointKind::Hinge { (q.sin(), q.cos()) } else { (q, 1.0) };
     out[0] = a as f32;
     out[1] = b as f32;
     out[2] = data.qvel()[j.dof] as f32;

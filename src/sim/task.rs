@@ -102,6 +102,21 @@ impl TaskConfig {
         })
     }
 
+    /// This configuration with the keys of a TOML table replaced (e.g. `frame_skip = 4`,
+    /// `episode_steps = 500`, `[progress]` ...); unknown keys are an error.
+    pub fn with_overrides(self, toml_text: &str, source: &str) -> Result<TaskConfig, MjcfError> {
+        let bad = |message: String| MjcfError::Invalid { pos: source.to_string(), message };
+        let mut base = toml::Table::try_from(&self).map_err(|e| bad(e.to_string()))?;
+        let extra: toml::Table = toml::from_str(toml_text).map_err(|e| bad(format!("task config: {e}")))?;
+        for (k, v) in extra {
+            if !base.contains_key(&k) && !matches!(k.as_str(), "timestep" | "fall_height") {
+                return Err(bad(format!("task config: unknown key '{k}'")));
+            }
+            base.insert(k, v);
+        }
+        base.try_into().map_err(|e: toml::de::Error| bad(format!("task config: {e}")))
+    }
+
     /// Whether the task brings its own world (a bundled template).
     pub fn template(&self) -> Option<&'static crate::templates::Template> {
         crate::templates::get(&self.name)
