@@ -4,5 +4,6 @@
 
 pub mod cli;
 pub mod mjcf;
+pub mod policy;
 pub mod sim;
 pub mod templates;

@@ -1,0 +1,280 @@
+//! NerveNet++ (the paper's section 3.2 and appendix A): per node kind an observation encoder Φ and
+//! an attribute encoder ζ, input x_u = [Φ(o_u); ζ(A(u))]; one propagation step per environment
+//! step with messages M(h_v) from the neighbours, aggregated by mean or sum; a GRU per node kind
+//! whose state is carried across steps; a shared output MLP giving the Gaussian mean of each
+//! actuator from its node, a state-independent log-std per node kind, and a value readout over
+//! all nodes (so children inherit the value function too).
+//!
+//! Nodes are ordered by kind (root, bodies, joints, tendons), matching the per-kind observation
+//! buffers of `sim::obs`.
+
+use crate::mjcf::graph::{self, BodyGraph, NodeKind};
+use crate::sim::obs;
+use tch::nn::{self, Module};
+use tch::{Device, Kind, Tensor};
+
+/// The node kinds in network order.
+pub const KINDS: [NodeKind; 4] = [NodeKind::Root, NodeKind::Body, NodeKind::Joint, NodeKind::Tendon];
+
+/// Output slots per node (a node driving several actuators gives each its own slot).
+pub const SLOTS: i64 = 4;
+
+/// How messages are combined.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Aggregation {
+    /// Mean over neighbours (the reference implementation's).
+    Mean,
+    /// Sum over neighbours (the paper's text).
+    Sum,
+}
+
+/// Sizes of the network.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct GnnConfig {
+    /// Width of Φ's output.
+    pub obs_embed: i64,
+    /// Width of ζ's output.
+    pub attr_embed: i64,
+    /// GRU hidden size.
+    pub hidden: i64,
+    /// Message aggregation.
+    pub aggregation: Aggregation,
+    /// Whether messages are passed at all (off: the ESS-BodyShare baseline).
+    pub message_passing: bool,
+}
+
+impl Default for GnnConfig {
+    fn default() -> Self {
+        GnnConfig { obs_embed: 32, attr_embed: 32, hidden: 64, aggregation: Aggregation::Mean, message_passing: true }
+    }
+}
+
+fn kind_index(k: NodeKind) -> usize {
+    KINDS.iter().position(|&x| x == k).unwrap_or(0)
+}
+
+fn obs_features(k: NodeKind) -> i64 {
+    obs::features(k) as i64
+}
+
+fn attr_features(k: NodeKind) -> i64 {
+    (match k {
+        NodeKind::Root => graph::ROOT_ATTRS,
+        NodeKind::Body => graph::BODY_ATTRS,
+        NodeKind::Joint => graph::JOINT_ATTRS,
+        NodeKind::Tendon => graph::TENDON_ATTRS,
+    }) as i64
+}
+
+/// One robot's graph as tensors: node counts per kind, attributes, edges and actuator outputs.
+#[derive(Debug)]
+pub struct GraphTensors {
+    /// Nodes of each kind (in [`KINDS`] order).
+    pub counts: [i64; 4],
+    /// A(u) per kind, `[n_k, A_k]`.
+    pub attrs: Vec<Tensor>,
+    /// Edge sources (both directions), network node order.
+    pub src: Tensor,
+    /// Edge destinations.
+    pub dst: Tensor,
+    /// Per node: 1 / degree (mean) or 1 (sum), `[N, 1]`.
+    pub scale: Tensor,
+    /// Per actuator: index into the flattened `[N * SLOTS]` outputs.
+    pub act_index: Tensor,
+    /// Per actuator: its node's kind index (for the log-std).
+    pub act_kind: Tensor,
+}
+
+impl GraphTensors {
+    /// Tensors for a graph.
+    pub fn new(g: &BodyGraph, aggregation: Aggregation) -> GraphTensors {
+        let mut order = Vec::new();
+        let mut counts = [0i64; 4];
+        let mut attrs = Vec::new();
+        for (ki, &k) in KINDS.iter().enumerate() {
+            let ids: Vec<usize> = g.nodes.iter().filter(|n| n.kind == k).map(|n| n.id).collect();
+            counts[ki] = ids.len() as i64;
+            let flat: Vec<f32> = ids.iter().flat_map(|&i| g.nodes[i].attributes.clone()).collect();
+            attrs.push(Tensor::from_slice(&flat).view([ids.len() as i64, attr_features(k)]));
+            order.extend(ids);
+        }
+        let pos = |id: usize| order.iter().position(|&x| x == id).unwrap_or(0) as i64;
+        let (mut src, mut dst) = (Vec::new(), Vec::new());
+        for &(a, b, _) in &g.edges {
+            src.extend([pos(a), pos(b)]);
+            dst.extend([pos(b), pos(a)]);
+        }
+        let n = order.len();
+        let mut degree = vec![0f32; n];
+        dst.iter().for_each(|&d| degree[d as usize] += 1.0);
+        let scale: Vec<f32> = match aggregation {
+            Aggregation::Mean => degree.iter().map(|&d| 1.0 / d.max(1.0)).collect(),
+            Aggregation::Sum => vec![1.0; n],
+        };
+        let mut used = vec![0i64; n];
+        let (mut act_index, mut act_kind) = (Vec::new(), Vec::new());
+        for a in &g.actuators {
+            let p = pos(a.node);
+            act_index.push(p * SLOTS + used[p as usize].min(SLOTS - 1));
+            used[p as usize] += 1;
+            act_kind.push(kind_index(g.nodes[a.node].kind) as i64);
+        }
+        GraphTensors {
+            counts,
+            attrs,
+            src: Tensor::from_slice(&src),
+            dst: Tensor::from_slice(&dst),
+            scale: Tensor::from_slice(&scale).view([n as i64, 1]),
+            act_index: Tensor::from_slice(&act_index),
+            act_kind: Tensor::from_slice(&act_kind),
+        }
+    }
+
+    /// Total nodes.
+    pub fn nodes(&self) -> i64 {
+        self.counts.iter().sum()
+    }
+
+    /// Actuators.
+    pub fn actuators(&self) -> i64 {
+        self.act_index.size()[0]
+    }
+}
+
+/// A GRU cell whose parameters live under one path.
+#[derive(Debug)]
+struct GruCell {
+    ih: nn::Linear,
+    hh: nn::Linear,
+}
+
+impl GruCell {
+    fn new(p: nn::Path, input: i64, hidden: i64) -> GruCell {
+        let c = nn::LinearConfig { ws_init: nn::Init::Orthogonal { gain: 1.0 }, ..Default::default() };
+        GruCell { ih: nn::linear(&p / "ih", input, 3 * hidden, c), hh: nn::linear(&p / "hh", hidden, 3 * hidden, c) }
+    }
+
+    fn step(&self, x: &Tensor, h: &Tensor) -> Tensor {
+        let gi = self.ih.forward(x).chunk(3, -1);
+        let gh = self.hh.forward(h).chunk(3, -1);
+        let r = (&gi[0] + &gh[0]).sigmoid();
+        let z = (&gi[1] + &gh[1]).sigmoid();
+        let n = (&gi[2] + r * &gh[2]).tanh();
+        (1.0 - &z) * n + z * h
+    }
+}
+
+fn mlp(p: nn::Path, sizes: &[i64], gain: f64) -> nn::Sequential {
+    let mut s = nn::seq();
+    for (i, w) in sizes.windows(2).enumerate() {
+        let c = nn::LinearConfig { ws_init: nn::Init::Orthogonal { gain }, ..Default::default() };
+        s = s.add(nn::linear(&p / format!("l{i}"), w[0], w[1], c));
+        if i + 2 < sizes.len() {
+            s = s.add_fn(|x| x.tanh());
+        }
+    }
+    s
+}
+
+/// The network. Its parameters depend on the config only, never on a graph.
+#[derive(Debug)]
+pub struct NerveNet {
+    /// Sizes.
+    pub config: GnnConfig,
+    phi: Vec<nn::Linear>,
+    zeta: Vec<nn::Linear>,
+    message: nn::Sequential,
+    gru: Vec<GruCell>,
+    output: nn::Sequential,
+    value: nn::Sequential,
+    /// Log standard deviation per node kind.
+    pub log_std: Tensor,
+}
+
+/// What one forward step gives.
+#[derive(Debug)]
+pub struct Step {
+    /// Gaussian means, `[B, nu]`.
+    pub mean: Tensor,
+    /// Log standard deviations, `[nu]`.
+    pub log_std: Tensor,
+    /// State values, `[B]`.
+    pub value: Tensor,
+    /// New hidden state, `[B, N, H]`.
+    pub hidden: Tensor,
+}
+
+impl NerveNet {
+    /// Builds the network under `p`.
+    pub fn new(p: &nn::Path, config: GnnConfig) -> NerveNet {
+        let lin = |q: nn::Path, i, o| {
+            nn::linear(q, i, o, nn::LinearConfig { ws_init: nn::Init::Orthogonal { gain: 1.0 }, ..Default::default() })
+        };
+        let name = |k: NodeKind| format!("{k:?}").to_lowercase();
+        let phi = KINDS.iter().map(|&k| lin(p / "phi" / name(k), obs_features(k), config.obs_embed)).collect();
+        let zeta = KINDS.iter().map(|&k| lin(p / "zeta" / name(k), attr_features(k), config.attr_embed)).collect();
+        let x = config.obs_embed + config.attr_embed;
+        let h = config.hidden;
+        let gru = KINDS.iter().map(|&k| GruCell::new(p / "gru" / name(k), x + h, h)).collect();
+        NerveNet {
+            message: mlp(p / "message", &[h, h, h, h], 1.0),
+            output: mlp(p / "output", &[h, h, SLOTS], 0.01),
+            value: mlp(p / "value", &[h, h, 1], 1.0),
+            log_std: p.var("log_std", &[4], nn::Init::Const(-0.5)),
+            phi,
+            zeta,
+            gru,
+            config,
+        }
+    }
+
+    /// A zero hidden state for `batch` copies of a graph.
+    pub fn zero_state(&self, g: &GraphTensors, batch: i64) -> Tensor {
+        Tensor::zeros([batch, g.nodes(), self.config.hidden], (Kind::Float, Device::Cpu))
+    }
+
+    /// One propagation step. `obs[k]` is `[B, n_k, F_k]` (normalized), `hidden` `[B, N, H]`.
+    pub fn step(&self, g: &GraphTensors, obs: &[Tensor], hidden: &Tensor) -> Step {
+        let b = hidden.size()[0];
+        let x = self.inputs(g, obs, b);
+        let agg = self.messages(g, hidden);
+        let u = Tensor::cat(&[x, agg], 2);
+        let mut parts = Vec::new();
+        let mut off = 0;
+        for (ki, &n) in g.counts.iter().enumerate() {
+            if n > 0 {
+                parts.push(self.gru[ki].step(&u.narrow(1, off, n), &hidden.narrow(1, off, n)));
+            }
+            off += n;
+        }
+        let h = Tensor::cat(&parts, 1);
+        let out = self.output.forward(&h).view([b, g.nodes() * SLOTS]);
+        let mean = out.index_select(1, &g.act_index);
+        let value = self.value.forward(&h.mean_dim(1, false, Kind::Float)).squeeze_dim(-1);
+        Step { mean, log_std: self.log_std.index_select(0, &g.act_kind), value, hidden: h }
+    }
+
+    fn inputs(&self, g: &GraphTensors, obs: &[Tensor], b: i64) -> Tensor {
+        let mut xs = Vec::new();
+        for (ki, &n) in g.counts.iter().enumerate() {
+            if n == 0 {
+                continue;
+            }
+            let o = self.phi[ki].forward(&obs[ki]).tanh();
+            let a =
+                self.zeta[ki].forward(&g.attrs[ki]).tanh().unsqueeze(0).expand([b, n, self.config.attr_embed], false);
+            xs.push(Tensor::cat(&[o, a], 2));
+        }
+        Tensor::cat(&xs, 1)
+    }
+
+    fn messages(&self, g: &GraphTensors, hidden: &Tensor) -> Tensor {
+        let zeros = hidden.zeros_like();
+        if !self.config.message_passing || g.src.size()[0] == 0 {
+            return zeros;
+        }
+        let m = self.message.forward(hidden).index_select(1, &g.src);
+        zeros.index_add(1, &g.dst, &m) * &g.scale
+    }
+}

@@ -1,0 +1,7 @@
+//! Policies on tch (libtorch): the NerveNet++ graph network whose weight shapes never depend on the
+//! robot's graph, so one VarStore fits every topology of a task. (PPO, the normalizer, the MLP
+//! baselines and checkpoints land here with the policy issue.)
+
+pub mod gnn;
+
+pub use gnn::{GnnConfig, GraphTensors, NerveNet};

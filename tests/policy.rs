@@ -1,0 +1,116 @@
+//! The NerveNet++ network on real libtorch: one VarStore fits every topology (a parent's weights
+//! run a child with more and with fewer nodes), the GRU state carries, messages propagate.
+
+mod common;
+use common::*;
+use nge::mjcf::mutate::mutate;
+use nge::mjcf::{Document, Op, Request};
+use nge::policy::gnn::{GnnConfig, GraphTensors, KINDS, NerveNet};
+use nge::sim::{Species, TaskConfig, VecEnv};
+use rand::SeedableRng;
+use tch::{Device, Tensor, nn};
+
+fn obs_tensors(env: &VecEnv) -> Vec<Tensor> {
+    let b = env.envs() as i64;
+    let l = &env.layout;
+    let counts = [1, l.bodies.len(), l.joints.len(), l.tendons.len()];
+    let bufs = [&env.obs.root, &env.obs.body, &env.obs.joint, &env.obs.tendon];
+    KINDS
+        .iter()
+        .zip(counts)
+        .zip(bufs)
+        .map(|((&k, n), buf)| Tensor::from_slice(buf).view([b, n as i64, nge::sim::obs::features(k) as i64]))
+        .collect()
+}
+
+fn run(net: &NerveNet, s: &Species, task: &TaskConfig) -> (Tensor, Tensor) {
+    let env = VecEnv::new(s, task, 3, 0);
+    let g = GraphTensors::new(&s.graph, net.config.aggregation);
+    let step = net.step(&g, &obs_tensors(&env), &net.zero_state(&g, 3));
+    assert_eq!(step.mean.size(), vec![3, s.model.nu() as i64]);
+    assert_eq!(step.value.size(), vec![3]);
+    assert_eq!(step.log_std.size(), vec![s.model.nu() as i64]);
+    (step.mean, step.value)
+}
+
+#[test]
+fn one_varstore_runs_parents_and_children_of_any_size() {
+    tch::manual_seed(0);
+    let path = &assets()[0];
+    let task = TaskConfig::named("fish", None).unwrap();
+    let parent = Document::load(path).unwrap();
+    let space = nge::templates::get("fish").unwrap().space().unwrap();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+    let bigger = mutate(&parent, &space, Request { op: Some(Op::AddNode), ..Default::default() }, &mut rng).unwrap().0;
+    let smaller =
+        mutate(&parent, &space, Request { op: Some(Op::DelGraph), ..Default::default() }, &mut rng).unwrap().0;
+    let vs = nn::VarStore::new(Device::Cpu);
+    let net = NerveNet::new(&vs.root(), GnnConfig::default());
+    let dir = tempdir();
+    let file = dir.path().join("policy.safetensors");
+    vs.save(&file).unwrap();
+    let mut vs2 = nn::VarStore::new(Device::Cpu);
+    let net2 = NerveNet::new(&vs2.root(), GnnConfig::default());
+    vs2.load(&file).unwrap();
+    for doc in [&parent, &bigger, &smaller] {
+        let s = Species::new(doc, &task).unwrap();
+        let (m1, v1) = run(&net, &s, &task);
+        let (m2, v2) = run(&net2, &s, &task);
+        assert!(
+            m1.allclose(&m2, 1e-6, 1e-6, false) && v1.allclose(&v2, 1e-6, 1e-6, false),
+            "loaded weights act the same"
+        );
+        assert!(bool::try_from(m1.isfinite().all()).unwrap());
+    }
+    let n = |d: &Document| Species::new(d, &task).unwrap().graph.nodes.len();
+    assert!(n(&bigger) > n(&parent) && n(&smaller) < n(&parent));
+}
+
+#[test]
+fn messages_carry_other_nodes_observations_only_with_message_passing() {
+    tch::manual_seed(1);
+    let task = TaskConfig::named("walker", None).unwrap();
+    let s = Species::new(&Document::load(&assets()[1]).unwrap(), &task).unwrap();
+    let env = VecEnv::new(&s, &task, 1, 0);
+    for mp in [true, false] {
+        let vs = nn::VarStore::new(Device::Cpu);
+        let config = GnnConfig { message_passing: mp, ..GnnConfig::default() };
+        let net = NerveNet::new(&vs.root(), config);
+        let g = GraphTensors::new(&s.graph, net.config.aggregation);
+        let obs = obs_tensors(&env);
+        let poked = obs.iter().map(|t| t.copy()).collect::<Vec<_>>();
+        // Change the left ankle's observation; watch the left knee's actuator, two hops away.
+        let _ = poked[2].get(0).get(5).fill_(3.0);
+        // Information moves one hop per step: run four, then compare the knee node's state.
+        let knee = 1 + env.layout.bodies.len() as i64 + 4;
+        let after = |o: &[Tensor]| {
+            let mut h = net.zero_state(&g, 1);
+            for _ in 0..4 {
+                h = net.step(&g, o, &h).hidden;
+            }
+            h.get(0).get(knee)
+        };
+        let moved = (after(&obs) - after(&poked)).abs().sum(tch::Kind::Float).double_value(&[]);
+        if mp {
+            assert!(moved > 1e-3, "with messages the knee hears the ankle ({moved})");
+        } else {
+            assert!(moved == 0.0, "without messages it cannot ({moved})");
+        }
+    }
+}
+
+#[test]
+fn the_hidden_state_carries_across_steps() {
+    tch::manual_seed(2);
+    let task = TaskConfig::named("cheetah", None).unwrap();
+    let s = Species::new(&Document::load(&assets()[2]).unwrap(), &task).unwrap();
+    let env = VecEnv::new(&s, &task, 2, 0);
+    let vs = nn::VarStore::new(Device::Cpu);
+    let net = NerveNet::new(&vs.root(), GnnConfig::default());
+    let g = GraphTensors::new(&s.graph, net.config.aggregation);
+    let obs = obs_tensors(&env);
+    let first = net.step(&g, &obs, &net.zero_state(&g, 2));
+    let second = net.step(&g, &obs, &first.hidden);
+    assert!(!first.hidden.allclose(&second.hidden, 1e-6, 1e-6, false));
+    assert_eq!(first.hidden.size(), vec![2, s.graph.nodes.len() as i64, 64]);
+}
