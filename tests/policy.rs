@@ -27,9 +27,9 @@ fn run(net: &NerveNet, s: &Species, task: &TaskConfig) -> (Tensor, Tensor) {
     let env = VecEnv::new(s, task, 3, 0);
     let g = GraphTensors::new(&s.graph, net.config.aggregation);
     let step = net.step(&g, &obs_tensors(&env), &net.zero_state(&g, 3));
-    assert_eq!(step.mean.size(), vec![3, s.model.nu() as i64]);
+    assert_eq!(step.mean.size(), vec![3, s.model.nu()]);
     assert_eq!(step.value.size(), vec![3]);
-    assert_eq!(step.log_std.size(), vec![s.model.nu() as i64]);
+    assert_eq!(step.log_std.size(), vec![s.model.nu()]);
     (step.mean, step.value)
 }
 
