@@ -217,3 +217,44 @@ fn static_bodies(doc: &Document) -> usize {
     let wb = doc.root.child("worldbody").unwrap();
     wb.elements().iter().filter(|e| e.tag == "body").count() - 1
 }
+
+const MESH_ROBOT: &str = r#"<mujoco>
+  <compiler meshdir="meshes"/>
+  <asset><mesh name="tet" file="tet.obj"/></asset>
+  <worldbody>
+    <geom type="plane" size="5 5 0.1"/>
+    <body name="torso" pos="0 0 0.5">
+      <freejoint/>
+      <geom type="mesh" mesh="tet"/>
+      <body name="leg" pos="0.05 0 0">
+        <joint name="hip" axis="0 1 0" range="-30 30"/>
+        <geom type="capsule" fromto="0 0 0 0 0 -0.2" size="0.02"/>
+        <geom type="mesh" mesh="tet" pos="0 0 -0.2"/>
+      </body>
+    </body>
+  </worldbody>
+  <actuator><motor joint="hip" gear="5"/></actuator>
+</mujoco>"#;
+
+/// Mesh geoms are kept (opaque to the graph) and their files still resolve when a mutated
+/// robot is compiled from memory.
+#[test]
+fn robots_with_mesh_geoms_mutate_and_compile() {
+    let dir = tempdir();
+    write(
+        dir.path(),
+        "meshes/tet.obj",
+        "v 0 0 0\nv 0.1 0 0\nv 0 0.1 0\nv 0 0 0.1\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n",
+    );
+    let path = write(dir.path(), "robot.xml", MESH_ROBOT);
+    let doc = load(&path);
+    let view = View::new(&doc).unwrap();
+    let graph = BodyGraph::build(&doc, &view).unwrap();
+    assert_eq!(graph.body_count(), 2);
+    let space = DesignSpace::infer(&doc, &view, &graph).unwrap();
+    assert_eq!(space.limb.geom, "capsule");
+    let (out, _) = mutate_chain(&doc, &space, Request::default(), 10, &mut ChaCha8Rng::seed_from_u64(2)).unwrap();
+    let model = compiles(&out, "mesh robot");
+    assert!(model.nmesh() >= 1);
+    assert!(out.to_xml().contains(r#"<mesh name="tet" file="tet.obj"/>"#), "assets are written back as they were");
+}
