@@ -3,5 +3,7 @@
 //! baselines and checkpoints land here with the policy issue.)
 
 pub mod gnn;
+pub mod normalize;
 
 pub use gnn::{GnnConfig, GraphTensors, NerveNet};
+pub use normalize::RunningNorm;
