@@ -4,6 +4,7 @@
 
 pub mod gnn;
 pub mod normalize;
+pub mod ppo;
 
 pub use gnn::{GnnConfig, GraphTensors, NerveNet};
 pub use normalize::RunningNorm;
