@@ -46,7 +46,7 @@ pub fn gae(tr: &Trajectory, cfg: GaeConfig) -> (Vec<f32>, Vec<f32>) {
     let mut adv = vec![0f32; tr.rewards.len()];
     let mut running = vec![0f64; b];
     for t in (0..t_len).rev() {
-        for e in 0..b {
+        for (e, run) in running.iter_mut().enumerate() {
             let i = t * b + e;
             let next = if t + 1 < t_len { tr.values[i + b] } else { tr.last_values[e] } as f64;
             let (next_value, carry) = if tr.terminated[i] {
@@ -57,8 +57,8 @@ pub fn gae(tr: &Trajectory, cfg: GaeConfig) -> (Vec<f32>, Vec<f32>) {
                 (next, 1.0)
             };
             let delta = tr.rewards[i] as f64 + cfg.gamma * next_value - tr.values[i] as f64;
-            running[e] = delta + cfg.gamma * cfg.lambda * carry * running[e];
-            adv[i] = running[e] as f32;
+            *run = delta + cfg.gamma * cfg.lambda * carry * *run;
+            adv[i] = *run as f32;
         }
     }
     let returns = adv.iter().zip(&tr.values).map(|(a, v)| a + v).collect();
