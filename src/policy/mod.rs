@@ -5,6 +5,7 @@
 pub mod gnn;
 pub mod normalize;
 pub mod ppo;
+pub mod train;
 
 pub use gnn::{GnnConfig, GraphTensors, NerveNet};
 pub use normalize::RunningNorm;

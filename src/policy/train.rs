@@ -1,0 +1,283 @@
+//! PPO training of the graph policy on one species: rollouts of B environments in lockstep (one
+//! batched forward per env step), GAE with truncation bootstrap, clipped PPO over minibatches of
+//! truncated back-propagation chunks (Γ steps replayed from the stored GRU state), Adam with a
+//! global grad-norm clip and the KL-adaptive learning rate.
+
+use super::gnn::{GnnConfig, GraphTensors, KINDS, NerveNet};
+use super::normalize::RunningNorm;
+use super::ppo::{GaeConfig, Trajectory, adapt_lr, clipped_surrogate, gae};
+use crate::sim::obs::{ObsBuffers, features};
+use crate::sim::{Species, VecEnv};
+use serde::{Deserialize, Serialize};
+use tch::nn::{self, OptimizerConfig};
+use tch::{Device, Kind, Tensor};
+
+/// PPO settings (defaults: the reference implementation's).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PpoConfig {
+    /// Environment steps per update (over all environments).
+    pub steps_per_update: usize,
+    /// Epochs over each batch.
+    pub epochs: usize,
+    /// Samples (env steps) per minibatch.
+    pub minibatch: usize,
+    /// Surrogate clip ε.
+    pub clip: f64,
+    /// Discount and GAE λ.
+    pub gae: GaeConfig,
+    /// Initial Adam learning rate.
+    pub lr: f64,
+    /// Target KL of the adaptive learning rate.
+    pub target_kl: f64,
+    /// Global grad-norm clip.
+    pub max_grad_norm: f64,
+    /// Entropy bonus weight.
+    pub entropy: f64,
+    /// Value loss weight.
+    pub value_coef: f64,
+    /// Truncated back-propagation length Γ.
+    pub bptt: usize,
+    /// Environments stepped in lockstep.
+    pub envs: usize,
+}
+
+impl Default for PpoConfig {
+    fn default() -> Self {
+        PpoConfig {
+            steps_per_update: 2000,
+            epochs: 10,
+            minibatch: 64,
+            clip: 0.2,
+            gae: GaeConfig::default(),
+            lr: 3e-4,
+            target_kl: 0.01,
+            max_grad_norm: 5.0,
+            entropy: 0.0,
+            value_coef: 0.5,
+            bptt: 4,
+            envs: 8,
+        }
+    }
+}
+
+/// What one update measured.
+#[derive(Debug, Clone, Serialize)]
+pub struct UpdateStats {
+    /// Environment steps in this update.
+    pub steps: usize,
+    /// Mean return of the episodes that finished during the rollout (NaN if none).
+    pub mean_return: f64,
+    /// Approximate KL between the old and new policy.
+    pub kl: f64,
+    /// Learning rate after adaptation.
+    pub lr: f64,
+    /// Mean surrogate loss.
+    pub policy_loss: f64,
+    /// Mean value loss.
+    pub value_loss: f64,
+}
+
+/// A policy being trained: network, optimizer, normalizers, learning rate.
+pub struct Trainer {
+    /// Parameters.
+    pub vs: nn::VarStore,
+    /// The network.
+    pub net: NerveNet,
+    /// Observation statistics per kind.
+    pub norms: Vec<RunningNorm>,
+    /// Current learning rate.
+    pub lr: f64,
+    /// Settings.
+    pub cfg: PpoConfig,
+    opt: nn::Optimizer,
+}
+
+/// The recorded rollout, stacked for training.
+struct Batch {
+    /// Per kind `[T, B, n, F]` normalized observations.
+    obs: Vec<Tensor>,
+    /// `[T, B, N, H]` GRU state before each step.
+    hidden: Tensor,
+    /// `[T, B]` episode starts (the state was zeroed before this step).
+    starts: Tensor,
+    actions: Tensor,
+    logp: Tensor,
+    adv: Tensor,
+    returns: Tensor,
+}
+
+impl Trainer {
+    /// A fresh policy.
+    pub fn new(gnn: GnnConfig, cfg: PpoConfig) -> Trainer {
+        let vs = nn::VarStore::new(Device::Cpu);
+        let net = NerveNet::new(&vs.root(), gnn);
+        let opt = nn::Adam::default().build(&vs, cfg.lr).expect("Adam over a CPU VarStore");
+        let norms = KINDS.iter().map(|&k| RunningNorm::new(features(k))).collect();
+        Trainer { vs, net, norms, lr: cfg.lr, cfg, opt }
+    }
+
+    fn obs_tensors(&mut self, obs: &ObsBuffers, env: &VecEnv, update: bool) -> Vec<Tensor> {
+        let b = env.envs() as i64;
+        let counts = [1, env.layout.bodies.len(), env.layout.joints.len(), env.layout.tendons.len()];
+        let bufs = [&obs.root, &obs.body, &obs.joint, &obs.tendon];
+        let mut out = Vec::new();
+        for (i, (&k, buf)) in KINDS.iter().zip(bufs).enumerate() {
+            if update {
+                self.norms[i].update(buf);
+            }
+            let mut x = buf.clone();
+            self.norms[i].apply(&mut x);
+            out.push(Tensor::from_slice(&x).view([b, counts[i] as i64, features(k) as i64]));
+        }
+        out
+    }
+
+    /// Collects `steps_per_update` steps and performs one PPO update.
+    pub fn update(&mut self, species: &Species, env: &mut VecEnv, hidden: &mut Tensor) -> UpdateStats {
+        let g = GraphTensors::new(&species.graph, self.net.config.aggregation);
+        let episodes_before = env.episodes.len();
+        let (batch, steps) = tch::no_grad(|| self.collect(&g, env, hidden));
+        let finished = &env.episodes[episodes_before..];
+        let mean_return = if finished.is_empty() {
+            f64::NAN
+        } else {
+            finished.iter().map(|e| e.ret).sum::<f64>() / finished.len() as f64
+        };
+        let (kl, policy_loss, value_loss) = self.optimize(&g, &batch);
+        self.lr = adapt_lr(self.lr, kl, self.cfg.target_kl);
+        self.opt.set_lr(self.lr);
+        UpdateStats { steps, mean_return, kl, lr: self.lr, policy_loss, value_loss }
+    }
+
+    fn collect(&mut self, g: &GraphTensors, env: &mut VecEnv, hidden: &mut Tensor) -> (Batch, usize) {
+        let b = env.envs();
+        let gamma = self.cfg.bptt.max(1);
+        let t_len = (self.cfg.steps_per_update.div_ceil(b)).div_ceil(gamma) * gamma;
+        let (mut obs_t, mut hid_t, mut starts, mut acts, mut logps) =
+            (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        let mut tr = Trajectory { envs: b, ..Default::default() };
+        let mut start = vec![1f32; b];
+        for _ in 0..t_len {
+            let obs = self.obs_tensors(&env.obs.clone(), env, true);
+            let step = self.net.step(g, &obs, hidden);
+            let std = step.log_std.exp();
+            let action = &step.mean + step.mean.randn_like() * &std;
+            let logp = log_prob(&action, &step.mean, &step.log_std);
+            let flat: Vec<f32> = Vec::try_from(action.flatten(0, -1)).unwrap_or_default();
+            env.step(&flat);
+            tr.rewards.extend_from_slice(&env.rewards);
+            tr.values.extend(Vec::<f32>::try_from(&step.value).unwrap_or_default());
+            tr.terminated.extend_from_slice(&env.terminated);
+            tr.truncated.extend_from_slice(&env.truncated);
+            tr.bootstrap.extend(self.bootstrap_values(g, env, &step.hidden));
+            obs_t.push(obs);
+            hid_t.push(hidden.shallow_clone());
+            starts.push(Tensor::from_slice(&start));
+            acts.push(action);
+            logps.push(logp);
+            let done: Vec<f32> = (0..b).map(|i| (env.terminated[i] || env.truncated[i]) as u8 as f32).collect();
+            start = done.clone();
+            let keep = Tensor::from_slice(&done.iter().map(|d| 1.0 - d).collect::<Vec<f32>>()).view([b as i64, 1, 1]);
+            *hidden = step.hidden * keep;
+        }
+        let last = self.obs_tensors(&env.obs.clone(), env, false);
+        tr.last_values = Vec::try_from(self.net.step(g, &last, hidden).value).unwrap_or_default();
+        let (adv, ret) = gae(&tr, self.cfg.gae);
+        let adv = Tensor::from_slice(&adv);
+        let adv = (&adv - adv.mean(Kind::Float)) / (adv.std(true) + 1e-8);
+        let stack_kind = |k: usize| Tensor::stack(&obs_t.iter().map(|o| o[k].shallow_clone()).collect::<Vec<_>>(), 0);
+        let batch = Batch {
+            obs: (0..KINDS.len()).map(stack_kind).collect(),
+            hidden: Tensor::stack(&hid_t, 0),
+            starts: Tensor::stack(&starts, 0),
+            actions: Tensor::stack(&acts, 0),
+            logp: Tensor::stack(&logps, 0),
+            adv: adv.view([t_len as i64, b as i64]),
+            returns: Tensor::from_slice(&ret).view([t_len as i64, b as i64]),
+        };
+        (batch, t_len * b)
+    }
+
+    /// V(last observation) of environments cut by the time limit in the last step.
+    fn bootstrap_values(&mut self, g: &GraphTensors, env: &VecEnv, hidden: &Tensor) -> Vec<f32> {
+        if !env.truncated.iter().any(|&t| t) {
+            return vec![0.0; env.envs()];
+        }
+        let obs = self.obs_tensors(&env.terminal_obs.clone(), env, false);
+        Vec::try_from(self.net.step(g, &obs, hidden).value).unwrap_or_default()
+    }
+
+    fn optimize(&mut self, g: &GraphTensors, batch: &Batch) -> (f64, f64, f64) {
+        let gamma = self.cfg.bptt.max(1) as i64;
+        let t_len = batch.adv.size()[0];
+        let b = batch.adv.size()[1];
+        let chunks = (t_len / gamma) * b;
+        let per_mb = (self.cfg.minibatch as i64 / gamma).max(1);
+        let (mut kl_sum, mut pl_sum, mut vl_sum, mut n) = (0.0, 0.0, 0.0, 0.0);
+        for _ in 0..self.cfg.epochs {
+            let perm = Tensor::randperm(chunks, (Kind::Int64, Device::Cpu));
+            for mb in perm.split(per_mb, 0) {
+                let (loss, kl, pl, vl) = self.chunk_loss(g, batch, &mb, gamma, b);
+                self.opt.backward_step_clip_norm(&loss, self.cfg.max_grad_norm);
+                kl_sum += kl;
+                pl_sum += pl;
+                vl_sum += vl;
+                n += 1.0;
+            }
+        }
+        (kl_sum / n, pl_sum / n, vl_sum / n)
+    }
+
+    /// The PPO loss of a set of chunks (chunk c = time block c / B, environment c % B).
+    fn chunk_loss(
+        &self,
+        g: &GraphTensors,
+        batch: &Batch,
+        chunks: &Tensor,
+        gamma: i64,
+        b: i64,
+    ) -> (Tensor, f64, f64, f64) {
+        let t0 = chunks.divide_scalar_mode(b, "floor") * gamma;
+        let env = chunks.remainder(b);
+        let pick = |x: &Tensor, t: &Tensor| {
+            let flat = x.flatten(0, 1);
+            flat.index_select(0, &(t * b + &env))
+        };
+        let mut h = pick(&batch.hidden, &t0).detach();
+        let (mut pl, mut vl, mut kl, mut ent) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        for k in 0..gamma {
+            let t = &t0 + k;
+            let start = pick(&batch.starts, &t).view([-1, 1, 1]);
+            h = &h * (1.0 - start);
+            let obs: Vec<Tensor> = batch.obs.iter().map(|o| pick(o, &t)).collect();
+            let step = self.net.step(g, &obs, &h);
+            let logp = log_prob(&pick(&batch.actions, &t), &step.mean, &step.log_std);
+            let old = pick(&batch.logp, &t);
+            let adv = pick(&batch.adv, &t);
+            pl.push(clipped_surrogate(&(&logp - &old).exp(), &adv, self.cfg.clip));
+            vl.push((step.value - pick(&batch.returns, &t)).square().mean(Kind::Float));
+            kl.push((old - &logp).mean(Kind::Float));
+            ent.push(step.log_std.sum(Kind::Float));
+            h = step.hidden;
+        }
+        let mean = |v: Vec<Tensor>| Tensor::stack(&v, 0).mean(Kind::Float);
+        let (pl, vl, kl, ent) = (mean(pl), mean(vl), mean(kl), mean(ent));
+        let loss = &pl + self.cfg.value_coef * &vl - self.cfg.entropy * ent;
+        (loss, kl.double_value(&[]), pl.double_value(&[]), vl.double_value(&[]))
+    }
+
+    /// The deterministic action (the Gaussian mean) for the current observations.
+    pub fn act(&mut self, species: &Species, env: &VecEnv, hidden: &Tensor) -> (Vec<f32>, Tensor) {
+        let g = GraphTensors::new(&species.graph, self.net.config.aggregation);
+        let obs = self.obs_tensors(&env.obs.clone(), env, false);
+        let step = tch::no_grad(|| self.net.step(&g, &obs, hidden));
+        (Vec::try_from(step.mean.flatten(0, -1)).unwrap_or_default(), step.hidden)
+    }
+}
+
+/// Log-density of actions under diagonal Gaussians, summed over actuators: `[B]`.
+pub fn log_prob(action: &Tensor, mean: &Tensor, log_std: &Tensor) -> Tensor {
+    let z = (action - mean) / log_std.exp();
+    let per: Tensor = z.square() * -0.5 - log_std - 0.5 * (2.0 * std::f64::consts::PI).ln();
+    per.sum_dim_intlist(&[-1i64][..], false, Kind::Float)
+}

@@ -1,0 +1,63 @@
+//! PPO on a task with a known optimum: a cart on a damped slider, rewarded for its velocity along
+//! +x; the best policy pushes with full force all the time. Training must get close to it.
+
+mod common;
+use common::*;
+use nge::mjcf::Document;
+use nge::policy::GnnConfig;
+use nge::policy::train::{PpoConfig, Trainer};
+use nge::sim::{Species, TaskConfig, VecEnv};
+
+const CART: &str = r#"<mujoco>
+  <option timestep="0.01"/>
+  <worldbody>
+    <body name="cart">
+      <joint name="slide" type="slide" axis="1 0 0" damping="5"/>
+      <geom type="box" size="0.1 0.1 0.1" mass="1"/>
+    </body>
+  </worldbody>
+  <actuator><motor joint="slide" gear="5" ctrlrange="-1 1" ctrllimited="true"/></actuator>
+</mujoco>"#;
+
+fn episode_return(species: &Species, task: &TaskConfig, policy: &mut dyn FnMut(&VecEnv) -> Vec<f32>) -> f64 {
+    let mut env = VecEnv::new(species, task, 1, 99);
+    while env.episodes.is_empty() {
+        let a = policy(&env);
+        env.step(&a);
+    }
+    env.episodes[0].ret
+}
+
+#[test]
+fn ppo_reaches_near_optimal_return_on_a_cart() {
+    tch::manual_seed(0);
+    tch::set_num_threads(1);
+    let dir = tempdir();
+    let f = write(dir.path(), "cart.xml", CART);
+    let task = TaskConfig { episode_steps: 50, ..TaskConfig::named("forward", None).unwrap() };
+    let species = Species::new(&Document::load(&f).unwrap(), &task).unwrap();
+    let best = episode_return(&species, &task, &mut |_| vec![1.0]);
+    let idle = episode_return(&species, &task, &mut |_| vec![0.0]);
+    assert!(best > 30.0 && idle.abs() < 1.0, "best {best}, idle {idle}");
+    let cfg = PpoConfig { steps_per_update: 800, envs: 8, ..PpoConfig::default() };
+    let mut trainer = Trainer::new(GnnConfig::default(), cfg.clone());
+    let mut env = VecEnv::new(&species, &task, cfg.envs, 1);
+    let mut hidden = trainer
+        .net
+        .zero_state(&nge::policy::GraphTensors::new(&species.graph, trainer.net.config.aggregation), cfg.envs as i64);
+    let mut log = Vec::new();
+    for _ in 0..25 {
+        let s = trainer.update(&species, &mut env, &mut hidden);
+        assert!(s.kl.is_finite() && s.value_loss.is_finite(), "{s:?}");
+        log.push(s.mean_return);
+    }
+    let g = nge::policy::GraphTensors::new(&species.graph, trainer.net.config.aggregation);
+    let mut h = trainer.net.zero_state(&g, 1);
+    eprintln!("training returns: {log:.1?}");
+    let learned = episode_return(&species, &task, &mut |env| {
+        let (a, h2) = trainer.act(&species, env, &h);
+        h = h2;
+        a
+    });
+    assert!(learned > 0.9 * best, "learned {learned:.2} vs best {best:.2}; training returns {log:?}");
+}
