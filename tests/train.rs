@@ -61,3 +61,44 @@ fn ppo_reaches_near_optimal_return_on_a_cart() {
     });
     assert!(learned > 0.9 * best, "learned {learned:.2} vs best {best:.2}; training returns {log:?}");
 }
+
+#[test]
+fn train_writes_checkpoints_resumes_and_rollout_uses_them() {
+    let dir = tempdir();
+    let f = write(dir.path(), "cart.xml", CART);
+    let out = dir.path().join("run");
+    let train = |steps: &str, resume: bool| {
+        let mut c = nge();
+        c.args(["train", f.to_str().unwrap(), "--task", "forward", "--steps", steps, "--out", out.to_str().unwrap()]);
+        if resume {
+            c.arg("--resume");
+        }
+        let o = c.output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    };
+    train("2000", false);
+    for name in ["policy.safetensors", "stats.json", "metrics.jsonl"] {
+        assert!(out.join(name).is_file(), "{name} missing");
+    }
+    let stats: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("stats.json")).unwrap()).unwrap();
+    assert_eq!(stats["updates"], 1);
+    train("4000", true);
+    let metrics = std::fs::read_to_string(out.join("metrics.jsonl")).unwrap();
+    let lines: Vec<serde_json::Value> = metrics.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(lines.len(), 2);
+    assert_eq!(lines[1]["update"], 2);
+    for key in ["steps", "mean_return", "kl", "lr", "policy_loss", "value_loss", "steps_per_s"] {
+        assert!(lines[1].get(key).is_some(), "metrics lack {key}");
+    }
+    let o = nge()
+        .args(["rollout", f.to_str().unwrap(), "--task", "forward", "--policy", out.to_str().unwrap(), "--json"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["lengths"][0], 1000);
+    let bad =
+        nge().args(["rollout", f.to_str().unwrap(), "--task", "forward", "--policy", "nowhere"]).output().unwrap();
+    assert_eq!(bad.status.code(), Some(1));
+}

@@ -3,6 +3,7 @@
 
 mod model;
 mod simulate;
+mod train;
 
 use clap::{Parser, Subcommand};
 
@@ -43,6 +44,9 @@ pub enum Command {
         after_help = "Examples:\n  nge rollout assets/fish.xml --task fish --episodes 3 --json\n  nge rollout my_ant.xml --task forward --axis x --policy random"
     )]
     Rollout(simulate::RolloutArgs),
+    /// Train the controller of a fixed design with PPO (NerveNet++ policy).
+    #[command(after_help = "Example:\n  nge train assets/cheetah.xml --task cheetah --steps 200000 --out runs/cheetah")]
+    Train(train::TrainArgs),
     /// Benchmarks (JSON with --json).
     #[command(subcommand)]
     Bench(simulate::BenchCommand),
@@ -57,6 +61,7 @@ pub fn main() -> i32 {
         Command::Flatten(a) => model::flatten(a),
         Command::Mutate(a) => model::mutate(a),
         Command::Rollout(a) => simulate::run_rollout(a),
+        Command::Train(a) => train::run(a),
         Command::Bench(simulate::BenchCommand::Sim(a)) => simulate::run_bench_sim(a),
     };
     match result {

@@ -23,9 +23,9 @@ pub struct RolloutArgs {
     /// ctrl_cost, fall_height, reset_noise, progress).
     #[arg(long)]
     pub task_config: Option<PathBuf>,
-    /// The policy: zero or random.
-    #[arg(long, value_enum, default_value = "zero")]
-    pub policy: FixedPolicy,
+    /// The policy: zero, random, or a folder written by `nge train` (its mean action is used).
+    #[arg(long, default_value = "zero")]
+    pub policy: String,
     /// Episodes to run.
     #[arg(long, default_value_t = 1)]
     pub episodes: usize,
@@ -91,7 +91,15 @@ pub fn run_rollout(a: RolloutArgs) -> Result<i32> {
         bail!("--episodes must be at least 1");
     }
     let (s, task) = species(&a.file, &a.task, a.axis, a.task_config.as_deref())?;
-    let r = rollout(&s, &task, a.policy, a.episodes, a.seed);
+    let r = match a.policy.as_str() {
+        "zero" => rollout(&s, &task, FixedPolicy::Zero, a.episodes, a.seed),
+        "random" => rollout(&s, &task, FixedPolicy::Random, a.episodes, a.seed),
+        dir => {
+            let (mut trainer, _) = crate::policy::checkpoint::load(std::path::Path::new(dir))
+                .with_context(|| format!("--policy '{dir}' is neither zero, random nor a trained policy folder"))?;
+            crate::policy::train::evaluate(&mut trainer, &s, &task, a.episodes, a.seed)
+        }
+    };
     if a.json {
         println!("{}", serde_json::to_string(&r)?);
     } else {

@@ -266,6 +266,12 @@ impl Trainer {
         (loss, kl.double_value(&[]), pl.double_value(&[]), vl.double_value(&[]))
     }
 
+    /// Sets the learning rate.
+    pub fn set_lr(&mut self, lr: f64) {
+        self.lr = lr;
+        self.opt.set_lr(lr);
+    }
+
     /// The deterministic action (the Gaussian mean) for the current observations.
     pub fn act(&mut self, species: &Species, env: &VecEnv, hidden: &Tensor) -> (Vec<f32>, Tensor) {
         let g = GraphTensors::new(&species.graph, self.net.config.aggregation);
@@ -280,4 +286,39 @@ pub fn log_prob(action: &Tensor, mean: &Tensor, log_std: &Tensor) -> Tensor {
     let z = (action - mean) / log_std.exp();
     let per: Tensor = z.square() * -0.5 - log_std - 0.5 * (2.0 * std::f64::consts::PI).ln();
     per.sum_dim_intlist(&[-1i64][..], false, Kind::Float)
+}
+
+/// Runs `episodes` episodes (one environment each, in lockstep) with the policy's mean action.
+pub fn evaluate(
+    trainer: &mut Trainer,
+    species: &Species,
+    task: &crate::sim::TaskConfig,
+    episodes: usize,
+    seed: u64,
+) -> crate::sim::rollout::RolloutResult {
+    let mut env = VecEnv::new(species, task, episodes.max(1), seed);
+    let g = GraphTensors::new(&species.graph, trainer.net.config.aggregation);
+    let mut hidden = trainer.net.zero_state(&g, env.envs() as i64);
+    let mut first: Vec<Option<crate::sim::Episode>> = vec![None; env.envs()];
+    while first.iter().any(Option::is_none) && env.invalid.is_none() {
+        let (a, h) = trainer.act(species, &env, &hidden);
+        let before = env.episodes.len();
+        env.step(&a);
+        let mut done = env.episodes[before..].iter();
+        let mut keep = vec![1f32; env.envs()];
+        for (i, slot) in first.iter_mut().enumerate() {
+            if env.terminated[i] || env.truncated[i] {
+                let e = done.next().copied();
+                slot.get_or_insert_with(|| e.expect("a finished episode was recorded"));
+                keep[i] = 0.0;
+            }
+        }
+        hidden = h * Tensor::from_slice(&keep).view([env.envs() as i64, 1, 1]);
+    }
+    let eps: Vec<_> = first.into_iter().flatten().collect();
+    crate::sim::rollout::RolloutResult {
+        returns: eps.iter().map(|e| e.ret).collect(),
+        lengths: eps.iter().map(|e| e.len).collect(),
+        invalid: env.invalid.clone(),
+    }
 }

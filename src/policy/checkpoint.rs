@@ -1,0 +1,89 @@
+//! A trained policy on disk: `policy.safetensors` (the VarStore) and `stats.json` (network and
+//! PPO settings, learning rate, normalizer statistics, steps trained, task). Writes are atomic.
+
+use super::gnn::GnnConfig;
+use super::normalize::RunningNorm;
+use super::train::{PpoConfig, Trainer};
+use crate::sim::TaskConfig;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// Errors of reading or writing a checkpoint.
+#[derive(Debug, thiserror::Error)]
+pub enum CheckpointError {
+    /// A file could not be read or written.
+    #[error("{path}: {message}")]
+    Io {
+        /// The file.
+        path: String,
+        /// What went wrong.
+        message: String,
+    },
+}
+
+/// Everything but the weights.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Stats {
+    /// nge version that wrote it.
+    pub nge_version: String,
+    /// Network sizes.
+    pub gnn: GnnConfig,
+    /// PPO settings.
+    pub ppo: PpoConfig,
+    /// Current learning rate.
+    pub lr: f64,
+    /// Observation statistics per node kind (root, body, joint, tendon).
+    pub norms: Vec<RunningNorm>,
+    /// Environment steps trained.
+    pub steps: usize,
+    /// PPO updates done.
+    pub updates: usize,
+    /// The task trained on.
+    pub task: TaskConfig,
+}
+
+fn io(path: &Path, e: impl std::fmt::Display) -> CheckpointError {
+    CheckpointError::Io { path: path.display().to_string(), message: e.to_string() }
+}
+
+/// Writes `policy.safetensors` and `stats.json` into `dir` (created if missing), atomically.
+pub fn save(
+    dir: &Path,
+    trainer: &Trainer,
+    steps: usize,
+    updates: usize,
+    task: &TaskConfig,
+) -> Result<(), CheckpointError> {
+    std::fs::create_dir_all(dir).map_err(|e| io(dir, e))?;
+    let weights = dir.join("policy.safetensors");
+    let tmp = dir.join(".policy.tmp.safetensors");
+    trainer.vs.save(&tmp).map_err(|e| io(&tmp, e))?;
+    std::fs::rename(&tmp, &weights).map_err(|e| io(&weights, e))?;
+    let stats = Stats {
+        nge_version: env!("CARGO_PKG_VERSION").into(),
+        gnn: trainer.net.config.clone(),
+        ppo: trainer.cfg.clone(),
+        lr: trainer.lr,
+        norms: trainer.norms.clone(),
+        steps,
+        updates,
+        task: task.clone(),
+    };
+    let text = serde_json::to_string_pretty(&stats).map_err(|e| io(dir, e))?;
+    let path = dir.join("stats.json");
+    let tmp = dir.join(".stats.json.tmp");
+    std::fs::write(&tmp, text).and_then(|_| std::fs::rename(&tmp, &path)).map_err(|e| io(&path, e))
+}
+
+/// Reads a checkpoint into a trainer (the optimizer's moments start afresh).
+pub fn load(dir: &Path) -> Result<(Trainer, Stats), CheckpointError> {
+    let path = dir.join("stats.json");
+    let text = std::fs::read_to_string(&path).map_err(|e| io(&path, e))?;
+    let stats: Stats = serde_json::from_str(&text).map_err(|e| io(&path, e))?;
+    let mut trainer = Trainer::new(stats.gnn.clone(), stats.ppo.clone());
+    let weights = dir.join("policy.safetensors");
+    trainer.vs.load(&weights).map_err(|e| io(&weights, e))?;
+    trainer.norms = stats.norms.clone();
+    trainer.set_lr(stats.lr);
+    Ok((trainer, stats))
+}
