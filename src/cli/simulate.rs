@@ -7,9 +7,9 @@ use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand};
 use std::path::PathBuf;
 
-/// `nge rollout`.
+/// A robot in a task: the arguments every simulating command takes.
 #[derive(Debug, Args)]
-pub struct RolloutArgs {
+pub struct RobotTask {
     /// The robot (MJCF).
     pub file: PathBuf,
     /// The task: fish, walker, cheetah (the robot in that template's world) or forward (the
@@ -23,6 +23,27 @@ pub struct RolloutArgs {
     /// ctrl_cost, fall_height, reset_noise, progress).
     #[arg(long)]
     pub task_config: Option<PathBuf>,
+}
+
+impl RobotTask {
+    /// The task's configuration and the robot composed into it, compiled.
+    pub fn load(&self) -> Result<(Species, TaskConfig)> {
+        let mut task = TaskConfig::named(&self.task, self.axis)?;
+        if let Some(p) = &self.task_config {
+            let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
+            task = task.with_overrides(&text, &p.display().to_string())?;
+        }
+        let doc = Document::load(&self.file)?;
+        Ok((Species::new(&doc, &task)?, task))
+    }
+}
+
+/// `nge rollout`.
+#[derive(Debug, Args)]
+pub struct RolloutArgs {
+    /// The robot and the task.
+    #[command(flatten)]
+    pub robot: RobotTask,
     /// The policy: zero, random, or a folder written by `nge train` (its mean action is used).
     #[arg(long, default_value = "zero")]
     pub policy: String,
@@ -48,17 +69,9 @@ pub enum BenchCommand {
 /// `nge bench sim`.
 #[derive(Debug, Args)]
 pub struct BenchSimArgs {
-    /// The robot (MJCF).
-    pub file: PathBuf,
-    /// The task (fish, walker, cheetah, forward).
-    #[arg(long)]
-    pub task: String,
-    /// Direction of progress for --task forward.
-    #[arg(long, value_enum)]
-    pub axis: Option<Axis>,
-    /// A TOML file overriding the task's settings.
-    #[arg(long)]
-    pub task_config: Option<PathBuf>,
+    /// The robot and the task.
+    #[command(flatten)]
+    pub robot: RobotTask,
     /// Environments stepped in lockstep.
     #[arg(long, default_value_t = 8)]
     pub envs: usize,
@@ -70,27 +83,12 @@ pub struct BenchSimArgs {
     pub json: bool,
 }
 
-fn species(
-    file: &std::path::Path,
-    task: &str,
-    axis: Option<Axis>,
-    config: Option<&std::path::Path>,
-) -> Result<(Species, TaskConfig)> {
-    let mut task = TaskConfig::named(task, axis)?;
-    if let Some(p) = config {
-        let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
-        task = task.with_overrides(&text, &p.display().to_string())?;
-    }
-    let doc = Document::load(file)?;
-    Ok((Species::new(&doc, &task)?, task))
-}
-
 /// `nge rollout FILE --task T`.
 pub fn run_rollout(a: RolloutArgs) -> Result<i32> {
     if a.episodes == 0 {
         bail!("--episodes must be at least 1");
     }
-    let (s, task) = species(&a.file, &a.task, a.axis, a.task_config.as_deref())?;
+    let (s, task) = a.robot.load()?;
     let r = match a.policy.as_str() {
         "zero" => rollout(&s, &task, FixedPolicy::Zero, a.episodes, a.seed),
         "random" => rollout(&s, &task, FixedPolicy::Random, a.episodes, a.seed),
@@ -118,7 +116,7 @@ pub fn run_bench_sim(a: BenchSimArgs) -> Result<i32> {
     if a.envs == 0 || !a.seconds.is_finite() || a.seconds <= 0.0 {
         bail!("--envs and --seconds must be positive");
     }
-    let (s, task) = species(&a.file, &a.task, a.axis, a.task_config.as_deref())?;
+    let (s, task) = a.robot.load()?;
     let b = bench(&s, &task, a.envs, a.seconds);
     if a.json {
         println!("{}", serde_json::to_string(&b)?);

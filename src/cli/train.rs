@@ -1,9 +1,8 @@
 //! `nge train`: PPO on a fixed design, with checkpoints, metrics and a progress bar.
 
-use crate::mjcf::Document;
 use crate::policy::train::{PpoConfig, Trainer};
 use crate::policy::{GnnConfig, GraphTensors, checkpoint};
-use crate::sim::{Axis, Species, TaskConfig, VecEnv};
+use crate::sim::VecEnv;
 use anyhow::{Context, Result};
 use clap::Args;
 use std::io::Write;
@@ -13,14 +12,9 @@ use std::time::Instant;
 /// `nge train`.
 #[derive(Debug, Args)]
 pub struct TrainArgs {
-    /// The robot (MJCF).
-    pub file: PathBuf,
-    /// The task (fish, walker, cheetah, forward).
-    #[arg(long)]
-    pub task: String,
-    /// Direction of progress for --task forward.
-    #[arg(long, value_enum)]
-    pub axis: Option<Axis>,
+    /// The robot and the task.
+    #[command(flatten)]
+    pub robot: super::simulate::RobotTask,
     /// Environment steps to train for (in all, counting steps before --resume).
     #[arg(long, default_value_t = 100_000)]
     pub steps: usize,
@@ -42,8 +36,7 @@ pub struct TrainArgs {
 pub fn run(a: TrainArgs) -> Result<i32> {
     tch::manual_seed(a.seed as i64);
     tch::set_num_threads(1);
-    let task = TaskConfig::named(&a.task, a.axis)?;
-    let species = Species::new(&Document::load(&a.file)?, &task)?;
+    let (species, task) = a.robot.load()?;
     let (mut trainer, mut steps, mut updates) = if a.resume {
         let (t, s) = checkpoint::load(&a.out).context("--resume needs a checkpoint in --out")?;
         (t, s.steps, s.updates)
