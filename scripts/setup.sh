@@ -77,12 +77,14 @@ demo() {
   cargo build --release --locked || fail "cargo build failed"
   local nge; nge="$(cargo metadata --format-version 1 --no-deps | "$VENV/bin/python" -c 'import json,sys; print(json.load(sys.stdin)["target_directory"])')/release/nge"
   mkdir -p runs/quickstart
-  step "demo: check, inspect, mutate and simulate the bundled fish into runs/quickstart/"
+  step "demo: check, inspect, mutate, simulate and briefly train the bundled fish into runs/quickstart/"
   "$nge" check assets/fish.xml
   "$nge" inspect assets/fish.xml --json > runs/quickstart/fish-graph.json
   "$nge" mutate assets/fish.xml --op random --count 5 --seed 1 -o runs/quickstart/fish-mutant.xml
   "$nge" check runs/quickstart/fish-mutant.xml
   "$nge" rollout runs/quickstart/fish-mutant.xml --task fish --policy random --episodes 2
+  "$nge" train runs/quickstart/fish-mutant.xml --task fish --steps 4000 --out runs/quickstart/fish-train
+  "$nge" rollout runs/quickstart/fish-mutant.xml --task fish --policy runs/quickstart/fish-train --episodes 2
   step "done: see runs/quickstart/"
 }
 
