@@ -420,6 +420,7 @@ impl Ctx<'_> {
         let sigma = self.space.mutation.pert_sigma;
         let b = self.space.bounds.clone();
         let view = self.view;
+        let noise = Noise { view, cc: cc.as_deref(), bounds: &b, sigma };
         let body = doc.root.at_path_mut(&path).ok_or_else(|| fail("pert-graph", "body vanished"))?;
         let mut moved_tip = None;
         let mut geom_done = false;
@@ -429,10 +430,10 @@ impl Ctx<'_> {
             match child.as_str() {
                 "geom" if !geom_done => {
                     geom_done = GeomInfo::read(view, e, cc.as_deref())?.shape != Shape::Other;
-                    moved_tip = perturb_geom(e, view, cc.as_deref(), &b, sigma, rng)?;
+                    moved_tip = noise.geom(e, rng)?;
                 }
                 "joint" => {
-                    perturb_range(e, view, cc.as_deref(), &b, sigma, rng)?;
+                    noise.range(e, rng)?;
                     joint_names.extend(e.attr("name").map(str::to_string));
                 }
                 _ => {}
@@ -644,56 +645,75 @@ fn noisy(x: f64, sigma: f64, b: [f64; 2], rng: &mut impl Rng) -> f64 {
     (x * (sigma * gauss(rng)).exp()).clamp(b[0], b[1])
 }
 
-/// Perturbs a geom's sizes; returns (old tip, new tip) when its far end moved.
-fn perturb_geom(
-    e: &mut Element,
-    view: &View,
-    cc: Option<&str>,
-    b: &super::space::Bounds,
+/// Pert-Graph's noise: the view to read attributes through, the bounds to clip to, the scale.
+struct Noise<'a> {
+    view: &'a View,
+    cc: Option<&'a str>,
+    bounds: &'a super::space::Bounds,
     sigma: f64,
-    rng: &mut impl Rng,
-) -> Result<Option<(Vector3<f64>, Vector3<f64>)>> {
-    let g = GeomInfo::read(view, e, cc)?;
-    let size = view.nums(e, cc, "size")?.unwrap_or_default();
-    let s = |i: usize| size.get(i).copied().unwrap_or(0.0);
-    match g.shape {
-        Shape::Capsule | Shape::Cylinder => {
-            let r = noisy(s(0).max(b.radius[0]), sigma, b.radius, rng);
-            let h_old = g.limb_length();
-            let h = noisy(h_old.max(b.length[0]), sigma, b.length, rng);
-            if let Some(ft) = view.nums(e, cc, "fromto")?.filter(|f| f.len() >= 6) {
-                let a = Vector3::new(ft[0], ft[1], ft[2]);
-                let end = Vector3::new(ft[3], ft[4], ft[5]);
-                let new_end = a + (end - a) * (h / h_old.max(1e-9));
-                e.set_attr("fromto", fmt_nums(&[a.x, a.y, a.z, new_end.x, new_end.y, new_end.z]));
-                e.set_attr("size", fmt_num(r));
-                return Ok(Some((end, new_end)));
+}
+
+impl Noise<'_> {
+    /// Perturbs a geom's sizes; returns (old tip, new tip) when its far end moved.
+    fn geom(&self, e: &mut Element, rng: &mut impl Rng) -> Result<Option<(Vector3<f64>, Vector3<f64>)>> {
+        let (view, cc, b, sigma) = (self.view, self.cc, self.bounds, self.sigma);
+        let g = GeomInfo::read(view, e, cc)?;
+        let size = view.nums(e, cc, "size")?.unwrap_or_default();
+        let s = |i: usize| size.get(i).copied().unwrap_or(0.0);
+        match g.shape {
+            Shape::Capsule | Shape::Cylinder => {
+                let r = noisy(s(0).max(b.radius[0]), sigma, b.radius, rng);
+                let h_old = g.limb_length();
+                let h = noisy(h_old.max(b.length[0]), sigma, b.length, rng);
+                if let Some(ft) = view.nums(e, cc, "fromto")?.filter(|f| f.len() >= 6) {
+                    let a = Vector3::new(ft[0], ft[1], ft[2]);
+                    let end = Vector3::new(ft[3], ft[4], ft[5]);
+                    let new_end = a + (end - a) * (h / h_old.max(1e-9));
+                    e.set_attr("fromto", fmt_nums(&[a.x, a.y, a.z, new_end.x, new_end.y, new_end.z]));
+                    e.set_attr("size", fmt_num(r));
+                    return Ok(Some((end, new_end)));
+                }
+                e.set_attr("size", fmt_nums(&[r, h]));
+                Ok(None)
             }
-            e.set_attr("size", fmt_nums(&[r, h]));
-            Ok(None)
-        }
-        Shape::Sphere => {
-            e.set_attr("size", fmt_num(noisy(s(0), sigma, b.radius, rng)));
-            Ok(None)
-        }
-        Shape::Ellipsoid | Shape::Box => {
-            let main = g.main_index();
-            let mut ext = g.extents;
-            for (i, x) in ext.iter_mut().enumerate() {
-                *x = noisy(*x, sigma, if i == main { b.length } else { b.radius }, rng);
+            Shape::Sphere => {
+                e.set_attr("size", fmt_num(noisy(s(0), sigma, b.radius, rng)));
+                Ok(None)
             }
-            if view.get(e, cc, "fromto").is_some() {
-                return Ok(None);
+            Shape::Ellipsoid | Shape::Box => {
+                let main = g.main_index();
+                let mut ext = g.extents;
+                for (i, x) in ext.iter_mut().enumerate() {
+                    *x = noisy(*x, sigma, if i == main { b.length } else { b.radius }, rng);
+                }
+                if view.get(e, cc, "fromto").is_some() {
+                    return Ok(None);
+                }
+                let old_tip = g.tip();
+                let scale = ext[main] / g.extents[main].max(1e-9);
+                let center = g.pos * scale;
+                e.set_attr("size", fmt_nums(&ext));
+                e.set_attr("pos", fmt_nums(center.as_slice()));
+                let new_tip = center + (old_tip - g.pos) * scale;
+                Ok(Some((old_tip, new_tip)))
             }
-            let old_tip = g.tip();
-            let scale = ext[main] / g.extents[main].max(1e-9);
-            let center = g.pos * scale;
-            e.set_attr("size", fmt_nums(&ext));
-            e.set_attr("pos", fmt_nums(center.as_slice()));
-            let new_tip = center + (old_tip - g.pos) * scale;
-            Ok(Some((old_tip, new_tip)))
+            Shape::Other => Ok(None),
         }
-        Shape::Other => Ok(None),
+    }
+
+    /// Perturbs a hinge's range width around its centre.
+    fn range(&self, e: &mut Element, rng: &mut impl Rng) -> Result<()> {
+        let (view, cc, b, sigma) = (self.view, self.cc, self.bounds, self.sigma);
+        if view.get(e, cc, "type").unwrap_or("hinge") != "hinge" {
+            return Ok(());
+        }
+        let Some(r) = view.nums(e, cc, "range")?.filter(|r| r.len() >= 2 && r[1] > r[0]) else { return Ok(()) };
+        let to_deg = |x: f64| if view.compiler.degrees { x } else { x.to_degrees() };
+        let from_deg = |x: f64| if view.compiler.degrees { x } else { x.to_radians() };
+        let center = (r[0] + r[1]) / 2.0;
+        let width = from_deg(noisy(to_deg(r[1] - r[0]), sigma, b.joint_range_deg, rng));
+        e.set_attr("range", fmt_nums(&[center - width / 2.0, center + width / 2.0]));
+        Ok(())
     }
 }
 
@@ -708,26 +728,6 @@ fn move_children_at(body: &mut Element, old: &Vector3<f64>, new: &Vector3<f64>) 
             c.set_attr("pos", fmt_nums(new.as_slice()));
         }
     }
-}
-
-fn perturb_range(
-    e: &mut Element,
-    view: &View,
-    cc: Option<&str>,
-    b: &super::space::Bounds,
-    sigma: f64,
-    rng: &mut impl Rng,
-) -> Result<()> {
-    if view.get(e, cc, "type").unwrap_or("hinge") != "hinge" {
-        return Ok(());
-    }
-    let Some(r) = view.nums(e, cc, "range")?.filter(|r| r.len() >= 2 && r[1] > r[0]) else { return Ok(()) };
-    let to_deg = |x: f64| if view.compiler.degrees { x } else { x.to_degrees() };
-    let from_deg = |x: f64| if view.compiler.degrees { x } else { x.to_radians() };
-    let center = (r[0] + r[1]) / 2.0;
-    let width = from_deg(noisy(to_deg(r[1] - r[0]), sigma, b.joint_range_deg, rng));
-    e.set_attr("range", fmt_nums(&[center - width / 2.0, center + width / 2.0]));
-    Ok(())
 }
 
 fn perturb_gears(doc: &mut Document, joints: &[String], bounds: [f64; 2], sigma: f64, rng: &mut impl Rng) {
