@@ -102,3 +102,22 @@ fn train_writes_checkpoints_resumes_and_rollout_uses_them() {
         nge().args(["rollout", f.to_str().unwrap(), "--task", "forward", "--policy", "nowhere"]).output().unwrap();
     assert_eq!(bad.status.code(), Some(1));
 }
+
+#[test]
+fn bench_policy_and_bench_train_print_json() {
+    let dir = tempdir();
+    let f = write(dir.path(), "cart.xml", CART);
+    let run = |args: &[&str]| -> serde_json::Value {
+        let o = nge().args(args).output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        serde_json::from_slice(&o.stdout).unwrap()
+    };
+    let p = run(&["bench", "policy", f.to_str().unwrap(), "--task", "forward", "--seconds", "0.2", "--json"]);
+    assert_eq!(p["forward"].as_array().unwrap().len(), 3);
+    for key in ["train_us_per_sample", "sim_us_per_env_step", "forward32_over_sim"] {
+        assert!(p[key].as_f64().unwrap() > 0.0, "{key}: {p}");
+    }
+    let t = run(&["bench", "train", f.to_str().unwrap(), "--task", "forward", "--json"]);
+    assert_eq!(t["steps"], 2016);
+    assert!(t["env_steps_per_s"].as_f64().unwrap() > 0.0 && t["fraction_of_sim"].as_f64().unwrap() > 0.0);
+}

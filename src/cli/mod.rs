@@ -63,6 +63,8 @@ pub fn main() -> i32 {
         Command::Rollout(a) => simulate::run_rollout(a),
         Command::Train(a) => train::run(a),
         Command::Bench(simulate::BenchCommand::Sim(a)) => simulate::run_bench_sim(a),
+        Command::Bench(simulate::BenchCommand::Policy(a)) => simulate::run_bench_policy(a),
+        Command::Bench(simulate::BenchCommand::Train(a)) => simulate::run_bench_train(a),
     };
     match result {
         Ok(code) => code,

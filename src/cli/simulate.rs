@@ -64,6 +64,86 @@ pub enum BenchCommand {
     /// Raw mj_step rate against the VecEnv's env-steps per second, in one process.
     #[command(after_help = "Example:\n  nge bench sim assets/cheetah.xml --task cheetah --envs 8 --json")]
     Sim(BenchSimArgs),
+    /// Policy forward cost per env step at B = 1, 8, 32 and PPO update cost per sample, beside
+    /// the simulation cost.
+    #[command(after_help = "Example:\n  nge bench policy assets/cheetah.xml --task cheetah --json")]
+    Policy(BenchPolicyArgs),
+    /// End-to-end training throughput of one PPO iteration of 2000 steps.
+    #[command(after_help = "Example:\n  nge bench train assets/cheetah.xml --task cheetah --json")]
+    Train(BenchTrainArgs),
+}
+
+/// `nge bench policy`.
+#[derive(Debug, Args)]
+pub struct BenchPolicyArgs {
+    /// The robot and the task.
+    #[command(flatten)]
+    pub robot: RobotTask,
+    /// Seconds per forward measurement.
+    #[arg(long, default_value_t = 2.0)]
+    pub seconds: f64,
+    /// Print one JSON object.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `nge bench train`.
+#[derive(Debug, Args)]
+pub struct BenchTrainArgs {
+    /// The robot and the task.
+    #[command(flatten)]
+    pub robot: RobotTask,
+    /// Environments stepped in lockstep.
+    #[arg(long, default_value_t = 8)]
+    pub envs: usize,
+    /// Print one JSON object.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `nge bench policy FILE --task T`.
+pub fn run_bench_policy(a: BenchPolicyArgs) -> Result<i32> {
+    if !a.seconds.is_finite() || a.seconds <= 0.0 {
+        bail!("--seconds must be positive");
+    }
+    let (s, task) = a.robot.load()?;
+    let b = crate::policy::bench::policy_bench(&s, &task, a.seconds);
+    if a.json {
+        println!("{}", serde_json::to_string(&b)?);
+    } else {
+        for f in &b.forward {
+            println!(
+                "forward B={:<3} {:8.1} us per call, {:7.2} us per env step",
+                f.batch, f.us_per_call, f.us_per_env_step
+            );
+        }
+        println!("PPO update: {:.2} us per sample and epoch", b.train_us_per_sample);
+        println!(
+            "simulation: {:.2} us per env step; forward at B=32 is {:.0}% of it",
+            b.sim_us_per_env_step,
+            b.forward32_over_sim * 100.0
+        );
+    }
+    Ok(0)
+}
+
+/// `nge bench train FILE --task T`.
+pub fn run_bench_train(a: BenchTrainArgs) -> Result<i32> {
+    let (s, task) = a.robot.load()?;
+    let b = crate::policy::bench::train_bench(&s, &task, a.envs.max(1));
+    if a.json {
+        println!("{}", serde_json::to_string(&b)?);
+    } else {
+        println!(
+            "{} steps: {:.0} env steps/s end to end ({:.1}% of simulation's {:.0})",
+            b.steps,
+            b.env_steps_per_s,
+            b.fraction_of_sim * 100.0,
+            b.sim_env_steps_per_s
+        );
+        println!("rollout {:.2} s, PPO epochs {:.2} s", b.rollout_secs, b.optimize_secs);
+    }
+    Ok(0)
 }
 
 /// `nge bench sim`.

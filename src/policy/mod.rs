@@ -2,6 +2,7 @@
 //! robot's graph, so one VarStore fits every topology of a task. (PPO, the normalizer, the MLP
 //! baselines and checkpoints land here with the policy issue.)
 
+pub mod bench;
 pub mod checkpoint;
 pub mod gnn;
 pub mod normalize;

@@ -75,6 +75,10 @@ pub struct UpdateStats {
     pub policy_loss: f64,
     /// Mean value loss.
     pub value_loss: f64,
+    /// Seconds spent collecting the rollout.
+    pub rollout_secs: f64,
+    /// Seconds spent in the PPO epochs.
+    pub optimize_secs: f64,
 }
 
 /// A policy being trained: network, optimizer, normalizers, learning rate.
@@ -136,17 +140,21 @@ impl Trainer {
     pub fn update(&mut self, species: &Species, env: &mut VecEnv, hidden: &mut Tensor) -> UpdateStats {
         let g = GraphTensors::new(&species.graph, self.net.config.aggregation);
         let episodes_before = env.episodes.len();
+        let t0 = std::time::Instant::now();
         let (batch, steps) = tch::no_grad(|| self.collect(&g, env, hidden));
+        let rollout_secs = t0.elapsed().as_secs_f64();
         let finished = &env.episodes[episodes_before..];
         let mean_return = if finished.is_empty() {
             f64::NAN
         } else {
             finished.iter().map(|e| e.ret).sum::<f64>() / finished.len() as f64
         };
+        let t1 = std::time::Instant::now();
         let (kl, policy_loss, value_loss) = self.optimize(&g, &batch);
+        let optimize_secs = t1.elapsed().as_secs_f64();
         self.lr = adapt_lr(self.lr, kl, self.cfg.target_kl);
         self.opt.set_lr(self.lr);
-        UpdateStats { steps, mean_return, kl, lr: self.lr, policy_loss, value_loss }
+        UpdateStats { steps, mean_return, kl, lr: self.lr, policy_loss, value_loss, rollout_secs, optimize_secs }
     }
 
     fn collect(&mut self, g: &GraphTensors, env: &mut VecEnv, hidden: &mut Tensor) -> (Batch, usize) {

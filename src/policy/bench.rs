@@ -1,0 +1,123 @@
+//! Measurements behind `nge bench policy` and `nge bench train`: the batched forward's cost per
+//! environment step, the PPO update's cost per sample, and end-to-end training throughput.
+
+use super::gnn::{GnnConfig, GraphTensors, KINDS, NerveNet};
+use super::train::{PpoConfig, Trainer};
+use crate::sim::obs::features;
+use crate::sim::rollout::bench as sim_bench;
+use crate::sim::{Species, TaskConfig, VecEnv};
+use serde::Serialize;
+use std::time::Instant;
+use tch::{Device, Tensor, nn};
+
+/// Forward cost at one batch size.
+#[derive(Debug, Clone, Serialize)]
+pub struct ForwardCost {
+    /// Environments per forward.
+    pub batch: usize,
+    /// Microseconds per forward call.
+    pub us_per_call: f64,
+    /// Microseconds per environment step (per call / batch).
+    pub us_per_env_step: f64,
+}
+
+/// `nge bench policy`'s numbers.
+#[derive(Debug, Clone, Serialize)]
+pub struct PolicyBench {
+    /// Forward cost at B = 1, 8, 32.
+    pub forward: Vec<ForwardCost>,
+    /// PPO update (10 epochs, forward and backward) per sample and epoch, microseconds.
+    pub train_us_per_sample: f64,
+    /// Simulation cost per environment step (VecEnv, 8 envs), microseconds.
+    pub sim_us_per_env_step: f64,
+    /// Forward at B = 32 over simulation, per environment step.
+    pub forward32_over_sim: f64,
+}
+
+/// Forward cost of the default network on a species at a batch size, over about `seconds`.
+pub fn forward_cost(species: &Species, task: &TaskConfig, batch: usize, seconds: f64) -> ForwardCost {
+    let vs = nn::VarStore::new(Device::Cpu);
+    let net = NerveNet::new(&vs.root(), GnnConfig::default());
+    let g = GraphTensors::new(&species.graph, net.config.aggregation);
+    let env = VecEnv::new(species, task, batch, 0);
+    let l = &env.layout;
+    let counts = [1, l.bodies.len(), l.joints.len(), l.tendons.len()];
+    let bufs = [&env.obs.root, &env.obs.body, &env.obs.joint, &env.obs.tendon];
+    let obs: Vec<Tensor> = KINDS
+        .iter()
+        .zip(counts)
+        .zip(bufs)
+        .map(|((&k, n), buf)| Tensor::from_slice(buf).view([batch as i64, n as i64, features(k) as i64]))
+        .collect();
+    let h = net.zero_state(&g, batch as i64);
+    let start = Instant::now();
+    let mut calls = 0usize;
+    tch::no_grad(|| {
+        while start.elapsed().as_secs_f64() < seconds {
+            let _ = net.step(&g, &obs, &h);
+            calls += 1;
+        }
+    });
+    let us = start.elapsed().as_secs_f64() * 1e6 / calls.max(1) as f64;
+    ForwardCost { batch, us_per_call: us, us_per_env_step: us / batch as f64 }
+}
+
+/// One PPO update (2000 steps, the reference's settings) on a fresh policy.
+pub fn one_update(species: &Species, task: &TaskConfig, envs: usize) -> super::train::UpdateStats {
+    let cfg = PpoConfig { envs, ..PpoConfig::default() };
+    let mut trainer = Trainer::new(GnnConfig::default(), cfg);
+    let mut env = VecEnv::new(species, task, envs, 0);
+    let g = GraphTensors::new(&species.graph, trainer.net.config.aggregation);
+    let mut hidden = trainer.net.zero_state(&g, envs as i64);
+    trainer.update(species, &mut env, &mut hidden)
+}
+
+/// Everything `nge bench policy` reports.
+pub fn policy_bench(species: &Species, task: &TaskConfig, seconds: f64) -> PolicyBench {
+    tch::set_num_threads(1);
+    let forward: Vec<ForwardCost> = [1, 8, 32].iter().map(|&b| forward_cost(species, task, b, seconds)).collect();
+    let u = one_update(species, task, 8);
+    let epochs = PpoConfig::default().epochs as f64;
+    let sim = sim_bench(species, task, 8, seconds);
+    let sim_us = 1e6 / sim.env_steps_per_s;
+    PolicyBench {
+        train_us_per_sample: u.optimize_secs * 1e6 / (u.steps as f64 * epochs),
+        sim_us_per_env_step: sim_us,
+        forward32_over_sim: forward[2].us_per_env_step / sim_us,
+        forward,
+    }
+}
+
+/// `nge bench train`'s numbers.
+#[derive(Debug, Clone, Serialize)]
+pub struct TrainBench {
+    /// Environment steps in the iteration.
+    pub steps: usize,
+    /// Environment steps per second, rollout and update together.
+    pub env_steps_per_s: f64,
+    /// Seconds collecting the rollout.
+    pub rollout_secs: f64,
+    /// Seconds in the PPO epochs.
+    pub optimize_secs: f64,
+    /// The VecEnv's pure simulation rate (8 envs), for comparison.
+    pub sim_env_steps_per_s: f64,
+    /// `env_steps_per_s / sim_env_steps_per_s`.
+    pub fraction_of_sim: f64,
+}
+
+/// One PPO iteration of 2000 steps, end to end.
+pub fn train_bench(species: &Species, task: &TaskConfig, envs: usize) -> TrainBench {
+    tch::set_num_threads(1);
+    let u = one_update(species, task, envs);
+    let total = u.rollout_secs + u.optimize_secs;
+    let sim = sim_bench(species, task, envs, 2.0).env_steps_per_s;
+    let rate = u.steps as f64 / total;
+    TrainBench {
+        steps: u.steps,
+        env_steps_per_s: rate,
+        rollout_secs: u.rollout_secs,
+        optimize_secs: u.optimize_secs,
+        sim_env_steps_per_s: sim,
+        fraction_of_sim: rate / sim,
+    }
+}
