@@ -253,3 +253,14 @@ fn task_settings_can_be_overridden_from_toml() {
     let err = base.with_overrides("frameskip = 4", "t.toml").unwrap_err().to_string();
     assert!(err.contains("unknown key 'frameskip'"), "{err}");
 }
+
+#[test]
+fn many_episodes_run_in_bounded_rounds() {
+    let task = short("walker", 5);
+    let s = species(&assets()[3], &task);
+    let n = nge::sim::rollout::MAX_LOCKSTEP + 8;
+    let a = rollout(&s, &task, FixedPolicy::Random, n, 2);
+    assert_eq!(a.returns.len(), n);
+    assert_eq!(a.lengths, vec![5; n]);
+    assert_eq!(a.returns, rollout(&s, &task, FixedPolicy::Random, n, 2).returns);
+}

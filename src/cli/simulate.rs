@@ -129,6 +129,9 @@ pub fn run_bench_policy(a: BenchPolicyArgs) -> Result<i32> {
 
 /// `nge bench train FILE --task T`.
 pub fn run_bench_train(a: BenchTrainArgs) -> Result<i32> {
+    if a.envs == 0 || a.envs > 4096 {
+        bail!("--envs must be in 1..=4096");
+    }
     let (s, task) = a.robot.load()?;
     let b = crate::policy::bench::train_bench(&s, &task, a.envs.max(1));
     if a.json {
@@ -165,8 +168,8 @@ pub struct BenchSimArgs {
 
 /// `nge rollout FILE --task T`.
 pub fn run_rollout(a: RolloutArgs) -> Result<i32> {
-    if a.episodes == 0 {
-        bail!("--episodes must be at least 1");
+    if a.episodes == 0 || a.episodes > 100_000 {
+        bail!("--episodes must be in 1..=100000");
     }
     let (s, task) = a.robot.load()?;
     let r = match a.policy.as_str() {
@@ -193,8 +196,8 @@ pub fn run_rollout(a: RolloutArgs) -> Result<i32> {
 
 /// `nge bench sim FILE --task T`.
 pub fn run_bench_sim(a: BenchSimArgs) -> Result<i32> {
-    if a.envs == 0 || !a.seconds.is_finite() || a.seconds <= 0.0 {
-        bail!("--envs and --seconds must be positive");
+    if a.envs == 0 || a.envs > 4096 || !a.seconds.is_finite() || a.seconds <= 0.0 {
+        bail!("--envs must be in 1..=4096 and --seconds positive");
     }
     let (s, task) = a.robot.load()?;
     let b = bench(&s, &task, a.envs, a.seconds);

@@ -36,6 +36,7 @@ pub struct TrainArgs {
 pub fn run(a: TrainArgs) -> Result<i32> {
     tch::manual_seed(a.seed as i64);
     tch::set_num_threads(1);
+    anyhow::ensure!((1..=4096).contains(&a.envs), "--envs must be in 1..=4096");
     let (species, task) = a.robot.load()?;
     let (mut trainer, mut steps, mut updates) = if a.resume {
         let (t, s) = checkpoint::load(&a.out).context("--resume needs a checkpoint in --out")?;

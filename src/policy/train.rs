@@ -296,8 +296,19 @@ pub fn log_prob(action: &Tensor, mean: &Tensor, log_std: &Tensor) -> Tensor {
     per.sum_dim_intlist(&[-1i64][..], false, Kind::Float)
 }
 
-/// Runs `episodes` episodes (one environment each, in lockstep) with the policy's mean action.
+/// Runs `episodes` episodes with the policy's mean action, in rounds of up to
+/// `sim::rollout::MAX_LOCKSTEP` environments in lockstep.
 pub fn evaluate(
+    trainer: &mut Trainer,
+    species: &Species,
+    task: &crate::sim::TaskConfig,
+    episodes: usize,
+    seed: u64,
+) -> crate::sim::rollout::RolloutResult {
+    crate::sim::rollout::in_rounds(episodes, seed, |n, s| evaluate_round(trainer, species, task, n, s))
+}
+
+fn evaluate_round(
     trainer: &mut Trainer,
     species: &Species,
     task: &crate::sim::TaskConfig,

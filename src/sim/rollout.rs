@@ -33,8 +33,42 @@ pub struct RolloutResult {
     pub invalid: Option<String>,
 }
 
-/// Runs `episodes` episodes of a fixed policy (one environment per episode, in lockstep).
+/// Most environments one rollout round steps in lockstep (memory stays bounded for any count).
+pub const MAX_LOCKSTEP: usize = 32;
+
+/// Runs `episodes` episodes of a fixed policy: rounds of up to [`MAX_LOCKSTEP`] environments in
+/// lockstep, one episode each.
 pub fn rollout(species: &Species, task: &TaskConfig, policy: FixedPolicy, episodes: usize, seed: u64) -> RolloutResult {
+    in_rounds(episodes, seed, |n, s| rollout_round(species, task, policy, n, s))
+}
+
+/// Runs `episodes` episodes as rounds of at most [`MAX_LOCKSTEP`]: `round(n, seed)` runs `n`
+/// episodes in lockstep. Stops early when the species turns out invalid.
+pub fn in_rounds(episodes: usize, seed: u64, mut round: impl FnMut(usize, u64) -> RolloutResult) -> RolloutResult {
+    let mut all = RolloutResult { returns: Vec::new(), lengths: Vec::new(), invalid: None };
+    let mut k = 0u64;
+    while all.returns.len() < episodes.max(1) && all.invalid.is_none() {
+        let n = (episodes.max(1) - all.returns.len()).min(MAX_LOCKSTEP);
+        let r = round(n, seed.wrapping_add(k.wrapping_mul(0x5851_F42D)));
+        let short = r.returns.len() < n;
+        all.returns.extend(r.returns);
+        all.lengths.extend(r.lengths);
+        all.invalid = r.invalid;
+        if short && all.invalid.is_none() {
+            break;
+        }
+        k += 1;
+    }
+    all
+}
+
+fn rollout_round(
+    species: &Species,
+    task: &TaskConfig,
+    policy: FixedPolicy,
+    episodes: usize,
+    seed: u64,
+) -> RolloutResult {
     let mut env = VecEnv::new(species, task, episodes.max(1), seed);
     let mut rng = ChaCha8Rng::seed_from_u64(seed.wrapping_add(1));
     let mut actions = vec![0.0f32; env.envs() * env.nu()];
