@@ -73,7 +73,7 @@ rust_toolchain() {
 }
 
 demo() {
-  step "building nge (release; the first build takes about 12 minutes on 2 cores)"
+  step "building nge (release; the first build takes about 15 minutes on 2 cores)"
   cargo build --release --locked || fail "cargo build failed"
   local nge; nge="$(cargo metadata --format-version 1 --no-deps | "$VENV/bin/python" -c 'import json,sys; print(json.load(sys.stdin)["target_directory"])')/release/nge"
   mkdir -p runs/quickstart
