@@ -5,22 +5,13 @@ mod common;
 use common::*;
 use nge::mjcf::mutate::mutate;
 use nge::mjcf::{Document, Op, Request};
-use nge::policy::gnn::{GnnConfig, GraphTensors, KINDS, NerveNet};
+use nge::policy::gnn::{GnnConfig, GraphTensors, NerveNet};
 use nge::sim::{Species, TaskConfig, VecEnv};
 use rand::SeedableRng;
 use tch::{Device, Tensor, nn};
 
 fn obs_tensors(env: &VecEnv) -> Vec<Tensor> {
-    let b = env.envs() as i64;
-    let l = &env.layout;
-    let counts = [1, l.bodies.len(), l.joints.len(), l.tendons.len()];
-    let bufs = [&env.obs.root, &env.obs.body, &env.obs.joint, &env.obs.tendon];
-    KINDS
-        .iter()
-        .zip(counts)
-        .zip(bufs)
-        .map(|((&k, n), buf)| Tensor::from_slice(buf).view([b, n as i64, nge::sim::obs::features(k) as i64]))
-        .collect()
+    nge::policy::gnn::obs_tensors(&env.obs, &env.layout, None)
 }
 
 fn run(net: &NerveNet, s: &Species, task: &TaskConfig) -> (Tensor, Tensor) {

@@ -55,7 +55,7 @@ fn ppo_reaches_near_optimal_return_on_a_cart() {
     let mut h = trainer.net.zero_state(&g, 1);
     eprintln!("training returns: {log:.1?}");
     let learned = episode_return(&species, &task, &mut |env| {
-        let (a, h2) = trainer.act(&species, env, &h);
+        let (a, h2) = trainer.act(&g, env, &h);
         h = h2;
         a
     });

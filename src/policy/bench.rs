@@ -1,14 +1,13 @@
 //! Measurements behind `nge bench policy` and `nge bench train`: the batched forward's cost per
 //! environment step, the PPO update's cost per sample, and end-to-end training throughput.
 
-use super::gnn::{GnnConfig, GraphTensors, KINDS, NerveNet};
+use super::gnn::{GnnConfig, GraphTensors, NerveNet, obs_tensors};
 use super::train::{PpoConfig, Trainer};
-use crate::sim::obs::features;
 use crate::sim::rollout::bench as sim_bench;
 use crate::sim::{Species, TaskConfig, VecEnv};
 use serde::Serialize;
 use std::time::Instant;
-use tch::{Device, Tensor, nn};
+use tch::{Device, nn};
 
 /// Forward cost at one batch size.
 #[derive(Debug, Clone, Serialize)]
@@ -40,15 +39,7 @@ pub fn forward_cost(species: &Species, task: &TaskConfig, batch: usize, seconds:
     let net = NerveNet::new(&vs.root(), GnnConfig::default());
     let g = GraphTensors::new(&species.graph, net.config.aggregation);
     let env = VecEnv::new(species, task, batch, 0);
-    let l = &env.layout;
-    let counts = [1, l.bodies.len(), l.joints.len(), l.tendons.len()];
-    let bufs = [&env.obs.root, &env.obs.body, &env.obs.joint, &env.obs.tendon];
-    let obs: Vec<Tensor> = KINDS
-        .iter()
-        .zip(counts)
-        .zip(bufs)
-        .map(|((&k, n), buf)| Tensor::from_slice(buf).view([batch as i64, n as i64, features(k) as i64]))
-        .collect();
+    let obs = obs_tensors(&env.obs, &env.layout, None);
     let h = net.zero_state(&g, batch as i64);
     let start = Instant::now();
     let mut calls = 0usize;

@@ -142,6 +142,31 @@ impl GraphTensors {
     }
 }
 
+/// One environment batch's observations as the network's per-kind inputs `[B, n_k, F_k]`,
+/// normalized by `norms` (one per kind, in [`KINDS`] order) when given.
+pub fn obs_tensors(
+    obs: &obs::ObsBuffers,
+    layout: &obs::ObsLayout,
+    norms: Option<&[super::RunningNorm]>,
+) -> Vec<Tensor> {
+    let counts = [1, layout.bodies.len(), layout.joints.len(), layout.tendons.len()];
+    let bufs = [&obs.root, &obs.body, &obs.joint, &obs.tendon];
+    let b = obs.envs as i64;
+    let mut out = Vec::with_capacity(KINDS.len());
+    for (i, (&k, buf)) in KINDS.iter().zip(bufs).enumerate() {
+        let t = match norms {
+            Some(n) => {
+                let mut x = buf.clone();
+                n[i].apply(&mut x);
+                Tensor::from_slice(&x)
+            }
+            None => Tensor::from_slice(buf),
+        };
+        out.push(t.view([b, counts[i] as i64, obs_features(k)]));
+    }
+    out
+}
+
 /// A GRU cell whose parameters live under one path.
 #[derive(Debug)]
 struct GruCell {

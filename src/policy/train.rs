@@ -3,7 +3,7 @@
 //! truncated back-propagation chunks (Γ steps replayed from the stored GRU state), Adam with a
 //! global grad-norm clip and the KL-adaptive learning rate.
 
-use super::gnn::{GnnConfig, GraphTensors, KINDS, NerveNet};
+use super::gnn::{GnnConfig, GraphTensors, KINDS, NerveNet, obs_tensors};
 use super::normalize::RunningNorm;
 use super::ppo::{GaeConfig, Trajectory, adapt_lr, clipped_surrogate, gae};
 use crate::sim::obs::{ObsBuffers, features};
@@ -120,20 +120,13 @@ impl Trainer {
         Trainer { vs, net, norms, lr: cfg.lr, cfg, opt }
     }
 
+    /// Normalized network inputs; `update` first adds the observations to the statistics.
     fn obs_tensors(&mut self, obs: &ObsBuffers, env: &VecEnv, update: bool) -> Vec<Tensor> {
-        let b = env.envs() as i64;
-        let counts = [1, env.layout.bodies.len(), env.layout.joints.len(), env.layout.tendons.len()];
-        let bufs = [&obs.root, &obs.body, &obs.joint, &obs.tendon];
-        let mut out = Vec::new();
-        for (i, (&k, buf)) in KINDS.iter().zip(bufs).enumerate() {
-            if update {
-                self.norms[i].update(buf);
-            }
-            let mut x = buf.clone();
-            self.norms[i].apply(&mut x);
-            out.push(Tensor::from_slice(&x).view([b, counts[i] as i64, features(k) as i64]));
+        if update {
+            let bufs = [&obs.root, &obs.body, &obs.joint, &obs.tendon];
+            self.norms.iter_mut().zip(bufs).for_each(|(n, b)| n.update(b));
         }
-        out
+        obs_tensors(obs, &env.layout, Some(&self.norms))
     }
 
     /// Collects `steps_per_update` steps and performs one PPO update.
@@ -166,7 +159,7 @@ impl Trainer {
         let mut tr = Trajectory { envs: b, ..Default::default() };
         let mut start = vec![1f32; b];
         for _ in 0..t_len {
-            let obs = self.obs_tensors(&env.obs.clone(), env, true);
+            let obs = self.obs_tensors(&env.obs, env, true);
             let step = self.net.step(g, &obs, hidden);
             let std = step.log_std.exp();
             let action = &step.mean + step.mean.randn_like() * &std;
@@ -188,7 +181,7 @@ impl Trainer {
             let keep = Tensor::from_slice(&done.iter().map(|d| 1.0 - d).collect::<Vec<f32>>()).view([b as i64, 1, 1]);
             *hidden = step.hidden * keep;
         }
-        let last = self.obs_tensors(&env.obs.clone(), env, false);
+        let last = self.obs_tensors(&env.obs, env, false);
         tr.last_values = Vec::try_from(self.net.step(g, &last, hidden).value).unwrap_or_default();
         let (adv, ret) = gae(&tr, self.cfg.gae);
         let adv = Tensor::from_slice(&adv);
@@ -211,7 +204,7 @@ impl Trainer {
         if !env.truncated.iter().any(|&t| t) {
             return vec![0.0; env.envs()];
         }
-        let obs = self.obs_tensors(&env.terminal_obs.clone(), env, false);
+        let obs = self.obs_tensors(&env.terminal_obs, env, false);
         Vec::try_from(self.net.step(g, &obs, hidden).value).unwrap_or_default()
     }
 
@@ -281,10 +274,9 @@ impl Trainer {
     }
 
     /// The deterministic action (the Gaussian mean) for the current observations.
-    pub fn act(&mut self, species: &Species, env: &VecEnv, hidden: &Tensor) -> (Vec<f32>, Tensor) {
-        let g = GraphTensors::new(&species.graph, self.net.config.aggregation);
-        let obs = self.obs_tensors(&env.obs.clone(), env, false);
-        let step = tch::no_grad(|| self.net.step(&g, &obs, hidden));
+    pub fn act(&mut self, g: &GraphTensors, env: &VecEnv, hidden: &Tensor) -> (Vec<f32>, Tensor) {
+        let obs = self.obs_tensors(&env.obs, env, false);
+        let step = tch::no_grad(|| self.net.step(g, &obs, hidden));
         (Vec::try_from(step.mean.flatten(0, -1)).unwrap_or_default(), step.hidden)
     }
 }
@@ -320,7 +312,7 @@ fn evaluate_round(
     let mut hidden = trainer.net.zero_state(&g, env.envs() as i64);
     let mut first: Vec<Option<crate::sim::Episode>> = vec![None; env.envs()];
     while first.iter().any(Option::is_none) && env.invalid.is_none() {
-        let (a, h) = trainer.act(species, &env, &hidden);
+        let (a, h) = trainer.act(&g, &env, &hidden);
         let before = env.episodes.len();
         env.step(&a);
         let mut done = env.episodes[before..].iter();
