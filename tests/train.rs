@@ -4,7 +4,7 @@
 mod common;
 use common::*;
 use nge::mjcf::Document;
-use nge::policy::GnnConfig;
+use nge::policy::NetConfig;
 use nge::policy::train::{PpoConfig, Trainer};
 use nge::sim::{Species, TaskConfig, VecEnv};
 
@@ -28,8 +28,8 @@ fn episode_return(species: &Species, task: &TaskConfig, policy: &mut dyn FnMut(&
     env.episodes[0].ret
 }
 
-#[test]
-fn ppo_reaches_near_optimal_return_on_a_cart() {
+/// Trains the network `net` picks for the cart's graph; asserts a near-optimal greedy return.
+fn learns_the_cart(net: impl Fn(&nge::policy::GraphTensors) -> NetConfig) {
     tch::manual_seed(0);
     tch::set_num_threads(1);
     let dir = tempdir();
@@ -40,18 +40,17 @@ fn ppo_reaches_near_optimal_return_on_a_cart() {
     let idle = episode_return(&species, &task, &mut |_| vec![0.0]);
     assert!(best > 30.0 && idle.abs() < 1.0, "best {best}, idle {idle}");
     let cfg = PpoConfig { steps_per_update: 800, envs: 8, ..PpoConfig::default() };
-    let mut trainer = Trainer::new(GnnConfig::default(), cfg.clone());
+    let g = nge::policy::GraphTensors::new(&species.graph, nge::policy::gnn::Aggregation::Mean);
+    let mut trainer = Trainer::new(net(&g), cfg.clone());
+    assert!(trainer.net.fits(&g));
     let mut env = VecEnv::new(&species, &task, cfg.envs, 1);
-    let mut hidden = trainer
-        .net
-        .zero_state(&nge::policy::GraphTensors::new(&species.graph, trainer.net.config.aggregation), cfg.envs as i64);
+    let mut hidden = trainer.net.zero_state(&g, cfg.envs as i64);
     let mut log = Vec::new();
     for _ in 0..25 {
         let s = trainer.update(&species, &mut env, &mut hidden);
         assert!(s.kl.is_finite() && s.value_loss.is_finite(), "{s:?}");
         log.push(s.mean_return);
     }
-    let g = nge::policy::GraphTensors::new(&species.graph, trainer.net.config.aggregation);
     let mut h = trainer.net.zero_state(&g, 1);
     eprintln!("training returns: {log:.1?}");
     let learned = episode_return(&species, &task, &mut |env| {
@@ -63,6 +62,32 @@ fn ppo_reaches_near_optimal_return_on_a_cart() {
 }
 
 #[test]
+fn ppo_with_the_graph_network_reaches_near_optimal_return_on_a_cart() {
+    learns_the_cart(|_| NetConfig::default());
+}
+
+#[test]
+fn ppo_with_the_mlp_baseline_and_without_messages_reaches_near_optimal_return() {
+    learns_the_cart(|g| NetConfig::Mlp(nge::policy::mlp::MlpConfig::for_graph(g)));
+    learns_the_cart(|_| NetConfig::Gnn(nge::policy::GnnConfig { message_passing: false, ..Default::default() }));
+}
+
+#[test]
+fn an_mlp_fits_only_its_own_graph() {
+    let parent = Document::load(&assets()[2]).unwrap();
+    let task = TaskConfig::named("cheetah", None).unwrap();
+    let s = Species::new(&parent, &task).unwrap();
+    let g = nge::policy::GraphTensors::new(&s.graph, nge::policy::gnn::Aggregation::Mean);
+    let net = NetConfig::Mlp(nge::policy::mlp::MlpConfig::for_graph(&g));
+    let trainer = Trainer::new(net, PpoConfig::default());
+    assert!(trainer.net.fits(&g));
+    let other =
+        Species::new(&Document::load(&assets()[0]).unwrap(), &TaskConfig::named("fish", None).unwrap()).unwrap();
+    let g2 = nge::policy::GraphTensors::new(&other.graph, nge::policy::gnn::Aggregation::Mean);
+    assert!(!trainer.net.fits(&g2), "the fish's graph differs from the cheetah's");
+}
+
+#[test]
 fn train_writes_checkpoints_resumes_and_rollout_uses_them() {
     let dir = tempdir();
     let f = write(dir.path(), "cart.xml", CART);
@@ -70,6 +95,7 @@ fn train_writes_checkpoints_resumes_and_rollout_uses_them() {
     let train = |steps: &str, resume: bool| {
         let mut c = nge();
         c.args(["train", f.to_str().unwrap(), "--task", "forward", "--steps", steps, "--out", out.to_str().unwrap()]);
+        c.args(["--net", "mlp"]);
         if resume {
             c.arg("--resume");
         }
@@ -83,6 +109,7 @@ fn train_writes_checkpoints_resumes_and_rollout_uses_them() {
     let stats: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("stats.json")).unwrap()).unwrap();
     assert_eq!(stats["updates"], 1);
+    assert_eq!(stats["net"]["kind"], "mlp");
     train("4000", true);
     let metrics = std::fs::read_to_string(out.join("metrics.jsonl")).unwrap();
     let lines: Vec<serde_json::Value> = metrics.lines().map(|l| serde_json::from_str(l).unwrap()).collect();

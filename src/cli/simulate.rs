@@ -96,6 +96,9 @@ pub struct BenchTrainArgs {
     /// Environments stepped in lockstep.
     #[arg(long, default_value_t = 8)]
     pub envs: usize,
+    /// PPO settings.
+    #[command(flatten)]
+    pub ppo: super::train::PpoArgs,
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
@@ -133,7 +136,9 @@ pub fn run_bench_train(a: BenchTrainArgs) -> Result<i32> {
         bail!("--envs must be in 1..=4096");
     }
     let (s, task) = a.robot.load()?;
-    let b = crate::policy::bench::train_bench(&s, &task, a.envs.max(1));
+    let cfg = a.ppo.apply(crate::policy::train::PpoConfig { envs: a.envs, ..Default::default() })?;
+    tch::set_num_threads(a.ppo.threads as i32);
+    let b = crate::policy::bench::train_bench(&s, &task, cfg);
     if a.json {
         println!("{}", serde_json::to_string(&b)?);
     } else {

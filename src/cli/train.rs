@@ -1,7 +1,7 @@
 //! `nge train`: PPO on a fixed design, with checkpoints, metrics and a progress bar.
 
 use crate::policy::train::{PpoConfig, Trainer};
-use crate::policy::{GnnConfig, GraphTensors, checkpoint};
+use crate::policy::{GnnConfig, GraphTensors, NetConfig, checkpoint};
 use crate::sim::VecEnv;
 use anyhow::{Context, Result};
 use clap::Args;
@@ -30,25 +30,112 @@ pub struct TrainArgs {
     /// Continue from the checkpoint in --out (the optimizer's moments start afresh).
     #[arg(long)]
     pub resume: bool,
+    /// The policy network: gnn (NerveNet++), bodyshare (the GNN without messages) or mlp (a
+    /// 3-layer MLP on the flat observation). Ignored with --resume.
+    #[arg(long, value_enum, default_value_t = NetKind::Gnn)]
+    pub net: NetKind,
+    /// PPO settings.
+    #[command(flatten)]
+    pub ppo: PpoArgs,
+}
+
+/// The networks a command line can pick.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum NetKind {
+    /// NerveNet++ (shared across topologies).
+    Gnn,
+    /// NerveNet++ without message passing (ESS-BodyShare).
+    Bodyshare,
+    /// A 3-layer MLP on the flat observation (ESS-Sims, RGS).
+    Mlp,
+}
+
+impl NetKind {
+    /// The network's configuration for a graph.
+    pub fn config(self, g: &GraphTensors) -> NetConfig {
+        match self {
+            NetKind::Gnn => NetConfig::default(),
+            NetKind::Bodyshare => NetConfig::Gnn(GnnConfig { message_passing: false, ..GnnConfig::default() }),
+            NetKind::Mlp => NetConfig::Mlp(crate::policy::mlp::MlpConfig::for_graph(g)),
+        }
+    }
+}
+
+/// PPO settings a command line may override (defaults: the reference implementation's).
+#[derive(Debug, Clone, Default, Args)]
+pub struct PpoArgs {
+    /// Epochs over each batch [default: 10].
+    #[arg(long)]
+    pub epochs: Option<usize>,
+    /// Samples (env steps) per minibatch [default: 64].
+    #[arg(long)]
+    pub minibatch: Option<usize>,
+    /// Environment steps per PPO update [default: 2000].
+    #[arg(long)]
+    pub steps_per_update: Option<usize>,
+    /// Truncated back-propagation length Γ [default: 4].
+    #[arg(long)]
+    pub bptt: Option<usize>,
+    /// Initial learning rate [default: 3e-4].
+    #[arg(long)]
+    pub lr: Option<f64>,
+    /// Entropy bonus weight [default: 0].
+    #[arg(long)]
+    pub entropy: Option<f64>,
+    /// libtorch threads [default: 1, the fastest at these sizes].
+    #[arg(long, default_value_t = 1)]
+    pub threads: usize,
+}
+
+impl PpoArgs {
+    /// `cfg` with the given overrides, each checked.
+    pub fn apply(&self, mut cfg: PpoConfig) -> Result<PpoConfig> {
+        let within = |v: Option<usize>, lo: usize, hi: usize, name: &str| -> Result<Option<usize>> {
+            match v {
+                Some(x) if !(lo..=hi).contains(&x) => anyhow::bail!("--{name} must be in {lo}..={hi}"),
+                v => Ok(v),
+            }
+        };
+        let real = |v: Option<f64>, lo: f64, hi: f64, name: &str| -> Result<Option<f64>> {
+            match v {
+                Some(x) if !(x.is_finite() && (lo..=hi).contains(&x)) => {
+                    anyhow::bail!("--{name} must be in {lo}..={hi}")
+                }
+                v => Ok(v),
+            }
+        };
+        anyhow::ensure!((1..=64).contains(&self.threads), "--threads must be in 1..=64");
+        cfg.epochs = within(self.epochs, 1, 100, "epochs")?.unwrap_or(cfg.epochs);
+        cfg.minibatch = within(self.minibatch, 1, 1_000_000, "minibatch")?.unwrap_or(cfg.minibatch);
+        cfg.steps_per_update =
+            within(self.steps_per_update, 1, 10_000_000, "steps-per-update")?.unwrap_or(cfg.steps_per_update);
+        cfg.bptt = within(self.bptt, 1, 1000, "bptt")?.unwrap_or(cfg.bptt);
+        cfg.lr = real(self.lr, 1e-8, 1.0, "lr")?.unwrap_or(cfg.lr);
+        cfg.entropy = real(self.entropy, 0.0, 1.0, "entropy")?.unwrap_or(cfg.entropy);
+        Ok(cfg)
+    }
 }
 
 /// `nge train FILE --task T`.
 pub fn run(a: TrainArgs) -> Result<i32> {
     tch::manual_seed(a.seed as i64);
-    tch::set_num_threads(1);
+    let ppo = a.ppo.apply(PpoConfig { envs: a.envs.max(1), ..PpoConfig::default() })?;
+    tch::set_num_threads(a.ppo.threads as i32);
     anyhow::ensure!((1..=4096).contains(&a.envs), "--envs must be in 1..=4096");
     let (species, task) = a.robot.load()?;
     let (mut trainer, mut steps, mut updates) = if a.resume {
         let (t, s) = checkpoint::load(&a.out).context("--resume needs a checkpoint in --out")?;
         (t, s.steps, s.updates)
     } else {
-        let cfg = PpoConfig { envs: a.envs.max(1), ..PpoConfig::default() };
-        (Trainer::new(GnnConfig::default(), cfg), 0, 0)
+        let g = GraphTensors::new(&species.graph, crate::policy::gnn::Aggregation::Mean);
+        (Trainer::new(a.net.config(&g), ppo), 0, 0)
     };
     std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
     let envs = trainer.cfg.envs;
     let mut env = VecEnv::new(&species, &task, envs, a.seed.wrapping_add(updates as u64));
-    let g = GraphTensors::new(&species.graph, trainer.net.config.aggregation);
+    let g = GraphTensors::new(&species.graph, trainer.net.aggregation());
+    anyhow::ensure!(trainer.net.fits(&g), "the MLP in {} was trained on a robot of another shape", a.out.display());
     let mut hidden = trainer.net.zero_state(&g, envs as i64);
     let bar = indicatif::ProgressBar::new(a.steps as u64);
     bar.set_style(

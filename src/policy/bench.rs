@@ -2,6 +2,7 @@
 //! environment step, the PPO update's cost per sample, and end-to-end training throughput.
 
 use super::gnn::{GnnConfig, GraphTensors, NerveNet, obs_tensors};
+use super::net::NetConfig;
 use super::train::{PpoConfig, Trainer};
 use crate::sim::rollout::bench as sim_bench;
 use crate::sim::{Species, TaskConfig, VecEnv};
@@ -53,12 +54,12 @@ pub fn forward_cost(species: &Species, task: &TaskConfig, batch: usize, seconds:
     ForwardCost { batch, us_per_call: us, us_per_env_step: us / batch as f64 }
 }
 
-/// One PPO update (2000 steps, the reference's settings) on a fresh policy.
-pub fn one_update(species: &Species, task: &TaskConfig, envs: usize) -> super::train::UpdateStats {
-    let cfg = PpoConfig { envs, ..PpoConfig::default() };
-    let mut trainer = Trainer::new(GnnConfig::default(), cfg);
+/// One PPO update with `cfg` on a fresh policy.
+pub fn one_update(species: &Species, task: &TaskConfig, cfg: PpoConfig) -> super::train::UpdateStats {
+    let envs = cfg.envs;
+    let mut trainer = Trainer::new(NetConfig::default(), cfg);
     let mut env = VecEnv::new(species, task, envs, 0);
-    let g = GraphTensors::new(&species.graph, trainer.net.config.aggregation);
+    let g = GraphTensors::new(&species.graph, trainer.net.aggregation());
     let mut hidden = trainer.net.zero_state(&g, envs as i64);
     trainer.update(species, &mut env, &mut hidden)
 }
@@ -67,8 +68,9 @@ pub fn one_update(species: &Species, task: &TaskConfig, envs: usize) -> super::t
 pub fn policy_bench(species: &Species, task: &TaskConfig, seconds: f64) -> PolicyBench {
     tch::set_num_threads(1);
     let forward: Vec<ForwardCost> = [1, 8, 32].iter().map(|&b| forward_cost(species, task, b, seconds)).collect();
-    let u = one_update(species, task, 8);
-    let epochs = PpoConfig::default().epochs as f64;
+    let cfg = PpoConfig { envs: 8, ..PpoConfig::default() };
+    let epochs = cfg.epochs as f64;
+    let u = one_update(species, task, cfg);
     let sim = sim_bench(species, task, 8, seconds);
     let sim_us = 1e6 / sim.env_steps_per_s;
     PolicyBench {
@@ -94,12 +96,16 @@ pub struct TrainBench {
     pub sim_env_steps_per_s: f64,
     /// `env_steps_per_s / sim_env_steps_per_s`.
     pub fraction_of_sim: f64,
+    /// The PPO settings measured.
+    pub ppo: PpoConfig,
+    /// libtorch threads.
+    pub threads: i32,
 }
 
-/// One PPO iteration of 2000 steps, end to end.
-pub fn train_bench(species: &Species, task: &TaskConfig, envs: usize) -> TrainBench {
-    tch::set_num_threads(1);
-    let u = one_update(species, task, envs);
+/// One PPO iteration with `cfg` (libtorch threads as set by the caller), end to end.
+pub fn train_bench(species: &Species, task: &TaskConfig, cfg: PpoConfig) -> TrainBench {
+    let envs = cfg.envs;
+    let u = one_update(species, task, cfg.clone());
     let total = u.rollout_secs + u.optimize_secs;
     let sim = sim_bench(species, task, envs, 2.0).env_steps_per_s;
     let rate = u.steps as f64 / total;
@@ -110,5 +116,7 @@ pub fn train_bench(species: &Species, task: &TaskConfig, envs: usize) -> TrainBe
         optimize_secs: u.optimize_secs,
         sim_env_steps_per_s: sim,
         fraction_of_sim: rate / sim,
+        ppo: cfg,
+        threads: tch::get_num_threads(),
     }
 }

@@ -1,7 +1,7 @@
 //! A trained policy on disk: `policy.safetensors` (the VarStore) and `stats.json` (network and
 //! PPO settings, learning rate, normalizer statistics, steps trained, task). Writes are atomic.
 
-use super::gnn::GnnConfig;
+use super::net::NetConfig;
 use super::normalize::RunningNorm;
 use super::train::{PpoConfig, Trainer};
 use crate::sim::TaskConfig;
@@ -26,8 +26,8 @@ pub enum CheckpointError {
 pub struct Stats {
     /// nge version that wrote it.
     pub nge_version: String,
-    /// Network sizes.
-    pub gnn: GnnConfig,
+    /// Which network, with its sizes.
+    pub net: NetConfig,
     /// PPO settings.
     pub ppo: PpoConfig,
     /// Current learning rate.
@@ -61,7 +61,7 @@ pub fn save(
     std::fs::rename(&tmp, &weights).map_err(|e| io(&weights, e))?;
     let stats = Stats {
         nge_version: env!("CARGO_PKG_VERSION").into(),
-        gnn: trainer.net.config.clone(),
+        net: trainer.net.config(),
         ppo: trainer.cfg.clone(),
         lr: trainer.lr,
         norms: trainer.norms.clone(),
@@ -80,7 +80,7 @@ pub fn load(dir: &Path) -> Result<(Trainer, Stats), CheckpointError> {
     let path = dir.join("stats.json");
     let text = std::fs::read_to_string(&path).map_err(|e| io(&path, e))?;
     let stats: Stats = serde_json::from_str(&text).map_err(|e| io(&path, e))?;
-    let mut trainer = Trainer::new(stats.gnn.clone(), stats.ppo.clone());
+    let mut trainer = Trainer::new(stats.net.clone(), stats.ppo.clone());
     let weights = dir.join("policy.safetensors");
     trainer.vs.load(&weights).map_err(|e| io(&weights, e))?;
     trainer.norms = stats.norms.clone();

@@ -190,7 +190,8 @@ impl GruCell {
     }
 }
 
-fn mlp(p: nn::Path, sizes: &[i64], gain: f64) -> nn::Sequential {
+/// A tanh MLP with orthogonal init (`gain` on every layer).
+pub(crate) fn mlp(p: nn::Path, sizes: &[i64], gain: f64) -> nn::Sequential {
     let mut s = nn::seq();
     for (i, w) in sizes.windows(2).enumerate() {
         let c = nn::LinearConfig { ws_init: nn::Init::Orthogonal { gain }, ..Default::default() };

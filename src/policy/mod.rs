@@ -1,13 +1,16 @@
 //! Policies on tch (libtorch): the NerveNet++ graph network whose weight shapes never depend on the
-//! robot's graph, so one VarStore fits every topology of a task. (PPO, the normalizer, the MLP
-//! baselines and checkpoints land here with the policy issue.)
+//! robot's graph, so one VarStore fits every topology of a task; the MLP baseline; PPO, the running
+//! normalizer, checkpoints and the policy benchmarks.
 
 pub mod bench;
 pub mod checkpoint;
 pub mod gnn;
+pub mod mlp;
+pub mod net;
 pub mod normalize;
 pub mod ppo;
 pub mod train;
 
 pub use gnn::{GnnConfig, GraphTensors, NerveNet};
+pub use net::{Net, NetConfig};
 pub use normalize::RunningNorm;

@@ -3,7 +3,8 @@
 //! truncated back-propagation chunks (Γ steps replayed from the stored GRU state), Adam with a
 //! global grad-norm clip and the KL-adaptive learning rate.
 
-use super::gnn::{GnnConfig, GraphTensors, KINDS, NerveNet, obs_tensors};
+use super::gnn::{GraphTensors, KINDS, obs_tensors};
+use super::net::{Net, NetConfig};
 use super::normalize::RunningNorm;
 use super::ppo::{GaeConfig, Trajectory, adapt_lr, clipped_surrogate, gae};
 use crate::sim::obs::{ObsBuffers, features};
@@ -86,7 +87,7 @@ pub struct Trainer {
     /// Parameters.
     pub vs: nn::VarStore,
     /// The network.
-    pub net: NerveNet,
+    pub net: Net,
     /// Observation statistics per kind.
     pub norms: Vec<RunningNorm>,
     /// Current learning rate.
@@ -112,9 +113,9 @@ struct Batch {
 
 impl Trainer {
     /// A fresh policy.
-    pub fn new(gnn: GnnConfig, cfg: PpoConfig) -> Trainer {
+    pub fn new(net: NetConfig, cfg: PpoConfig) -> Trainer {
         let vs = nn::VarStore::new(Device::Cpu);
-        let net = NerveNet::new(&vs.root(), gnn);
+        let net = Net::new(&vs.root(), net);
         let opt = nn::Adam::default().build(&vs, cfg.lr).expect("Adam over a CPU VarStore");
         let norms = KINDS.iter().map(|&k| RunningNorm::new(features(k))).collect();
         Trainer { vs, net, norms, lr: cfg.lr, cfg, opt }
@@ -131,7 +132,7 @@ impl Trainer {
 
     /// Collects `steps_per_update` steps and performs one PPO update.
     pub fn update(&mut self, species: &Species, env: &mut VecEnv, hidden: &mut Tensor) -> UpdateStats {
-        let g = GraphTensors::new(&species.graph, self.net.config.aggregation);
+        let g = GraphTensors::new(&species.graph, self.net.aggregation());
         let episodes_before = env.episodes.len();
         let t0 = std::time::Instant::now();
         let (batch, steps) = tch::no_grad(|| self.collect(&g, env, hidden));
@@ -308,7 +309,7 @@ fn evaluate_round(
     seed: u64,
 ) -> crate::sim::rollout::RolloutResult {
     let mut env = VecEnv::new(species, task, episodes.max(1), seed);
-    let g = GraphTensors::new(&species.graph, trainer.net.config.aggregation);
+    let g = GraphTensors::new(&species.graph, trainer.net.aggregation());
     let mut hidden = trainer.net.zero_state(&g, env.envs() as i64);
     let mut first: Vec<Option<crate::sim::Episode>> = vec![None; env.envs()];
     while first.iter().any(Option::is_none) && env.invalid.is_none() {
