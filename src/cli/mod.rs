@@ -1,6 +1,7 @@
 //! The command line (clap derive): the only place that prints for humans. Each subcommand is a
 //! small function over the library; errors become one clear line on stderr and exit code 1.
 
+mod evolve;
 mod model;
 mod simulate;
 mod train;
@@ -47,6 +48,16 @@ pub enum Command {
     /// Train the controller of a fixed design with PPO (NerveNet++ policy).
     #[command(after_help = "Example:\n  nge train assets/cheetah.xml --task cheetah --steps 200000 --out runs/cheetah")]
     Train(train::TrainArgs),
+    /// Co-evolve bodies and controllers from random graphs of a template (NGE or a baseline).
+    #[command(
+        after_help = "Examples:\n  nge evolve --task fish --generations 5 --out runs/fish\n  nge evolve --task walker --method ess-sims --budget-steps 2000000\n  nge evolve --task fish --out runs/fish --resume --generations 20"
+    )]
+    Evolve(evolve::EvolveArgs),
+    /// Evolve starting from your robot (the paper's fine-tuning); --keep-topology only perturbs it.
+    #[command(
+        after_help = "Examples:\n  nge finetune assets/cheetah.xml --task cheetah --generations 10\n  nge finetune my_ant.xml --task forward --keep-topology --budget-steps 1000000"
+    )]
+    Finetune(evolve::FinetuneArgs),
     /// Benchmarks (JSON with --json).
     #[command(subcommand)]
     Bench(simulate::BenchCommand),
@@ -62,6 +73,8 @@ pub fn main() -> i32 {
         Command::Mutate(a) => model::mutate(a),
         Command::Rollout(a) => simulate::run_rollout(a),
         Command::Train(a) => train::run(a),
+        Command::Evolve(a) => evolve::run_evolve(a),
+        Command::Finetune(a) => evolve::run_finetune(a),
         Command::Bench(simulate::BenchCommand::Sim(a)) => simulate::run_bench_sim(a),
         Command::Bench(simulate::BenchCommand::Policy(a)) => simulate::run_bench_policy(a),
         Command::Bench(simulate::BenchCommand::Train(a)) => simulate::run_bench_train(a),

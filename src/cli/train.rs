@@ -1,7 +1,8 @@
 //! `nge train`: PPO on a fixed design, with checkpoints, metrics and a progress bar.
 
+use crate::policy::net::NetKind;
 use crate::policy::train::{PpoConfig, Trainer};
-use crate::policy::{GnnConfig, GraphTensors, NetConfig, checkpoint};
+use crate::policy::{GraphTensors, checkpoint};
 use crate::sim::VecEnv;
 use anyhow::{Context, Result};
 use clap::Args;
@@ -37,29 +38,6 @@ pub struct TrainArgs {
     /// PPO settings.
     #[command(flatten)]
     pub ppo: PpoArgs,
-}
-
-/// The networks a command line can pick.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum NetKind {
-    /// NerveNet++ (shared across topologies).
-    Gnn,
-    /// NerveNet++ without message passing (ESS-BodyShare).
-    Bodyshare,
-    /// A 3-layer MLP on the flat observation (ESS-Sims, RGS).
-    Mlp,
-}
-
-impl NetKind {
-    /// The network's configuration for a graph.
-    pub fn config(self, g: &GraphTensors) -> NetConfig {
-        match self {
-            NetKind::Gnn => NetConfig::default(),
-            NetKind::Bodyshare => NetConfig::Gnn(GnnConfig { message_passing: false, ..GnnConfig::default() }),
-            NetKind::Mlp => NetConfig::Mlp(crate::policy::mlp::MlpConfig::for_graph(g)),
-        }
-    }
 }
 
 /// PPO settings a command line may override (defaults: the reference implementation's).

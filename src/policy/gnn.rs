@@ -58,7 +58,7 @@ fn obs_features(k: NodeKind) -> i64 {
     obs::features(k) as i64
 }
 
-fn attr_features(k: NodeKind) -> i64 {
+pub(crate) fn attr_features(k: NodeKind) -> i64 {
     (match k {
         NodeKind::Root => graph::ROOT_ATTRS,
         NodeKind::Body => graph::BODY_ATTRS,
@@ -169,18 +169,18 @@ pub fn obs_tensors(
 
 /// A GRU cell whose parameters live under one path.
 #[derive(Debug)]
-struct GruCell {
+pub(crate) struct GruCell {
     ih: nn::Linear,
     hh: nn::Linear,
 }
 
 impl GruCell {
-    fn new(p: nn::Path, input: i64, hidden: i64) -> GruCell {
+    pub(crate) fn new(p: nn::Path, input: i64, hidden: i64) -> GruCell {
         let c = nn::LinearConfig { ws_init: nn::Init::Orthogonal { gain: 1.0 }, ..Default::default() };
         GruCell { ih: nn::linear(&p / "ih", input, 3 * hidden, c), hh: nn::linear(&p / "hh", hidden, 3 * hidden, c) }
     }
 
-    fn step(&self, x: &Tensor, h: &Tensor) -> Tensor {
+    pub(crate) fn step(&self, x: &Tensor, h: &Tensor) -> Tensor {
         let gi = self.ih.forward(x).chunk(3, -1);
         let gh = self.hh.forward(h).chunk(3, -1);
         let r = (&gi[0] + &gh[0]).sigmoid();

@@ -80,3 +80,26 @@ impl Net {
         }
     }
 }
+
+/// The networks a run can pick.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum NetKind {
+    /// NerveNet++ (shared across topologies).
+    Gnn,
+    /// NerveNet++ without message passing (ESS-BodyShare).
+    Bodyshare,
+    /// A 3-layer MLP on the flat observation (ESS-Sims, RGS).
+    Mlp,
+}
+
+impl NetKind {
+    /// The network's configuration for a graph.
+    pub fn config(self, g: &GraphTensors) -> NetConfig {
+        match self {
+            NetKind::Gnn => NetConfig::default(),
+            NetKind::Bodyshare => NetConfig::Gnn(GnnConfig { message_passing: false, ..GnnConfig::default() }),
+            NetKind::Mlp => NetConfig::Mlp(MlpConfig::for_graph(g)),
+        }
+    }
+}

@@ -68,7 +68,8 @@ pub struct UpdateStats {
     pub steps: usize,
     /// Mean return of the episodes that finished during the rollout (NaN if none).
     pub mean_return: f64,
-    /// Approximate KL between the old and new policy.
+    /// Approximate KL between the old and the updated policy (over the last epoch's minibatches,
+    /// so it measures where the epochs ended, not their average).
     pub kl: f64,
     /// Learning rate after adaptation.
     pub lr: f64,
@@ -215,19 +216,22 @@ impl Trainer {
         let b = batch.adv.size()[1];
         let chunks = (t_len / gamma) * b;
         let per_mb = (self.cfg.minibatch as i64 / gamma).max(1);
-        let (mut kl_sum, mut pl_sum, mut vl_sum, mut n) = (0.0, 0.0, 0.0, 0.0);
-        for _ in 0..self.cfg.epochs {
+        let (mut pl_sum, mut vl_sum, mut n) = (0.0, 0.0, 0.0);
+        let mut kl_last = (0.0, 0.0);
+        for epoch in 0..self.cfg.epochs {
             let perm = Tensor::randperm(chunks, (Kind::Int64, Device::Cpu));
             for mb in perm.split(per_mb, 0) {
                 let (loss, kl, pl, vl) = self.chunk_loss(g, batch, &mb, gamma, b);
                 self.opt.backward_step_clip_norm(&loss, self.cfg.max_grad_norm);
-                kl_sum += kl;
+                if epoch + 1 == self.cfg.epochs {
+                    kl_last = (kl_last.0 + kl, kl_last.1 + 1.0);
+                }
                 pl_sum += pl;
                 vl_sum += vl;
                 n += 1.0;
             }
         }
-        (kl_sum / n, pl_sum / n, vl_sum / n)
+        (kl_last.0 / kl_last.1, pl_sum / n, vl_sum / n)
     }
 
     /// The PPO loss of a set of chunks (chunk c = time block c / B, environment c % B).

@@ -1,0 +1,278 @@
+//! `nge evolve` (grow creatures from random graphs of a template) and `nge finetune` (start the
+//! population from the user's robot), both resumable, with a progress display per generation.
+
+use super::train::PpoArgs;
+use crate::evolve::{Event, Evolution, GenerationRecord, LocalExecutor, Method, Pruning, RunConfig, RunDir};
+use crate::mjcf::{BodyGraph, DesignSpace, Document, View};
+use crate::policy::train::PpoConfig;
+use crate::sim::TaskConfig;
+use anyhow::{Context, Result, anyhow, bail};
+use clap::Args;
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+
+/// Settings shared by `evolve` and `finetune`.
+#[derive(Debug, Args)]
+pub struct SearchArgs {
+    /// The method: nge, or a baseline of the paper (rgs, ess-sims, ess-sims-af, ess-gm-uc,
+    /// ess-bodyshare).
+    #[arg(long, value_enum, default_value_t = Method::Nge)]
+    pub method: Method,
+    /// How children are pruned: gm-uc, greedy or none [default: gm-uc for nge and ess-gm-uc, else
+    /// none].
+    #[arg(long, value_enum)]
+    pub pruning: Option<Pruning>,
+    /// Species per generation (N).
+    #[arg(long, default_value_t = 16)]
+    pub population: usize,
+    /// Fraction of the population removed each generation.
+    #[arg(long, default_value_t = 0.3)]
+    pub eliminate: f64,
+    /// Children proposed before pruning [default: 5 × K].
+    #[arg(long)]
+    pub candidates: Option<usize>,
+    /// Stop after this many generations.
+    #[arg(long)]
+    pub generations: Option<usize>,
+    /// Stop once this many environment steps are used (every species, every generation).
+    #[arg(long)]
+    pub budget_steps: Option<u64>,
+    /// PPO environment steps per species per generation [default: 2 × envs × episode steps].
+    #[arg(long)]
+    pub steps_per_generation: Option<usize>,
+    /// Reset every controller every F generations (the paper's appendix D).
+    #[arg(long)]
+    pub reset_every: Option<usize>,
+    /// Species trained at once [default: the cores].
+    #[arg(long)]
+    pub workers: Option<usize>,
+    /// Environments per species, stepped in lockstep.
+    #[arg(long, default_value_t = 8)]
+    pub envs: usize,
+    /// Seed of everything.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// A TOML file overriding the task's settings (episode_steps, frame_skip, ...).
+    #[arg(long)]
+    pub task_config: Option<PathBuf>,
+    /// The run directory [default: runs/<task>-<method>-s<seed>].
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Continue the run in --out from its last complete generation (its run.toml rules;
+    /// --generations, --budget-steps and --workers may extend or change it).
+    #[arg(long)]
+    pub resume: bool,
+    /// Print a JSON summary at the end.
+    #[arg(long)]
+    pub json: bool,
+    /// PPO settings.
+    #[command(flatten)]
+    pub ppo: PpoArgs,
+}
+
+/// `nge evolve`.
+#[derive(Debug, Args)]
+pub struct EvolveArgs {
+    /// The task (a bundled template): fish, walker or cheetah.
+    #[arg(long)]
+    pub task: String,
+    /// Most mutations applied to the template's root to make an initial random graph.
+    #[arg(long, default_value_t = 3)]
+    pub initial_mutations: usize,
+    /// Search settings.
+    #[command(flatten)]
+    pub search: SearchArgs,
+}
+
+/// `nge finetune`.
+#[derive(Debug, Args)]
+pub struct FinetuneArgs {
+    /// The robot to start from (MJCF).
+    pub file: PathBuf,
+    /// The task: fish, walker, cheetah or forward.
+    #[arg(long)]
+    pub task: String,
+    /// Only perturb attributes (Pert-Graph): the topology stays the user's.
+    #[arg(long)]
+    pub keep_topology: bool,
+    /// Design space TOML [default: the task's template's, else inferred from the robot].
+    #[arg(long)]
+    pub space: Option<PathBuf>,
+    /// Search settings.
+    #[command(flatten)]
+    pub search: SearchArgs,
+}
+
+fn task_config(name: &str, file: Option<&Path>) -> Result<TaskConfig> {
+    let mut task = TaskConfig::named(name, None)?;
+    if let Some(p) = file {
+        let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
+        task = task.with_overrides(&text, &p.display().to_string())?;
+    }
+    Ok(task)
+}
+
+impl SearchArgs {
+    fn config(&self, task: TaskConfig, initial_mutations: usize, keep_topology: bool) -> Result<RunConfig> {
+        anyhow::ensure!((1..=4096).contains(&self.envs), "--envs must be in 1..=4096");
+        let ppo = self.ppo.apply(PpoConfig { envs: self.envs, ..PpoConfig::default() })?;
+        let (generations, budget_steps) = match (self.generations, self.budget_steps) {
+            (None, None) => (Some(10), None),
+            other => other,
+        };
+        let mut cfg = RunConfig {
+            nge_version: env!("CARGO_PKG_VERSION").into(),
+            method: self.method,
+            pruning: self.pruning.unwrap_or(self.method.default_pruning()),
+            population: self.population,
+            eliminate: self.eliminate,
+            candidates: 0,
+            generations,
+            budget_steps,
+            steps_per_generation: self.steps_per_generation.unwrap_or(2 * self.envs * task.episode_steps),
+            reset_every: self.reset_every,
+            initial_mutations,
+            keep_topology,
+            workers: self.workers.unwrap_or_else(default_workers),
+            seed: self.seed,
+            task,
+            ppo,
+        };
+        cfg.candidates = self.candidates.unwrap_or(5 * cfg.eliminated());
+        cfg.check().map_err(|e| anyhow!(e))?;
+        Ok(cfg)
+    }
+
+    fn out(&self, task: &str) -> PathBuf {
+        let method = serde_json::to_value(self.method).ok().and_then(|v| v.as_str().map(str::to_string));
+        self.out
+            .clone()
+            .unwrap_or_else(|| PathBuf::from(format!("runs/{task}-{}-s{}", method.unwrap_or_default(), self.seed)))
+    }
+}
+
+fn default_workers() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+/// `nge evolve --task T`.
+pub fn run_evolve(a: EvolveArgs) -> Result<i32> {
+    let dir = RunDir::new(&a.search.out(&a.task));
+    if a.search.resume {
+        return resume(dir, &a.search);
+    }
+    let tpl = crate::templates::get(&a.task)
+        .with_context(|| format!("unknown task '{}': evolve grows creatures of fish, walker or cheetah", a.task))?;
+    let task = task_config(&a.task, a.search.task_config.as_deref())?;
+    let cfg = a.search.config(task, a.initial_mutations, false)?;
+    let evo = Evolution::create(dir, cfg, tpl.space()?, tpl.document()?, false).map_err(|e| anyhow!(e))?;
+    drive(evo, &a.search)
+}
+
+/// `nge finetune FILE --task T`.
+pub fn run_finetune(a: FinetuneArgs) -> Result<i32> {
+    let dir = RunDir::new(&a.search.out(&format!("{}-finetune", a.task)));
+    if a.search.resume {
+        return resume(dir, &a.search);
+    }
+    let task = task_config(&a.task, a.search.task_config.as_deref())?;
+    let doc = Document::load(&a.file)?;
+    let base = a.file.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let doc = doc.flattened().with_absolute_asset_dirs(base);
+    crate::sim::Species::new(&doc, &task).with_context(|| format!("{} cannot be simulated", a.file.display()))?;
+    let space = match (&a.space, crate::templates::get(&a.task)) {
+        (Some(p), _) => DesignSpace::load(p)?,
+        (None, Some(t)) => t.space()?,
+        (None, None) => {
+            let view = View::new(&doc)?;
+            DesignSpace::infer(&doc, &view, &BodyGraph::build(&doc, &view)?)?
+        }
+    };
+    let cfg = a.search.config(task, 0, a.keep_topology)?;
+    let evo = Evolution::create(dir, cfg, space, doc, true).map_err(|e| anyhow!(e))?;
+    drive(evo, &a.search)
+}
+
+fn resume(dir: RunDir, a: &SearchArgs) -> Result<i32> {
+    let mut evo = Evolution::open(dir.clone())
+        .map_err(|e| anyhow!(e))
+        .with_context(|| format!("--resume needs a run in {}", dir.root.display()))?;
+    if a.generations.is_some() || a.budget_steps.is_some() {
+        evo.cfg.generations = a.generations;
+        evo.cfg.budget_steps = a.budget_steps;
+    }
+    if let Some(w) = a.workers {
+        evo.cfg.workers = w;
+    }
+    evo.cfg.check().map_err(|e| anyhow!(e))?;
+    evo.dir.write_config(&evo.cfg).map_err(|e| anyhow!(e))?;
+    drive(evo, a)
+}
+
+fn drive(mut evo: Evolution, a: &SearchArgs) -> Result<i32> {
+    let exec = LocalExecutor::new(evo.cfg.workers).map_err(|e| anyhow!(e))?;
+    let bar = Mutex::new(indicatif::ProgressBar::hidden());
+    let budget = evo.cfg.budget_steps;
+    let gens = evo.cfg.generations;
+    let on = |e: Event| {
+        let mut b = bar.lock().unwrap_or_else(|p| p.into_inner());
+        match e {
+            Event::GenerationStart { generation, species } => {
+                *b = indicatif::ProgressBar::new(species as u64);
+                let style = indicatif::ProgressStyle::with_template(
+                    "gen {prefix} {bar:20} {pos}/{len} species {elapsed} {msg}",
+                );
+                b.set_style(style.expect("a valid template"));
+                b.set_prefix(generation.to_string());
+            }
+            Event::SpeciesDone(r) => {
+                b.inc(1);
+                let f = if r.fitness.is_finite() { format!("{:.1}", r.fitness) } else { "invalid".into() };
+                b.set_message(format!("last {} {f}", r.id));
+            }
+            Event::GenerationDone(rec) => {
+                b.finish_and_clear();
+                b.println(summary_line(rec, budget, gens));
+            }
+        }
+    };
+    let history = evo.run(&exec, &on).map_err(|e| anyhow!(e))?;
+    let best = history
+        .iter()
+        .filter_map(|r| r.best().map(|b| (r.generation, b)))
+        .max_by(|x, y| x.1.fitness.partial_cmp(&y.1.fitness).unwrap_or(std::cmp::Ordering::Equal));
+    let steps = history.last().map_or(0, |r| r.steps_total);
+    if a.json {
+        let v = serde_json::json!({"run": evo.dir.root, "generations": history.len(), "steps": steps,
+            "best": best.map(|(g, s)| serde_json::json!({"generation": g, "id": s.id, "fitness": s.fitness}))});
+        println!("{v}");
+    } else {
+        match best {
+            Some((g, s)) => println!(
+                "{} generations, {steps} env steps; best: {} (generation {g}) fitness {:.2}; run in {}",
+                history.len(),
+                s.id,
+                s.fitness.unwrap_or(f64::NAN),
+                evo.dir.root.display()
+            ),
+            None => bail!("no valid species in {} generations", history.len()),
+        }
+    }
+    Ok(0)
+}
+
+fn summary_line(rec: &GenerationRecord, budget: Option<u64>, gens: Option<usize>) -> String {
+    let f = rec.fitnesses();
+    let mean = f.iter().sum::<f64>() / f.len().max(1) as f64;
+    let best = f.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+    let of = budget.map_or(String::new(), |b| format!("/{b}"));
+    let g_of = gens.map_or(String::new(), |g| format!("/{g}"));
+    format!(
+        "gen {}{g_of}: best {best:.2} mean {mean:.2} ({} valid of {}), steps {}{of}, {:.1} s",
+        rec.generation,
+        f.len(),
+        rec.species.len(),
+        rec.steps_total,
+        rec.secs
+    )
+}

@@ -1,0 +1,154 @@
+//! The settings of an evolution run (`run.toml`): method, population, selection, budget, PPO.
+//! Everything needed to reproduce the run is here, with the seed and the nge version.
+
+use crate::policy::net::NetKind;
+use crate::policy::train::PpoConfig;
+use crate::sim::TaskConfig;
+use serde::{Deserialize, Serialize};
+
+/// A search method: NGE or one of the paper's baselines (section 4), all in the same loop.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum Method {
+    /// Neural Graph Evolution: shared NerveNet++ policies, GM-UC pruning.
+    Nge,
+    /// Random graph search: fresh random graphs every generation, MLP trained from scratch.
+    Rgs,
+    /// Evolution with an MLP retrained from scratch for every species every generation.
+    EssSims,
+    /// ESS-Sims with amortized fitness: survivors keep training their own MLP.
+    EssSimsAf,
+    /// ESS-Sims-AF with the GM-UC surrogate pruning the children.
+    EssGmUc,
+    /// Evolution with the GNN without message passing, shared with children.
+    EssBodyshare,
+}
+
+impl Method {
+    /// The policy network this method trains.
+    pub fn net(self) -> NetKind {
+        match self {
+            Method::Nge => NetKind::Gnn,
+            Method::EssBodyshare => NetKind::Bodyshare,
+            _ => NetKind::Mlp,
+        }
+    }
+
+    /// Whether children start from their parent's policy (only graph networks can).
+    pub fn children_inherit(self) -> bool {
+        matches!(self, Method::Nge | Method::EssBodyshare)
+    }
+
+    /// Whether survivors continue training their own policy (amortized fitness).
+    pub fn survivors_keep_policy(self) -> bool {
+        !matches!(self, Method::EssSims | Method::Rgs)
+    }
+
+    /// Whether children are fresh random graphs instead of mutations.
+    pub fn random_graphs(self) -> bool {
+        self == Method::Rgs
+    }
+
+    /// The pruning this method uses unless told otherwise.
+    pub fn default_pruning(self) -> Pruning {
+        match self {
+            Method::Nge | Method::EssGmUc => Pruning::GmUc,
+            _ => Pruning::None,
+        }
+    }
+}
+
+/// How the K children are chosen among the C candidates.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum Pruning {
+    /// GM-UC: the surrogate with one dropout mask per generation (Thompson sampling).
+    GmUc,
+    /// The surrogate without dropout.
+    Greedy,
+    /// K candidates at random (no surrogate).
+    None,
+}
+
+/// Every setting of a run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunConfig {
+    /// nge version that started the run.
+    pub nge_version: String,
+    /// The method.
+    pub method: Method,
+    /// Candidate pruning.
+    pub pruning: Pruning,
+    /// Species per generation (N).
+    pub population: usize,
+    /// Fraction removed each generation (K = round(eliminate · N), at least 1).
+    pub eliminate: f64,
+    /// Children proposed per generation before pruning (C ≥ K).
+    pub candidates: usize,
+    /// Stop after this many generations.
+    pub generations: Option<usize>,
+    /// Stop once this many environment steps are used (all species, training and evaluation).
+    pub budget_steps: Option<u64>,
+    /// Environment steps of PPO per species per generation.
+    pub steps_per_generation: usize,
+    /// Reset every controller every this many generations (appendix D); `None`: never.
+    pub reset_every: Option<usize>,
+    /// Mutations applied to the template to make an initial random graph (at most).
+    pub initial_mutations: usize,
+    /// Only Pert-Graph (fine-tuning with the topology kept).
+    pub keep_topology: bool,
+    /// Species trained at once (one libtorch thread each).
+    pub workers: usize,
+    /// The seed of everything.
+    pub seed: u64,
+    /// The task.
+    pub task: TaskConfig,
+    /// PPO settings (environments per species in `ppo.envs`).
+    pub ppo: PpoConfig,
+}
+
+impl RunConfig {
+    /// K: species removed and children added per generation.
+    pub fn eliminated(&self) -> usize {
+        ((self.eliminate * self.population as f64).round() as usize).clamp(1, self.population.saturating_sub(1).max(1))
+    }
+
+    /// The pruning that applies (none when the method has no surrogate... unless asked).
+    pub fn uses_surrogate(&self) -> bool {
+        self.pruning != Pruning::None && !self.method.random_graphs()
+    }
+
+    /// Checks ranges; the message names the offending setting.
+    pub fn check(&self) -> Result<(), String> {
+        let fail = |m: &str| Err(m.to_string());
+        if !(2..=4096).contains(&self.population) {
+            return fail("--population must be in 2..=4096");
+        }
+        if !(self.eliminate.is_finite() && self.eliminate > 0.0 && self.eliminate < 1.0) {
+            return fail("--eliminate must be in (0, 1)");
+        }
+        if self.candidates < self.eliminated() || self.candidates > 100_000 {
+            return fail("--candidates must be at least K = round(eliminate · population) and at most 100000");
+        }
+        if self.generations.is_none() && self.budget_steps.is_none() {
+            return fail("give --generations or --budget-steps");
+        }
+        if self.generations == Some(0) || self.budget_steps == Some(0) {
+            return fail("--generations and --budget-steps must be positive");
+        }
+        let round = self.ppo.envs * self.task.episode_steps;
+        if self.steps_per_generation < round {
+            return Err(format!(
+                "--steps-per-generation must be at least envs × episode_steps = {round} so that every species \
+                 finishes episodes to be scored"
+            ));
+        }
+        if !(1..=256).contains(&self.workers) {
+            return fail("--workers must be in 1..=256");
+        }
+        if self.reset_every == Some(0) {
+            return fail("--reset-every must be positive");
+        }
+        Ok(())
+    }
+}

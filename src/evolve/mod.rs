@@ -1,0 +1,14 @@
+//! Neural Graph Evolution: the population, amortized fitness, selection, mutation proposal, the
+//! GM-UC surrogate, policy sharing, the baselines (RGS, ESS-Sims, ESS-Sims-AF, ESS-GM-UC,
+//! ESS-BodyShare), budget accounting, the run directory and resume.
+
+pub mod config;
+pub mod job;
+pub mod run;
+pub mod rundir;
+pub mod surrogate;
+
+pub use config::{Method, Pruning, RunConfig};
+pub use job::{Executor, Job, JobResult, LocalExecutor, run_job};
+pub use run::{Event, Evolution};
+pub use rundir::{GenerationRecord, RunDir, SpeciesRecord};

@@ -1,0 +1,402 @@
+//! Algorithm 1 of the paper: train and score a generation of N species (each continuing from its
+//! own or its parent's policy), remove the worst K, propose C children mutated from survivors
+//! chosen uniformly, keep K of them by the GM-UC surrogate, repeat, until the generation count or
+//! the step budget is reached. Every generation is committed to the run directory before the next
+//! starts, so a killed run resumes from its last complete generation.
+
+use super::config::{Pruning, RunConfig};
+use super::job::{Executor, Job, JobResult};
+use super::rundir::{GenerationRecord, RunDir, SpeciesRecord, write_atomic};
+use super::surrogate::Surrogate;
+use crate::mjcf::mutate::{mutate, mutate_chain};
+use crate::mjcf::{BodyGraph, DesignSpace, Document, Op, Request, View};
+use crate::policy::GraphTensors;
+use crate::policy::gnn::Aggregation;
+use crate::sim::task::compose;
+use rand::seq::IndexedRandom;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use std::collections::HashMap;
+use std::path::PathBuf;
+
+/// A species about to be evaluated.
+#[derive(Debug, Clone)]
+pub struct Member {
+    /// Species id.
+    pub id: String,
+    /// Its parent.
+    pub parent: Option<String>,
+    /// What made it.
+    pub mutation: String,
+    /// Generation of birth.
+    pub born: usize,
+    /// The surrogate's prediction.
+    pub predicted: Option<f64>,
+    /// The species MJCF.
+    pub xml: String,
+    /// Policy to start from: (species id it belongs to, its folder).
+    pub policy: Option<(String, PathBuf)>,
+}
+
+/// What the caller hears about while a run goes.
+#[derive(Debug)]
+pub enum Event<'a> {
+    /// A generation starts with this many species.
+    GenerationStart {
+        /// Generation.
+        generation: usize,
+        /// Species in it.
+        species: usize,
+    },
+    /// A species finished training.
+    SpeciesDone(&'a JobResult),
+    /// A generation was committed.
+    GenerationDone(&'a GenerationRecord),
+}
+
+/// An evolution run bound to its directory.
+pub struct Evolution {
+    /// Settings.
+    pub cfg: RunConfig,
+    /// The design space children grow in.
+    pub space: DesignSpace,
+    /// The robot the initial population comes from (a template's root or the user's robot).
+    pub start: Document,
+    /// Whether the initial population is the start robot and its mutations (fine-tuning) rather
+    /// than random graphs.
+    pub finetune: bool,
+    /// The run directory.
+    pub dir: RunDir,
+    graphs: HashMap<String, GraphTensors>,
+    surrogate_loss: Option<f64>,
+}
+
+fn seeded(seed: u64, a: u64, b: u64) -> u64 {
+    let mut r =
+        ChaCha8Rng::seed_from_u64(seed ^ a.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ b.wrapping_mul(0xBF58_476D_1CE4_E5B9));
+    r.random()
+}
+
+fn species_id(n: usize) -> String {
+    format!("s{n:05}")
+}
+
+impl Evolution {
+    /// A new run: writes `run.toml`, `design.toml` and `start.xml`. Refuses a folder that
+    /// already holds a run.
+    pub fn create(
+        dir: RunDir,
+        cfg: RunConfig,
+        space: DesignSpace,
+        start: Document,
+        finetune: bool,
+    ) -> Result<Evolution, String> {
+        cfg.check()?;
+        if dir.config_path().exists() {
+            return Err(format!("{} already holds a run: use --resume, or another --out", dir.root.display()));
+        }
+        std::fs::create_dir_all(dir.root.join("generations")).map_err(|e| format!("{}: {e}", dir.root.display()))?;
+        let design = toml::to_string(&space).map_err(|e| e.to_string())?;
+        write_atomic(&dir.root.join("design.toml"), design.as_bytes()).map_err(|e| e.to_string())?;
+        write_atomic(&dir.root.join("start.xml"), start.to_xml().as_bytes()).map_err(|e| e.to_string())?;
+        let marker = if finetune { "finetune" } else { "random" };
+        write_atomic(&dir.root.join("start.kind"), marker.as_bytes()).map_err(|e| e.to_string())?;
+        dir.write_config(&cfg)?;
+        Ok(Evolution { cfg, space, start, finetune, dir, graphs: HashMap::new(), surrogate_loss: None })
+    }
+
+    /// An existing run, as written by [`Evolution::create`].
+    pub fn open(dir: RunDir) -> Result<Evolution, String> {
+        let cfg = dir.read_config()?;
+        let space = DesignSpace::load(&dir.root.join("design.toml")).map_err(|e| e.to_string())?;
+        let start = Document::load(&dir.root.join("start.xml")).map_err(|e| e.to_string())?;
+        let kind = std::fs::read_to_string(dir.root.join("start.kind")).unwrap_or_default();
+        Ok(Evolution {
+            cfg,
+            space,
+            start,
+            finetune: kind.trim() == "finetune",
+            dir,
+            graphs: HashMap::new(),
+            surrogate_loss: None,
+        })
+    }
+
+    /// Runs (or resumes) until the generation count or the budget is reached. Returns the records
+    /// of every complete generation.
+    pub fn run(&mut self, exec: &dyn Executor, on: &(dyn Fn(Event) + Sync)) -> Result<Vec<GenerationRecord>, String> {
+        self.dir.remove_unfinished()?;
+        let done = self.dir.complete_generations();
+        let mut history: Vec<GenerationRecord> =
+            done.iter().map(|&g| self.dir.read_generation(g)).collect::<Result<_, _>>()?;
+        match history.last() {
+            Some(last) => self.dir.repair_logs(last.generation)?,
+            None => {
+                for p in [self.dir.genealogy(), self.dir.metrics()] {
+                    write_atomic(&p, b"").map_err(|e| e.to_string())?;
+                }
+            }
+        }
+        let mut pop = match history.last() {
+            Some(last) => self.next_population(&history, last.generation)?,
+            None => self.initial_population()?,
+        };
+        while !self.finished(&history) {
+            let g = history.last().map_or(0, |r| r.generation + 1);
+            let rec = self.evaluate(g, &pop, &history, exec, on)?;
+            self.dir.commit_generation(&rec)?;
+            self.dir.append_logs(&rec)?;
+            on(Event::GenerationDone(&rec));
+            history.push(rec);
+            if self.finished(&history) {
+                break;
+            }
+            pop = self.next_population(&history, g)?;
+        }
+        Ok(history)
+    }
+
+    fn finished(&self, history: &[GenerationRecord]) -> bool {
+        let gens = history.len();
+        let steps = history.last().map_or(0, |r| r.steps_total);
+        self.cfg.generations.is_some_and(|g| gens >= g) || self.cfg.budget_steps.is_some_and(|b| steps >= b)
+    }
+
+    fn random_graph(&self, rng: &mut ChaCha8Rng) -> Result<(Document, String), String> {
+        let first = Request { op: Some(Op::AddNode), ..Default::default() };
+        let (doc, _) = mutate(&self.start, &self.space, first, rng).map_err(|e| e.to_string())?;
+        let extra = rng.random_range(0..self.cfg.initial_mutations.max(1));
+        let (doc, _) = mutate_chain(&doc, &self.space, Request::default(), extra, rng).map_err(|e| e.to_string())?;
+        Ok((doc, "random".into()))
+    }
+
+    fn request(&self) -> Request {
+        Request { keep_topology: self.cfg.keep_topology, ..Default::default() }
+    }
+
+    fn initial_population(&mut self) -> Result<Vec<Member>, String> {
+        let mut rng = ChaCha8Rng::seed_from_u64(seeded(self.cfg.seed, 0, 0));
+        let mut pop = Vec::new();
+        for i in 0..self.cfg.population {
+            let (doc, how) = if !self.finetune {
+                self.random_graph(&mut rng)?
+            } else if i == 0 {
+                (self.start.clone(), "start".into())
+            } else {
+                let (d, m) = mutate(&self.start, &self.space, self.request(), &mut rng).map_err(|e| e.to_string())?;
+                (d, describe(&m))
+            };
+            pop.push(Member {
+                id: species_id(i),
+                parent: None,
+                mutation: how,
+                born: 0,
+                predicted: None,
+                xml: doc.to_xml(),
+                policy: None,
+            });
+        }
+        Ok(pop)
+    }
+
+    /// Writes the species, runs the jobs, and gathers the generation's record (not yet committed).
+    fn evaluate(
+        &self,
+        g: usize,
+        pop: &[Member],
+        history: &[GenerationRecord],
+        exec: &dyn Executor,
+        on: &(dyn Fn(Event) + Sync),
+    ) -> Result<GenerationRecord, String> {
+        let t0 = std::time::Instant::now();
+        let tmp = self.dir.generation_tmp(g);
+        std::fs::create_dir_all(&tmp).map_err(|e| format!("{}: {e}", tmp.display()))?;
+        let mut jobs = Vec::new();
+        for (i, m) in pop.iter().enumerate() {
+            let d = tmp.join(&m.id);
+            std::fs::create_dir_all(&d).map_err(|e| format!("{}: {e}", d.display()))?;
+            write_atomic(&d.join("species.xml"), m.xml.as_bytes()).map_err(|e| e.to_string())?;
+            jobs.push(Job {
+                id: m.id.clone(),
+                dir: d,
+                init_policy: m.policy.as_ref().map(|p| p.1.clone()),
+                net: self.cfg.method.net(),
+                task: self.cfg.task.clone(),
+                ppo: self.cfg.ppo.clone(),
+                steps: self.cfg.steps_per_generation,
+                seed: seeded(self.cfg.seed, g as u64 + 1, i as u64),
+            });
+        }
+        on(Event::GenerationStart { generation: g, species: jobs.len() });
+        let results = exec.run(&jobs, &|r| on(Event::SpeciesDone(r)));
+        let species: Vec<SpeciesRecord> = pop
+            .iter()
+            .zip(&results)
+            .map(|(m, r)| SpeciesRecord {
+                id: m.id.clone(),
+                parent: m.parent.clone(),
+                mutation: m.mutation.clone(),
+                born: m.born,
+                generation: g,
+                fitness: r.fitness.is_finite().then_some(r.fitness),
+                invalid: r.invalid.clone(),
+                predicted: m.predicted,
+                policy_from: m.policy.as_ref().map(|p| p.0.clone()),
+                steps: r.steps,
+                secs: r.secs,
+            })
+            .collect();
+        let steps: u64 = results.iter().map(|r| r.steps as u64).sum();
+        let before = history.last().map_or(0, |r| r.steps_total);
+        let surrogate_loss = self.surrogate_loss;
+        Ok(GenerationRecord {
+            generation: g,
+            species,
+            steps,
+            steps_total: before + steps,
+            secs: t0.elapsed().as_secs_f64(),
+            surrogate_loss,
+        })
+    }
+
+    fn species_xml(&self, g: usize, id: &str) -> Result<String, String> {
+        let p = self.dir.generation(g).join(id).join("species.xml");
+        std::fs::read_to_string(&p).map_err(|e| format!("{}: {e}", p.display()))
+    }
+
+    /// Survivors of generation `g` and the children chosen for generation `g + 1`.
+    fn next_population(&mut self, history: &[GenerationRecord], g: usize) -> Result<Vec<Member>, String> {
+        let rec = history.last().ok_or("no generation to select from")?;
+        let mut rng = ChaCha8Rng::seed_from_u64(seeded(self.cfg.seed, g as u64 + 1, u64::MAX));
+        let next_id = history.iter().flat_map(|r| &r.species).filter_map(|s| s.id[1..].parse::<usize>().ok()).max();
+        let mut next_id = next_id.map_or(0, |n| n + 1);
+        let reset = self.cfg.reset_every.is_some_and(|f| (g + 1) % f == 0);
+        let gen_dir = self.dir.generation(g);
+        let policy_of = |s: &SpeciesRecord| (s.fitness.is_some()).then(|| (s.id.clone(), gen_dir.join(&s.id)));
+        let mut ranked: Vec<&SpeciesRecord> = rec.species.iter().filter(|s| s.fitness.is_some()).collect();
+        ranked.sort_by(|a, b| b.fitness.partial_cmp(&a.fitness).unwrap());
+        let keep = if self.cfg.method.random_graphs() { 0 } else { self.cfg.population - self.cfg.eliminated() };
+        ranked.truncate(keep);
+        let mut pop = Vec::new();
+        for s in &ranked {
+            let policy = (self.cfg.method.survivors_keep_policy() && !reset).then(|| policy_of(s)).flatten();
+            pop.push(Member {
+                id: s.id.clone(),
+                parent: s.parent.clone(),
+                mutation: s.mutation.clone(),
+                born: s.born,
+                predicted: s.predicted,
+                xml: self.species_xml(g, &s.id)?,
+                policy,
+            });
+        }
+        let wanted = self.cfg.population - pop.len();
+        let children = if ranked.is_empty() {
+            self.random_children(wanted, &mut rng)?
+        } else {
+            self.mutated_children(history, &ranked, wanted, &mut rng)?
+        };
+        for (xml, parent, how, predicted) in children {
+            let policy = match &parent {
+                Some(p) if self.cfg.method.children_inherit() && !reset => {
+                    ranked.iter().find(|s| &s.id == p).and_then(|s| policy_of(s))
+                }
+                _ => None,
+            };
+            pop.push(Member { id: species_id(next_id), parent, mutation: how, born: g + 1, predicted, xml, policy });
+            next_id += 1;
+        }
+        Ok(pop)
+    }
+
+    fn random_children(&self, n: usize, rng: &mut ChaCha8Rng) -> Result<Vec<Child>, String> {
+        (0..n).map(|_| self.random_graph(rng).map(|(d, how)| (d.to_xml(), None, how, None))).collect()
+    }
+
+    fn mutated_children(
+        &mut self,
+        history: &[GenerationRecord],
+        parents: &[&SpeciesRecord],
+        n: usize,
+        rng: &mut ChaCha8Rng,
+    ) -> Result<Vec<Child>, String> {
+        let g = history.last().map_or(0, |r| r.generation);
+        let count = if self.cfg.uses_surrogate() { self.cfg.candidates.max(n) } else { n };
+        let mut cands: Vec<Child> = Vec::new();
+        for _ in 0..count {
+            let p = parents.choose(rng).ok_or("no parent")?;
+            let doc = Document::parse_str(&self.species_xml(g, &p.id)?, &p.id).map_err(|e| e.to_string())?;
+            let (child, m) = mutate(&doc, &self.space, self.request(), rng).map_err(|e| e.to_string())?;
+            cands.push((child.to_xml(), Some(p.id.clone()), describe(&m), None));
+        }
+        if !self.cfg.uses_surrogate() || cands.len() <= n {
+            cands.truncate(n);
+            return Ok(cands);
+        }
+        let predicted = self.rank(history, &cands, rng)?;
+        let mut order: Vec<usize> = (0..cands.len()).collect();
+        order.sort_by(|&a, &b| predicted[b].partial_cmp(&predicted[a]).unwrap_or(std::cmp::Ordering::Equal));
+        Ok(order
+            .into_iter()
+            .take(n)
+            .map(|i| (cands[i].0.clone(), cands[i].1.clone(), cands[i].2.clone(), Some(predicted[i])))
+            .collect())
+    }
+
+    /// The surrogate's predictions for the candidates, after fitting it on every evaluation so far
+    /// (each species' latest fitness).
+    fn rank(
+        &mut self,
+        history: &[GenerationRecord],
+        cands: &[Child],
+        rng: &mut ChaCha8Rng,
+    ) -> Result<Vec<f64>, String> {
+        let mut latest: HashMap<String, (usize, f64)> = HashMap::new();
+        for r in history {
+            for s in &r.species {
+                if let Some(f) = s.fitness {
+                    latest.insert(s.id.clone(), (r.generation, f));
+                }
+            }
+        }
+        let mut ids: Vec<(String, usize, f64)> = latest.into_iter().map(|(id, (g, f))| (id, g, f)).collect();
+        ids.sort_by(|a, b| a.0.cmp(&b.0));
+        for (id, g, _) in &ids {
+            if !self.graphs.contains_key(id) {
+                let xml = self.species_xml(*g, id)?;
+                if let Some(t) = graph_tensors(&xml, &self.cfg.task) {
+                    self.graphs.insert(id.clone(), t);
+                }
+            }
+        }
+        let data: Vec<(&GraphTensors, f64)> =
+            ids.iter().filter_map(|(id, _, f)| self.graphs.get(id).map(|t| (t, *f))).collect();
+        tch::manual_seed(rng.random::<i64>());
+        let mut s = Surrogate::new();
+        let steps = 200 + 2 * data.len().min(400);
+        self.surrogate_loss = Some(s.fit(&data, steps));
+        let graphs: Vec<GraphTensors> = cands
+            .iter()
+            .map(|c| graph_tensors(&c.0, &self.cfg.task).ok_or_else(|| "a candidate has no graph".to_string()))
+            .collect::<Result<_, _>>()?;
+        let mask = (self.cfg.pruning == Pruning::GmUc).then(Surrogate::sample_mask);
+        Ok(s.predict(&graphs, mask.as_ref()))
+    }
+}
+
+/// A proposed child: XML, parent, how it was made, predicted fitness.
+type Child = (String, Option<String>, String, Option<f64>);
+
+fn describe(m: &crate::mjcf::mutate::Mutation) -> String {
+    let op = serde_json::to_value(m.op).ok().and_then(|v| v.as_str().map(str::to_string)).unwrap_or_default();
+    if m.mirrored { format!("{op} (mirrored) on {}", m.target) } else { format!("{op} on {}", m.target) }
+}
+
+/// The graph tensors of a species composed into the task's world (no compile needed).
+pub fn graph_tensors(xml: &str, task: &crate::sim::TaskConfig) -> Option<GraphTensors> {
+    let doc = Document::parse_str(xml, "species").ok()?;
+    let composed = compose(&doc, task).ok()?;
+    let view = View::new(&composed).ok()?;
+    let graph = BodyGraph::build(&composed, &view).ok()?;
+    Some(GraphTensors::new(&graph, Aggregation::Mean))
+}

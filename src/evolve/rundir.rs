@@ -1,0 +1,239 @@
+//! The run directory, the unit of persistence:
+//!
+//! ```text
+//! runs/<name>/
+//!   run.toml  design.toml  start.xml
+//!   generations/<g>/generation.json
+//!   generations/<g>/<species-id>/{species.xml, policy.safetensors, stats.json, train.jsonl}
+//!   genealogy.jsonl   metrics.jsonl   run.rrd
+//! ```
+//!
+//! A generation is written into `generations/.<g>.tmp` and renamed into place once complete, so a
+//! generation folder that exists is complete. The logs are appended after the rename and repaired
+//! on resume from the generation folders.
+
+use super::config::RunConfig;
+use serde::{Deserialize, Serialize};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// One species' result in one generation.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SpeciesRecord {
+    /// Species id.
+    pub id: String,
+    /// The species it was mutated from.
+    pub parent: Option<String>,
+    /// What made it (a mutation, `random`, `start`).
+    pub mutation: String,
+    /// Generation it was born in.
+    pub born: usize,
+    /// Generation of this evaluation.
+    pub generation: usize,
+    /// Fitness (`None`: invalid).
+    pub fitness: Option<f64>,
+    /// Why it is invalid.
+    pub invalid: Option<String>,
+    /// The surrogate's prediction when it was chosen.
+    pub predicted: Option<f64>,
+    /// Whose policy it started from this generation (`None`: a fresh one).
+    pub policy_from: Option<String>,
+    /// Environment steps used.
+    pub steps: usize,
+    /// Seconds of training.
+    pub secs: f64,
+}
+
+/// `generation.json`: a complete generation.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct GenerationRecord {
+    /// Generation number.
+    pub generation: usize,
+    /// Every species evaluated in it.
+    pub species: Vec<SpeciesRecord>,
+    /// Environment steps of this generation.
+    pub steps: u64,
+    /// Environment steps of the run up to and including this generation.
+    pub steps_total: u64,
+    /// Wall-clock seconds of this generation.
+    pub secs: f64,
+    /// The surrogate's training loss before this generation's children were chosen.
+    pub surrogate_loss: Option<f64>,
+}
+
+impl GenerationRecord {
+    /// Fitness of the valid species.
+    pub fn fitnesses(&self) -> Vec<f64> {
+        self.species.iter().filter_map(|s| s.fitness).collect()
+    }
+
+    /// The best valid species.
+    pub fn best(&self) -> Option<&SpeciesRecord> {
+        self.species.iter().filter(|s| s.fitness.is_some()).max_by(|a, b| a.fitness.partial_cmp(&b.fitness).unwrap())
+    }
+
+    /// The line of `metrics.jsonl` for this generation.
+    pub fn metrics_line(&self) -> serde_json::Value {
+        let f = self.fitnesses();
+        let mean = if f.is_empty() { None } else { Some(f.iter().sum::<f64>() / f.len() as f64) };
+        let best = f.iter().cloned().fold(None, |m: Option<f64>, x| Some(m.map_or(x, |m| m.max(x))));
+        let worst = f.iter().cloned().fold(None, |m: Option<f64>, x| Some(m.map_or(x, |m| m.min(x))));
+        serde_json::json!({"type": "generation", "generation": self.generation, "best": best, "mean": mean,
+            "worst": worst, "valid": f.len(), "invalid": self.species.len() - f.len(), "steps": self.steps,
+            "steps_total": self.steps_total, "secs": self.secs, "surrogate_loss": self.surrogate_loss})
+    }
+}
+
+/// Paths and atomic writes of one run.
+#[derive(Debug, Clone)]
+pub struct RunDir {
+    /// The run's folder.
+    pub root: PathBuf,
+}
+
+/// Writes a file atomically (temporary file, then rename).
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let dir = path.parent().unwrap_or(Path::new("."));
+    let name = path.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default();
+    let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
+    std::fs::write(&tmp, bytes).and_then(|_| std::fs::rename(&tmp, path)).inspect_err(|_| {
+        let _ = std::fs::remove_file(&tmp);
+    })
+}
+
+fn err(path: &Path, e: impl std::fmt::Display) -> String {
+    format!("{}: {e}", path.display())
+}
+
+impl RunDir {
+    /// The run at `root`.
+    pub fn new(root: &Path) -> RunDir {
+        RunDir { root: root.to_path_buf() }
+    }
+
+    /// `run.toml`.
+    pub fn config_path(&self) -> PathBuf {
+        self.root.join("run.toml")
+    }
+
+    /// The folder of a complete generation.
+    pub fn generation(&self, g: usize) -> PathBuf {
+        self.root.join("generations").join(g.to_string())
+    }
+
+    /// The folder a generation is written into before it is complete.
+    pub fn generation_tmp(&self, g: usize) -> PathBuf {
+        self.root.join("generations").join(format!(".{g}.tmp"))
+    }
+
+    /// `genealogy.jsonl`.
+    pub fn genealogy(&self) -> PathBuf {
+        self.root.join("genealogy.jsonl")
+    }
+
+    /// `metrics.jsonl`.
+    pub fn metrics(&self) -> PathBuf {
+        self.root.join("metrics.jsonl")
+    }
+
+    /// Reads `run.toml`.
+    pub fn read_config(&self) -> Result<RunConfig, String> {
+        let p = self.config_path();
+        let text = std::fs::read_to_string(&p).map_err(|e| err(&p, e))?;
+        toml::from_str(&text).map_err(|e| err(&p, e))
+    }
+
+    /// Writes `run.toml`.
+    pub fn write_config(&self, cfg: &RunConfig) -> Result<(), String> {
+        let p = self.config_path();
+        let text = toml::to_string(cfg).map_err(|e| err(&p, e))?;
+        write_atomic(&p, text.as_bytes()).map_err(|e| err(&p, e))
+    }
+
+    /// The complete generations, in order.
+    pub fn complete_generations(&self) -> Vec<usize> {
+        let Ok(rd) = std::fs::read_dir(self.root.join("generations")) else { return Vec::new() };
+        let mut gens: Vec<usize> = rd
+            .flatten()
+            .filter_map(|e| e.file_name().to_str().and_then(|n| n.parse().ok()))
+            .filter(|&g| self.generation(g).join("generation.json").is_file())
+            .collect();
+        gens.sort_unstable();
+        gens
+    }
+
+    /// Reads a complete generation's record.
+    pub fn read_generation(&self, g: usize) -> Result<GenerationRecord, String> {
+        let p = self.generation(g).join("generation.json");
+        let text = std::fs::read_to_string(&p).map_err(|e| err(&p, e))?;
+        serde_json::from_str(&text).map_err(|e| err(&p, e))
+    }
+
+    /// Makes generation `g`'s temporary folder complete: writes its record and renames it.
+    pub fn commit_generation(&self, rec: &GenerationRecord) -> Result<(), String> {
+        let tmp = self.generation_tmp(rec.generation);
+        let p = tmp.join("generation.json");
+        let text = serde_json::to_string_pretty(rec).map_err(|e| err(&p, e))?;
+        write_atomic(&p, text.as_bytes()).map_err(|e| err(&p, e))?;
+        let dst = self.generation(rec.generation);
+        std::fs::rename(&tmp, &dst).map_err(|e| err(&dst, e))
+    }
+
+    /// Removes unfinished generation folders (left by a killed run).
+    pub fn remove_unfinished(&self) -> Result<(), String> {
+        let Ok(rd) = std::fs::read_dir(self.root.join("generations")) else { return Ok(()) };
+        for e in rd.flatten() {
+            let name = e.file_name().to_string_lossy().to_string();
+            if name.starts_with('.') && name.ends_with(".tmp") {
+                std::fs::remove_dir_all(e.path()).map_err(|x| err(&e.path(), x))?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Appends a complete generation to `genealogy.jsonl` and `metrics.jsonl` (its PPO updates
+    /// from each species' `train.jsonl`, then the generation line).
+    pub fn append_logs(&self, rec: &GenerationRecord) -> Result<(), String> {
+        let mut gen_lines = String::new();
+        let mut met_lines = String::new();
+        for s in &rec.species {
+            gen_lines += &(serde_json::to_string(s).map_err(|e| e.to_string())? + "\n");
+            let train = self.generation(rec.generation).join(&s.id).join("train.jsonl");
+            for line in std::fs::read_to_string(&train).unwrap_or_default().lines() {
+                let Ok(mut v) = serde_json::from_str::<serde_json::Value>(line) else { continue };
+                v["type"] = "update".into();
+                v["generation"] = rec.generation.into();
+                v["species"] = s.id.clone().into();
+                met_lines += &(v.to_string() + "\n");
+            }
+        }
+        met_lines += &(rec.metrics_line().to_string() + "\n");
+        append(&self.genealogy(), &gen_lines)?;
+        append(&self.metrics(), &met_lines)
+    }
+
+    /// Repairs the logs after a kill: keeps the lines of generations before `last` and appends
+    /// generation `last` again from its folder.
+    pub fn repair_logs(&self, last: usize) -> Result<(), String> {
+        for p in [self.genealogy(), self.metrics()] {
+            let text = std::fs::read_to_string(&p).unwrap_or_default();
+            let kept: String = text
+                .lines()
+                .filter(|l| {
+                    serde_json::from_str::<serde_json::Value>(l)
+                        .ok()
+                        .and_then(|v| v["generation"].as_u64())
+                        .is_some_and(|g| (g as usize) < last)
+                })
+                .map(|l| format!("{l}\n"))
+                .collect();
+            write_atomic(&p, kept.as_bytes()).map_err(|e| err(&p, e))?;
+        }
+        self.append_logs(&self.read_generation(last)?)
+    }
+}
+
+fn append(path: &Path, text: &str) -> Result<(), String> {
+    let mut f = std::fs::OpenOptions::new().create(true).append(true).open(path).map_err(|e| err(path, e))?;
+    f.write_all(text.as_bytes()).and_then(|_| f.sync_data()).map_err(|e| err(path, e))
+}
