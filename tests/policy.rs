@@ -105,3 +105,16 @@ fn the_hidden_state_carries_across_steps() {
     assert!(!first.hidden.allclose(&second.hidden, 1e-6, 1e-6, false));
     assert_eq!(first.hidden.size(), vec![2, s.graph.nodes.len() as i64, 64]);
 }
+
+#[test]
+fn the_optimizers_learning_rate_can_be_changed() {
+    let vs = nn::VarStore::new(Device::Cpu);
+    let w = vs.root().var("w", &[1], nn::Init::Const(1.0));
+    let mut opt = nn::OptimizerConfig::build(nn::Adam::default(), &vs, 1.0).unwrap();
+    opt.set_lr(0.0);
+    opt.backward_step(&(&w * &w).sum(tch::Kind::Float));
+    assert_eq!(w.double_value(&[0]), 1.0, "lr 0 leaves the weight");
+    opt.set_lr(0.5);
+    opt.backward_step(&(&w * &w).sum(tch::Kind::Float));
+    assert!((w.double_value(&[0]) - 0.5).abs() < 1e-3, "{}", w.double_value(&[0]));
+}

@@ -73,6 +73,32 @@ fn ppo_with_the_mlp_baseline_and_without_messages_reaches_near_optimal_return() 
 }
 
 #[test]
+fn training_replays_exactly_what_the_rollout_did() {
+    // Updates of 40 steps per environment against 50-step episodes: every other update starts with
+    // a carried, non-zero GRU state. With the learning rate at zero the replayed log-probabilities
+    // must equal the rollout's (KL 0), however the state was carried.
+    tch::manual_seed(0);
+    tch::set_num_threads(1);
+    let dir = tempdir();
+    let f = write(dir.path(), "cart.xml", CART);
+    let task = TaskConfig { episode_steps: 50, ..TaskConfig::named("forward", None).unwrap() };
+    let species = Species::new(&Document::load(&f).unwrap(), &task).unwrap();
+    let cfg = PpoConfig { steps_per_update: 320, envs: 8, epochs: 2, ..PpoConfig::default() };
+    let mut trainer = Trainer::new(NetConfig::default(), cfg.clone());
+    let g = nge::policy::GraphTensors::new(&species.graph, trainer.net.aggregation());
+    let mut env = VecEnv::new(&species, &task, cfg.envs, 1);
+    let mut hidden = trainer.net.zero_state(&g, cfg.envs as i64);
+    for _ in 0..4 {
+        trainer.update(&species, &mut env, &mut hidden);
+    }
+    for _ in 0..4 {
+        trainer.set_lr(0.0);
+        let s = trainer.update(&species, &mut env, &mut hidden);
+        assert!(s.kl.abs() < 1e-6, "replay differs from the rollout: KL {}", s.kl);
+    }
+}
+
+#[test]
 fn an_mlp_fits_only_its_own_graph() {
     let parent = Document::load(&assets()[2]).unwrap();
     let task = TaskConfig::named("cheetah", None).unwrap();

@@ -270,7 +270,7 @@ impl Evolution {
         let mut rng = ChaCha8Rng::seed_from_u64(seeded(self.cfg.seed, g as u64 + 1, u64::MAX));
         let next_id = history.iter().flat_map(|r| &r.species).filter_map(|s| s.id[1..].parse::<usize>().ok()).max();
         let mut next_id = next_id.map_or(0, |n| n + 1);
-        let reset = self.cfg.reset_every.is_some_and(|f| (g + 1) % f == 0);
+        let reset = self.cfg.reset_every.is_some_and(|f| (g + 1).is_multiple_of(f));
         let gen_dir = self.dir.generation(g);
         let policy_of = |s: &SpeciesRecord| (s.fitness.is_some()).then(|| (s.id.clone(), gen_dir.join(&s.id)));
         let mut ranked: Vec<&SpeciesRecord> = rec.species.iter().filter(|s| s.fitness.is_some()).collect();

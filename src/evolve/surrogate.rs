@@ -38,7 +38,7 @@ impl Surrogate {
             .iter()
             .map(|&k| lin(&p / "encode" / format!("{k:?}").to_lowercase(), attr_features(k), HIDDEN))
             .collect();
-        let s = Surrogate {
+        Surrogate {
             message: lin(&p / "message", HIDDEN, HIDDEN),
             gru: GruCell::new(&p / "gru", HIDDEN, HIDDEN),
             readout: lin(&p / "readout", HIDDEN, HIDDEN),
@@ -48,35 +48,42 @@ impl Surrogate {
             mean: 0.0,
             std: 1.0,
             _vs: vs,
-        };
-        s
+        }
     }
 
-    /// The readout features of a graph, `[HIDDEN]`.
-    fn features(&self, g: &GraphTensors) -> Tensor {
-        let parts: Vec<Tensor> =
-            (0..KINDS.len()).filter(|&k| g.counts[k] > 0).map(|k| self.encode[k].forward(&g.attrs[k]).tanh()).collect();
+    /// The readout features of each graph of a batch, `[G, HIDDEN]`.
+    fn features(&self, b: &GraphBatch) -> Tensor {
+        let parts: Vec<Tensor> = (0..KINDS.len())
+            .filter(|&k| b.attrs[k].size()[0] > 0)
+            .map(|k| self.encode[k].forward(&b.attrs[k]).tanh())
+            .collect();
         let mut h = Tensor::cat(&parts, 0);
         for _ in 0..STEPS {
-            let m = if g.src.size()[0] > 0 {
-                let msg = self.message.forward(&h).tanh().index_select(0, &g.src);
-                h.zeros_like().index_add(0, &g.dst, &msg) * &g.scale
+            let m = if b.src.size()[0] > 0 {
+                let msg = self.message.forward(&h).tanh().index_select(0, &b.src);
+                h.zeros_like().index_add(0, &b.dst, &msg) * &b.scale
             } else {
                 h.zeros_like()
             };
             h = self.gru.step(&m, &h);
         }
-        self.readout.forward(&h.mean_dim(0, false, Kind::Float)).tanh()
+        let sums = Tensor::zeros([b.graphs, HIDDEN], (Kind::Float, Device::Cpu)).index_add(0, &b.graph_of, &h);
+        self.readout.forward(&(sums / &b.sizes)).tanh()
     }
 
-    /// The standardized prediction with a dropout mask (`None`: no dropout).
-    fn predict_std(&self, g: &GraphTensors, mask: Option<&Tensor>) -> Tensor {
-        let f = self.features(g);
-        let f = match mask {
-            Some(m) => f * m,
-            None => f,
+    /// Standardized predictions `[G]`; `mask` is one dropout mask for all graphs, `fresh` draws
+    /// one per graph (training), neither: no dropout.
+    fn predict_std(&self, b: &GraphBatch, mask: Option<&Tensor>, fresh: bool) -> Tensor {
+        let f = self.features(b);
+        let f = match (mask, fresh) {
+            (Some(m), _) => f * m,
+            (None, true) => {
+                let keep = Tensor::rand([b.graphs, HIDDEN], (Kind::Float, Device::Cpu)).ge(DROPOUT);
+                f * keep.to_kind(Kind::Float) / (1.0 - DROPOUT)
+            }
+            (None, false) => f,
         };
-        self.output.forward(&f).squeeze()
+        self.output.forward(&f).squeeze_dim(-1)
     }
 
     /// A dropout mask (kept units scaled by 1 / (1 − p)).
@@ -84,8 +91,8 @@ impl Surrogate {
         Tensor::rand([HIDDEN], (Kind::Float, Device::Cpu)).ge(DROPOUT).to_kind(Kind::Float) / (1.0 - DROPOUT)
     }
 
-    /// Fits `data` (graph, fitness) by L2 on standardized targets, with dropout, for `steps`
-    /// minibatches of up to 16 graphs. Returns the final training loss.
+    /// Fits `data` (graph, fitness) by L2 on standardized targets with dropout: `steps` full-batch
+    /// Adam steps. Returns the final training loss.
     pub fn fit(&mut self, data: &[(&GraphTensors, f64)], steps: usize) -> f64 {
         if data.is_empty() {
             return f64::NAN;
@@ -94,19 +101,12 @@ impl Surrogate {
         self.mean = ys.iter().sum::<f64>() / ys.len() as f64;
         let var = ys.iter().map(|y| (y - self.mean).powi(2)).sum::<f64>() / ys.len() as f64;
         self.std = var.sqrt().max(1e-6);
+        let batch = GraphBatch::new(&data.iter().map(|d| d.0).collect::<Vec<_>>());
+        let target: Vec<f32> = ys.iter().map(|y| ((y - self.mean) / self.std) as f32).collect();
+        let target = Tensor::from_slice(&target);
         let mut last = f64::NAN;
         for _ in 0..steps {
-            let pick = Tensor::randint(data.len() as i64, [16.min(data.len() as i64)], (Kind::Int64, Device::Cpu));
-            let idx: Vec<i64> = Vec::try_from(&pick).unwrap_or_default();
-            let losses: Vec<Tensor> = idx
-                .iter()
-                .map(|&i| {
-                    let (g, y) = &data[i as usize];
-                    let target = (y - self.mean) / self.std;
-                    (self.predict_std(g, Some(&Self::sample_mask())) - target).square()
-                })
-                .collect();
-            let loss = Tensor::stack(&losses, 0).mean(Kind::Float);
+            let loss = (self.predict_std(&batch, None, true) - &target).square().mean(Kind::Float);
             self.opt.backward_step(&loss);
             last = loss.double_value(&[]);
         }
@@ -115,9 +115,66 @@ impl Surrogate {
 
     /// Predicted fitness of each graph, all with the same dropout mask (`None`: no dropout).
     pub fn predict(&self, graphs: &[GraphTensors], mask: Option<&Tensor>) -> Vec<f64> {
-        tch::no_grad(|| {
-            graphs.iter().map(|g| self.predict_std(g, mask).double_value(&[]) * self.std + self.mean).collect()
-        })
+        if graphs.is_empty() {
+            return Vec::new();
+        }
+        let batch = GraphBatch::new(&graphs.iter().collect::<Vec<_>>());
+        let out = tch::no_grad(|| self.predict_std(&batch, mask, false));
+        let out: Vec<f32> = Vec::try_from(&out).unwrap_or_default();
+        out.iter().map(|&y| y as f64 * self.std + self.mean).collect()
+    }
+}
+
+/// Many graphs as one disjoint graph: nodes kind-major across graphs, edges renumbered.
+struct GraphBatch {
+    graphs: i64,
+    attrs: Vec<Tensor>,
+    src: Tensor,
+    dst: Tensor,
+    scale: Tensor,
+    graph_of: Tensor,
+    sizes: Tensor,
+}
+
+impl GraphBatch {
+    fn new(gs: &[&GraphTensors]) -> GraphBatch {
+        let totals: Vec<i64> = (0..KINDS.len()).map(|k| gs.iter().map(|g| g.counts[k]).sum()).collect();
+        let mut kind_start = vec![0i64; KINDS.len()];
+        for k in 1..KINDS.len() {
+            kind_start[k] = kind_start[k - 1] + totals[k - 1];
+        }
+        let n: i64 = totals.iter().sum();
+        let (mut src, mut dst, mut scale, mut graph_of) =
+            (Vec::new(), Vec::new(), vec![1f32; n as usize], vec![0i64; n as usize]);
+        let mut seen = vec![0i64; KINDS.len()];
+        for (gi, g) in gs.iter().enumerate() {
+            let mut map = Vec::with_capacity(g.nodes() as usize);
+            for k in 0..KINDS.len() {
+                map.extend((0..g.counts[k]).map(|r| kind_start[k] + seen[k] + r));
+                seen[k] += g.counts[k];
+            }
+            let local_scale: Vec<f32> = Vec::try_from(g.scale.flatten(0, -1)).unwrap_or_default();
+            for (i, &m) in map.iter().enumerate() {
+                scale[m as usize] = local_scale.get(i).copied().unwrap_or(1.0);
+                graph_of[m as usize] = gi as i64;
+            }
+            let s: Vec<i64> = Vec::try_from(&g.src).unwrap_or_default();
+            let d: Vec<i64> = Vec::try_from(&g.dst).unwrap_or_default();
+            src.extend(s.iter().map(|&i| map[i as usize]));
+            dst.extend(d.iter().map(|&i| map[i as usize]));
+        }
+        let sizes: Vec<f32> = gs.iter().map(|g| g.nodes().max(1) as f32).collect();
+        GraphBatch {
+            graphs: gs.len() as i64,
+            attrs: (0..KINDS.len())
+                .map(|k| Tensor::cat(&gs.iter().map(|g| g.attrs[k].shallow_clone()).collect::<Vec<_>>(), 0))
+                .collect(),
+            src: Tensor::from_slice(&src),
+            dst: Tensor::from_slice(&dst),
+            scale: Tensor::from_slice(&scale).view([n, 1]),
+            graph_of: Tensor::from_slice(&graph_of),
+            sizes: Tensor::from_slice(&sizes).view([gs.len() as i64, 1]),
+        }
     }
 }
 

@@ -131,6 +131,19 @@ impl GraphTensors {
         }
     }
 
+    /// A copy sharing the tensors' storage.
+    pub fn shallow_copy(&self) -> GraphTensors {
+        GraphTensors {
+            counts: self.counts,
+            attrs: self.attrs.iter().map(Tensor::shallow_clone).collect(),
+            src: self.src.shallow_clone(),
+            dst: self.dst.shallow_clone(),
+            scale: self.scale.shallow_clone(),
+            act_index: self.act_index.shallow_clone(),
+            act_kind: self.act_kind.shallow_clone(),
+        }
+    }
+
     /// Total nodes.
     pub fn nodes(&self) -> i64 {
         self.counts.iter().sum()

@@ -159,7 +159,8 @@ impl Trainer {
         let (mut obs_t, mut hid_t, mut starts, mut acts, mut logps) =
             (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
         let mut tr = Trajectory { envs: b, ..Default::default() };
-        let mut start = vec![1f32; b];
+        // The carried state is replayed as stored: nothing is zeroed before the first step.
+        let mut start = vec![0f32; b];
         for _ in 0..t_len {
             let obs = self.obs_tensors(&env.obs, env, true);
             let step = self.net.step(g, &obs, hidden);

@@ -1,0 +1,284 @@
+//! Evolution end to end with real MuJoCo and libtorch, at a tiny scale (short episodes, few
+//! species): the run directory, every method, kill -9 and resume, invalid species, the surrogate.
+
+mod common;
+use common::*;
+use nge::evolve::surrogate::Surrogate;
+use nge::evolve::{GenerationRecord, Job, run_job};
+use nge::mjcf::mutate::mutate_chain;
+use nge::mjcf::{Document, Request};
+use nge::policy::train::PpoConfig;
+use nge::sim::TaskConfig;
+use rand::SeedableRng;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+/// A fish task with 50-step episodes.
+fn short_task(dir: &Path) -> PathBuf {
+    write(dir, "short.toml", "episode_steps = 50\n")
+}
+
+fn evolve(dir: &Path, out: &str, extra: &[&str]) -> Command {
+    let mut c = nge();
+    let short = short_task(dir);
+    c.args(["evolve", "--task", "fish", "--population", "4", "--envs", "2", "--steps-per-generation", "200"]);
+    c.args(["--task-config", short.to_str().unwrap(), "--out", dir.join(out).to_str().unwrap()]);
+    c.args(["--minibatch", "100", "--epochs", "2", "--workers", "2"]);
+    c.args(extra);
+    c
+}
+
+fn generations(run: &Path) -> Vec<GenerationRecord> {
+    let mut out = Vec::new();
+    for g in 0.. {
+        let p = run.join("generations").join(g.to_string()).join("generation.json");
+        let Ok(text) = std::fs::read_to_string(p) else { break };
+        out.push(serde_json::from_str(&text).unwrap());
+    }
+    out
+}
+
+fn ok(c: &mut Command) -> String {
+    let o = c.output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    String::from_utf8_lossy(&o.stdout).to_string()
+}
+
+#[test]
+fn nge_writes_the_run_directory_with_lineage_and_shared_policies() {
+    let dir = tempdir();
+    let v: serde_json::Value =
+        serde_json::from_str(&ok(&mut evolve(dir.path(), "run", &["--generations", "3", "--json"]))).unwrap();
+    assert_eq!(v["generations"], 3);
+    let run = dir.path().join("run");
+    for f in ["run.toml", "design.toml", "start.xml", "genealogy.jsonl", "metrics.jsonl"] {
+        assert!(run.join(f).is_file(), "{f} missing");
+    }
+    let gens = generations(&run);
+    assert_eq!(gens.len(), 3);
+    for rec in &gens {
+        assert_eq!(rec.species.len(), 4);
+        for s in &rec.species {
+            let d = run.join("generations").join(rec.generation.to_string()).join(&s.id);
+            assert!(d.join("species.xml").is_file());
+            if s.fitness.is_some() {
+                assert!(d.join("policy.safetensors").is_file() && d.join("stats.json").is_file());
+            }
+        }
+    }
+    let children: Vec<_> = gens[1..].iter().flat_map(|r| &r.species).filter(|s| s.born == s.generation).collect();
+    assert!(!children.is_empty(), "each generation after the first has children");
+    for c in &children {
+        assert!(c.parent.is_some() && c.predicted.is_some(), "nge's children have a parent and a prediction: {c:?}");
+        assert_eq!(c.policy_from, c.parent, "a child starts from its parent's policy");
+    }
+    let survivors: Vec<_> = gens[1..].iter().flat_map(|r| &r.species).filter(|s| s.born < s.generation).collect();
+    assert!(survivors.iter().all(|s| s.policy_from.as_deref() == Some(s.id.as_str())), "survivors keep training");
+    assert!(gens[2].steps_total > gens[1].steps_total && gens[1].steps_total > gens[0].steps_total);
+    let genealogy = std::fs::read_to_string(run.join("genealogy.jsonl")).unwrap();
+    assert_eq!(genealogy.lines().count(), 12);
+    let metrics = std::fs::read_to_string(run.join("metrics.jsonl")).unwrap();
+    let kinds: Vec<String> = metrics
+        .lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["type"].as_str().unwrap().to_string())
+        .collect();
+    assert_eq!(kinds.iter().filter(|k| *k == "generation").count(), 3);
+    assert!(kinds.iter().any(|k| k == "update"));
+    let again = evolve(dir.path(), "run", &["--generations", "3"]).output().unwrap();
+    assert_eq!(again.status.code(), Some(1), "a second run into the same folder is refused");
+}
+
+#[test]
+fn every_baseline_runs_in_the_same_loop() {
+    let dir = tempdir();
+    for method in ["rgs", "ess-sims", "ess-sims-af", "ess-gm-uc", "ess-bodyshare"] {
+        ok(&mut evolve(dir.path(), method, &["--generations", "2", "--method", method]));
+        let gens = generations(&dir.path().join(method));
+        assert_eq!(gens.len(), 2, "{method}");
+        let second = &gens[1].species;
+        match method {
+            "rgs" => assert!(second.iter().all(|s| s.born == 1 && s.parent.is_none() && s.policy_from.is_none())),
+            "ess-sims" => assert!(second.iter().all(|s| s.policy_from.is_none()), "ess-sims retrains from scratch"),
+            "ess-sims-af" | "ess-gm-uc" => {
+                assert!(second.iter().filter(|s| s.born == 1).all(|s| s.policy_from.is_none()));
+                assert!(second.iter().filter(|s| s.born == 0).all(|s| s.policy_from.is_some()));
+            }
+            _ => assert!(second.iter().filter(|s| s.born == 1).all(|s| s.policy_from == s.parent)),
+        }
+        let predicted = second.iter().any(|s| s.predicted.is_some());
+        assert_eq!(predicted, method == "ess-gm-uc", "{method}: only surrogate methods predict");
+    }
+}
+
+fn snapshot(run: &Path, gens: usize) -> Vec<(PathBuf, Vec<u8>)> {
+    let mut files = Vec::new();
+    for g in 0..gens {
+        let root = run.join("generations").join(g.to_string());
+        let mut stack = vec![root];
+        while let Some(d) = stack.pop() {
+            for e in std::fs::read_dir(&d).unwrap().flatten() {
+                if e.path().is_dir() {
+                    stack.push(e.path());
+                } else {
+                    files.push((e.path(), std::fs::read(e.path()).unwrap()));
+                }
+            }
+        }
+    }
+    files.sort();
+    files
+}
+
+#[test]
+fn a_run_killed_mid_generation_resumes_and_loses_nothing() {
+    let dir = tempdir();
+    let run = dir.path().join("run");
+    let mut child = evolve(dir.path(), "run", &["--generations", "6"])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let t0 = std::time::Instant::now();
+    loop {
+        let done = generations(&run).len();
+        let busy = run.join("generations").join(format!(".{done}.tmp")).is_dir();
+        if done >= 2 && busy {
+            break;
+        }
+        assert!(t0.elapsed().as_secs() < 300, "the run did not progress");
+        assert!(child.try_wait().unwrap().is_none(), "the run ended before it could be killed");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let done = generations(&run).len();
+    let before = snapshot(&run, done);
+    let genealogy: Vec<String> =
+        std::fs::read_to_string(run.join("genealogy.jsonl")).unwrap().lines().map(str::to_string).collect();
+    ok(&mut evolve(dir.path(), "run", &["--resume"]));
+    assert_eq!(generations(&run).len(), 6);
+    assert_eq!(snapshot(&run, done), before, "complete generations are untouched by resume");
+    let after: Vec<String> =
+        std::fs::read_to_string(run.join("genealogy.jsonl")).unwrap().lines().map(str::to_string).collect();
+    assert_eq!(after.len(), 6 * 4, "one genealogy line per species and generation, none doubled");
+    // Lines of complete generations written before the kill (a line cut by the kill is repaired).
+    let complete = |l: &String| {
+        serde_json::from_str::<serde_json::Value>(l)
+            .ok()
+            .and_then(|v| v["generation"].as_u64())
+            .is_some_and(|g| (g as usize) < done)
+    };
+    let kept: Vec<&String> = genealogy.iter().filter(|l| complete(l)).collect();
+    assert_eq!(after[..kept.len()].iter().collect::<Vec<_>>(), kept, "lineage written before the kill is kept");
+    assert!(
+        !run.join("generations")
+            .read_dir()
+            .unwrap()
+            .flatten()
+            .any(|e| e.file_name().to_string_lossy().ends_with(".tmp"))
+    );
+}
+
+#[test]
+fn an_exploding_robot_is_invalid_with_a_reason_and_finetune_goes_on() {
+    let dir = tempdir();
+    let robot = write(
+        dir.path(),
+        "bad.xml",
+        r#"<mujoco><option timestep="0.05"/><worldbody><body name="torso"><freejoint/>
+        <geom type="sphere" size="0.1" mass="1"/>
+        <body name="arm" pos="0.1 0 0"><joint name="j" type="hinge" axis="0 0 1"/>
+        <geom type="capsule" fromto="0 0 0 0.2 0 0" size="0.02" mass="0.0001"/></body></body></worldbody>
+        <actuator><motor joint="j" gear="1e7"/></actuator></mujoco>"#,
+    );
+    let task = TaskConfig { episode_steps: 50, ..TaskConfig::named("forward", None).unwrap() };
+    let job_dir = dir.path().join("job");
+    std::fs::create_dir_all(&job_dir).unwrap();
+    std::fs::copy(&robot, job_dir.join("species.xml")).unwrap();
+    let job = Job {
+        id: "s0".into(),
+        dir: job_dir,
+        init_policy: None,
+        net: nge::policy::net::NetKind::Gnn,
+        task,
+        ppo: PpoConfig { envs: 2, steps_per_update: 100, epochs: 1, ..PpoConfig::default() },
+        steps: 200,
+        seed: 0,
+    };
+    let r = run_job(&job);
+    assert!(r.fitness == f64::NEG_INFINITY && r.invalid.is_some(), "{r:?}");
+    let short = write(dir.path(), "short.toml", "episode_steps = 50\n");
+    let o = nge()
+        .args(["finetune", robot.to_str().unwrap(), "--task", "forward", "--population", "3", "--envs", "2"])
+        .args(["--steps-per-generation", "100", "--generations", "2", "--epochs", "1"])
+        .args(["--task-config", short.to_str().unwrap(), "--out", dir.path().join("ft").to_str().unwrap()])
+        .output()
+        .unwrap();
+    let gens = generations(&dir.path().join("ft"));
+    assert_eq!(gens.len(), 2, "the run goes on through invalid species: {}", String::from_utf8_lossy(&o.stderr));
+    assert!(gens[0].species.iter().any(|s| s.invalid.is_some()));
+    assert!(!String::from_utf8_lossy(&o.stderr).contains("panicked"));
+}
+
+#[test]
+fn finetune_starts_from_the_users_robot_and_keep_topology_only_perturbs() {
+    let dir = tempdir();
+    let short = write(dir.path(), "short.toml", "episode_steps = 50\n");
+    let out = dir.path().join("ft");
+    ok(nge()
+        .args(["finetune", assets()[2].to_str().unwrap(), "--task", "cheetah", "--keep-topology", "--population", "3"])
+        .args(["--envs", "2", "--steps-per-generation", "100", "--generations", "2", "--epochs", "1"])
+        .args(["--task-config", short.to_str().unwrap(), "--out", out.to_str().unwrap()]));
+    let gens = generations(&out);
+    assert_eq!(gens[0].species[0].mutation, "start");
+    let nodes = |g: usize, id: &str| {
+        let d = Document::load(&out.join("generations").join(g.to_string()).join(id).join("species.xml")).unwrap();
+        d.root.descendants().into_iter().filter(|e| e.tag == "body").count()
+    };
+    let start = nodes(0, &gens[0].species[0].id);
+    for rec in &gens {
+        for s in &rec.species {
+            assert_eq!(nodes(rec.generation, &s.id), start, "{s:?} keeps the topology");
+            assert!(s.mutation == "start" || s.mutation.starts_with("pert-graph"), "{}", s.mutation);
+        }
+    }
+}
+
+#[test]
+fn the_surrogate_learns_to_rank_graphs_by_a_function_of_their_shape() {
+    tch::manual_seed(0);
+    let tpl = nge::templates::get("fish").unwrap();
+    let (space, root) = (tpl.space().unwrap(), tpl.document().unwrap());
+    let task = TaskConfig::named("fish", None).unwrap();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    let mut graphs = Vec::new();
+    for i in 0..60 {
+        let req = Request { op: Some(nge::mjcf::Op::AddNode), ..Default::default() };
+        let (doc, _) = mutate_chain(&root, &space, req, 1 + i % 6, &mut rng).unwrap();
+        let g = nge::evolve::run::graph_tensors(&doc.to_xml(), &task).unwrap();
+        let bodies = g.counts[1] as f64;
+        graphs.push((g, 10.0 * bodies));
+    }
+    let (train, test) = graphs.split_at(45);
+    let mut s = Surrogate::new();
+    let data: Vec<_> = train.iter().map(|(g, y)| (g, *y)).collect();
+    let loss = s.fit(&data, 400);
+    assert!(loss.is_finite());
+    let tests: Vec<_> = test.iter().map(|(g, _)| g.shallow_copy()).collect();
+    let pred = s.predict(&tests, None);
+    let truth: Vec<f64> = test.iter().map(|t| t.1).collect();
+    let mut agree = 0;
+    let mut pairs = 0;
+    for i in 0..pred.len() {
+        for j in 0..pred.len() {
+            if truth[i] > truth[j] {
+                pairs += 1;
+                agree += (pred[i] > pred[j]) as usize;
+            }
+        }
+    }
+    assert!(agree as f64 > 0.8 * pairs as f64, "ranked {agree} of {pairs} pairs right: {pred:?} vs {truth:?}");
+    let m1 = s.predict(&tests, Some(&Surrogate::sample_mask()));
+    assert!(m1.iter().zip(&pred).any(|(a, b)| (a - b).abs() > 1e-9), "a dropout mask changes predictions");
+}
