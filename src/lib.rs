@@ -9,3 +9,4 @@ pub mod mjcf;
 pub mod policy;
 pub mod sim;
 pub mod templates;
+pub mod viz;

@@ -65,6 +65,12 @@ pub struct SearchArgs {
     /// Print a JSON summary at the end.
     #[arg(long)]
     pub json: bool,
+    /// Stream the recording to a new Rerun viewer instead of writing run.rrd.
+    #[arg(long)]
+    pub rerun_spawn: bool,
+    /// Stream the recording to a running viewer (`rerun+http://HOST:PORT/proxy`).
+    #[arg(long)]
+    pub rerun_connect: Option<String>,
     /// PPO settings.
     #[command(flatten)]
     pub ppo: PpoArgs,
@@ -211,6 +217,23 @@ fn resume(dir: RunDir, a: &SearchArgs) -> Result<i32> {
 
 fn drive(mut evo: Evolution, a: &SearchArgs) -> Result<i32> {
     let exec = LocalExecutor::new(evo.cfg.workers).map_err(|e| anyhow!(e))?;
+    let sink = match (&a.rerun_connect, a.rerun_spawn) {
+        (Some(url), _) => crate::viz::Sink::Connect(url.clone()),
+        (None, true) => crate::viz::Sink::Spawn(crate::viz::viewer()),
+        (None, false) => crate::viz::Sink::File(evo.dir.root.join("run.rrd")),
+    };
+    let rec = crate::viz::open("nge", &sink).map_err(|e| anyhow!(e))?;
+    let seen = Mutex::new(Vec::new());
+    let (run_dir, task) = (evo.dir.clone(), evo.cfg.task.clone());
+    let record = |r: &GenerationRecord| -> Result<()> {
+        let mut h = seen.lock().unwrap_or_else(|p| p.into_inner());
+        h.push(r.clone());
+        crate::viz::log_generation(&rec, &h).map_err(|e| anyhow!(e))?;
+        super::viz::log_best(&rec, &run_dir, r, &task)
+    };
+    for r in super::viz::history(&evo.dir)? {
+        record(&r)?;
+    }
     let bar = Mutex::new(indicatif::ProgressBar::hidden());
     let budget = evo.cfg.budget_steps;
     let gens = evo.cfg.generations;
@@ -230,9 +253,12 @@ fn drive(mut evo: Evolution, a: &SearchArgs) -> Result<i32> {
                 let f = if r.fitness.is_finite() { format!("{:.1}", r.fitness) } else { "invalid".into() };
                 b.set_message(format!("last {} {f}", r.id));
             }
-            Event::GenerationDone(rec) => {
+            Event::GenerationDone(r) => {
                 b.finish_and_clear();
-                b.println(summary_line(rec, budget, gens));
+                b.println(summary_line(r, budget, gens));
+                if let Err(e) = record(r) {
+                    b.println(format!("warning: the recording missed generation {}: {e:#}", r.generation));
+                }
             }
         }
     };
@@ -242,6 +268,7 @@ fn drive(mut evo: Evolution, a: &SearchArgs) -> Result<i32> {
         .filter_map(|r| r.best().map(|b| (r.generation, b)))
         .max_by(|x, y| x.1.fitness.partial_cmp(&y.1.fitness).unwrap_or(std::cmp::Ordering::Equal));
     let steps = history.last().map_or(0, |r| r.steps_total);
+    rec.flush_blocking().map_err(|e| anyhow!("{e}"))?;
     if a.json {
         let v = serde_json::json!({"run": evo.dir.root, "generations": history.len(), "steps": steps,
             "best": best.map(|(g, s)| serde_json::json!({"generation": g, "id": s.id, "fitness": s.fitness}))});

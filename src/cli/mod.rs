@@ -5,6 +5,7 @@ mod evolve;
 mod model;
 mod simulate;
 mod train;
+mod viz;
 
 use clap::{Parser, Subcommand};
 
@@ -58,6 +59,21 @@ pub enum Command {
         after_help = "Examples:\n  nge finetune assets/cheetah.xml --task cheetah --generations 10\n  nge finetune my_ant.xml --task forward --keep-topology --budget-steps 1000000"
     )]
     Finetune(evolve::FinetuneArgs),
+    /// Log one episode of a robot (zero, random or trained policy) as a Rerun recording.
+    #[command(
+        after_help = "Examples:\n  nge replay assets/cheetah.xml --task cheetah -o cheetah.rrd\n  nge replay assets/fish.xml --task fish --policy runs/fish-train --rerun-spawn"
+    )]
+    Replay(viz::ReplayArgs),
+    /// Open the Rerun viewer on a run directory, an .rrd file, or an XML robot (replayed first).
+    #[command(
+        after_help = "Examples:\n  nge view runs/fish\n  nge view replay.rrd\n  nge view assets/walker.xml --task walker"
+    )]
+    View(viz::ViewArgs),
+    /// Write a species of a run as standalone MJCF (and its policy with a manifest).
+    #[command(
+        after_help = "Examples:\n  nge export runs/fish --best -o best_fish.xml --policy-out best_fish_policy\n  nge export runs/fish --species s00012 -o s12.xml"
+    )]
+    Export(viz::ExportArgs),
     /// Benchmarks (JSON with --json).
     #[command(subcommand)]
     Bench(simulate::BenchCommand),
@@ -74,6 +90,9 @@ pub fn main() -> i32 {
         Command::Rollout(a) => simulate::run_rollout(a),
         Command::Train(a) => train::run(a),
         Command::Evolve(a) => evolve::run_evolve(a),
+        Command::Replay(a) => viz::run_replay(a),
+        Command::View(a) => viz::run_view(a),
+        Command::Export(a) => viz::run_export(a),
         Command::Finetune(a) => evolve::run_finetune(a),
         Command::Bench(simulate::BenchCommand::Sim(a)) => simulate::run_bench_sim(a),
         Command::Bench(simulate::BenchCommand::Policy(a)) => simulate::run_bench_policy(a),
@@ -94,6 +113,7 @@ pub fn write_atomic(path: &std::path::Path, bytes: &[u8]) -> anyhow::Result<()> 
     use anyhow::Context;
     let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(std::path::Path::new("."));
     let name = path.file_name().context("output path has no file name")?.to_string_lossy();
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
     let res = std::fs::write(&tmp, bytes).and_then(|_| std::fs::rename(&tmp, path));
     if res.is_err() {

@@ -1,0 +1,289 @@
+//! `replay` (one rollout as a Rerun recording), `view` (the Rerun viewer on a run, a recording or
+//! a robot) and `export` (a standalone MJCF and the policy with a manifest, for other MuJoCo users).
+
+use super::simulate::RobotTask;
+use crate::evolve::{GenerationRecord, RunDir, SpeciesRecord};
+use crate::mjcf::Document;
+use crate::policy::{GraphTensors, checkpoint, train::Trainer};
+use crate::sim::{Species, TaskConfig, VecEnv};
+use crate::viz::{self, Sink};
+use anyhow::{Context, Result, anyhow};
+use clap::Args;
+use std::path::{Path, PathBuf};
+
+/// `nge replay`.
+#[derive(Debug, Args)]
+pub struct ReplayArgs {
+    /// The robot and the task.
+    #[command(flatten)]
+    pub robot: RobotTask,
+    /// The policy: zero, random, or a folder written by `nge train` (its mean action).
+    #[arg(long, default_value = "zero")]
+    pub policy: String,
+    /// The recording to write.
+    #[arg(short = 'o', long, default_value = "replay.rrd")]
+    pub output: PathBuf,
+    /// Stream to a new viewer instead of writing a file.
+    #[arg(long)]
+    pub rerun_spawn: bool,
+    /// Stream to a running viewer (`rerun+http://HOST:PORT/proxy`) instead of writing a file.
+    #[arg(long)]
+    pub rerun_connect: Option<String>,
+    /// Seed of the reset noise (and of the random policy).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+}
+
+/// The recording's destination from the command line.
+fn sink(file: &Path, spawn: bool, connect: &Option<String>) -> Sink {
+    match (spawn, connect) {
+        (_, Some(url)) => Sink::Connect(url.clone()),
+        (true, None) => Sink::Spawn(viz::viewer()),
+        _ => Sink::File(file.to_path_buf()),
+    }
+}
+
+/// Actions for the current observations of a VecEnv.
+pub type Actor = Box<dyn FnMut(&VecEnv) -> Vec<f32>>;
+
+/// An action function for a policy name (zero, random, or a trained policy folder).
+pub fn actor(policy: &str, species: &Species, seed: u64) -> Result<Actor> {
+    let nu = species.model.nu() as usize;
+    match policy {
+        "zero" => Ok(Box::new(move |_| vec![0.0; nu])),
+        "random" => {
+            use rand::{Rng, SeedableRng};
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+            Ok(Box::new(move |_| (0..nu).map(|_| rng.random_range(-1.0..=1.0)).collect()))
+        }
+        dir => {
+            let (trainer, _) = checkpoint::load(Path::new(dir))
+                .with_context(|| format!("--policy '{dir}' is neither zero, random nor a trained policy folder"))?;
+            trained_actor(trainer, species)
+        }
+    }
+}
+
+fn trained_actor(mut trainer: Trainer, species: &Species) -> Result<Actor> {
+    let g = GraphTensors::new(&species.graph, trainer.net.aggregation());
+    anyhow::ensure!(trainer.net.fits(&g), "the policy was trained on a robot of another shape");
+    let mut h = trainer.net.zero_state(&g, 1);
+    Ok(Box::new(move |env| {
+        let (a, h2) = trainer.act(&g, env, &h);
+        h = h2;
+        a
+    }))
+}
+
+/// `nge replay FILE --task T`.
+pub fn run_replay(a: ReplayArgs) -> Result<i32> {
+    let (species, task) = a.robot.load()?;
+    let mut act = actor(&a.policy, &species, a.seed)?;
+    if let Some(d) = a.output.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(d).with_context(|| format!("cannot create {}", d.display()))?;
+    }
+    let rec = viz::open("nge", &sink(&a.output, a.rerun_spawn, &a.rerun_connect)).map_err(|e| anyhow!(e))?;
+    let ret = viz::log_replay(&rec, "creature", &species, &task, a.seed, &mut *act).map_err(|e| anyhow!(e))?;
+    rec.flush_blocking().map_err(|e| anyhow!("{e}"))?;
+    if a.rerun_spawn || a.rerun_connect.is_some() {
+        println!("streamed one episode (return {ret:.2})");
+    } else {
+        println!("wrote {} (one episode, return {ret:.2})", a.output.display());
+    }
+    Ok(0)
+}
+
+/// `nge view`.
+#[derive(Debug, Args)]
+pub struct ViewArgs {
+    /// A run directory (its run.rrd), a recording (.rrd) or a robot (.xml: replayed first).
+    pub target: PathBuf,
+    /// For an XML robot: the task.
+    #[arg(long, default_value = "forward")]
+    pub task: String,
+    /// For an XML robot: zero, random or a trained policy folder.
+    #[arg(long, default_value = "zero")]
+    pub policy: String,
+}
+
+/// `nge view RUN_DIR|FILE.rrd|FILE.xml`.
+pub fn run_view(a: ViewArgs) -> Result<i32> {
+    let rrd = if a.target.is_dir() {
+        let p = a.target.join("run.rrd");
+        anyhow::ensure!(p.is_file(), "{} has no run.rrd", a.target.display());
+        p
+    } else if a.target.extension().is_some_and(|e| e == "rrd") {
+        a.target.clone()
+    } else {
+        let out = std::env::temp_dir().join(format!("nge-view-{}.rrd", std::process::id()));
+        let robot = RobotTask { file: a.target.clone(), task: a.task.clone(), axis: None, task_config: None };
+        run_replay(ReplayArgs {
+            robot,
+            policy: a.policy.clone(),
+            output: out.clone(),
+            rerun_spawn: false,
+            rerun_connect: None,
+            seed: 0,
+        })?;
+        out
+    };
+    let exe = viz::viewer().context("no Rerun viewer found: run scripts/setup.sh, or set NGE_RERUN")?;
+    let status = std::process::Command::new(&exe).arg(&rrd).status().with_context(|| format!("cannot start {exe}"))?;
+    Ok(if status.success() { 0 } else { 1 })
+}
+
+/// `nge export`.
+#[derive(Debug, Args)]
+pub struct ExportArgs {
+    /// The run directory.
+    pub run: PathBuf,
+    /// Export the best species of the run (the default).
+    #[arg(long, conflicts_with = "species")]
+    pub best: bool,
+    /// Export this species (its latest evaluation).
+    #[arg(long)]
+    pub species: Option<String>,
+    /// The MJCF to write (standalone: the species in the task's world).
+    #[arg(short = 'o', long)]
+    pub output: PathBuf,
+    /// Also write the policy here: policy.safetensors, stats.json and manifest.json.
+    #[arg(long)]
+    pub policy_out: Option<PathBuf>,
+}
+
+/// The chosen species and the generation of its evaluation.
+fn choose(history: &[GenerationRecord], id: Option<&str>) -> Result<SpeciesRecord> {
+    let mut all = history.iter().flat_map(|r| &r.species);
+    let pick = match id {
+        Some(id) => all.rfind(|s| s.id == id).cloned(),
+        None => all
+            .filter(|s| s.fitness.is_some())
+            .max_by(|a, b| a.fitness.partial_cmp(&b.fitness).unwrap_or(std::cmp::Ordering::Equal))
+            .cloned(),
+    };
+    pick.with_context(|| match id {
+        Some(id) => format!("no species '{id}' in the run"),
+        None => "the run has no valid species yet".to_string(),
+    })
+}
+
+/// The run's complete generations.
+pub fn history(dir: &RunDir) -> Result<Vec<GenerationRecord>> {
+    dir.complete_generations().into_iter().map(|g| dir.read_generation(g).map_err(|e| anyhow!(e))).collect()
+}
+
+/// `nge export RUN_DIR -o OUT.xml`.
+pub fn run_export(a: ExportArgs) -> Result<i32> {
+    let dir = RunDir::new(&a.run);
+    let cfg = dir.read_config().map_err(|e| anyhow!(e)).context("not a run directory")?;
+    let s = choose(&history(&dir)?, a.species.as_deref())?;
+    let sdir = dir.generation(s.generation).join(&s.id);
+    let doc = Document::load(&sdir.join("species.xml"))?;
+    let composed = crate::sim::task::compose(&doc, &cfg.task)?;
+    let composed = copy_assets(composed, &a.output)?;
+    crate::sim::compile_doc(&composed)
+        .context("the exported robot does not compile (a bug in nge: please report it)")?;
+    super::write_atomic(&a.output, composed.to_xml().as_bytes())?;
+    let fitness = s.fitness.map_or("invalid".to_string(), |f| format!("{f:.3}"));
+    println!("wrote {} ({} of generation {}, fitness {fitness})", a.output.display(), s.id, s.generation);
+    if let Some(out) = &a.policy_out {
+        anyhow::ensure!(sdir.join("policy.safetensors").is_file(), "{} has no trained policy", s.id);
+        export_policy(&sdir, out, &doc, &cfg.task)?;
+        println!("wrote the policy and its manifest to {}", out.display());
+    }
+    Ok(0)
+}
+
+/// Copies mesh, texture and height-field files referenced by absolute asset folders beside the
+/// output (`<stem>_assets/`) and points the compiler at them.
+fn copy_assets(mut doc: Document, output: &Path) -> Result<Document> {
+    let Some(ci) = doc.root.indexed().find(|(_, e)| e.tag == "compiler").map(|(i, _)| i) else { return Ok(doc) };
+    let crate::mjcf::Node::Element(c) = &doc.root.children[ci] else { return Ok(doc) };
+    let dirs: Vec<(String, PathBuf)> = ["meshdir", "texturedir"]
+        .iter()
+        .filter_map(|a| c.attr(a).map(|v| (a.to_string(), PathBuf::from(v))))
+        .filter(|(_, p)| p.is_absolute())
+        .collect();
+    if dirs.is_empty() {
+        return Ok(doc);
+    }
+    let stem = output.file_stem().map(|s| s.to_string_lossy().to_string()).unwrap_or_default();
+    let rel = format!("{stem}_assets");
+    let dest = output.parent().unwrap_or(Path::new(".")).join(&rel);
+    std::fs::create_dir_all(&dest).with_context(|| format!("cannot create {}", dest.display()))?;
+    for e in doc.root.descendants() {
+        let Some(file) = e.attr("file") else { continue };
+        let key = if e.tag == "mesh" || e.tag == "skin" || e.tag == "hfield" { "meshdir" } else { "texturedir" };
+        let Some((_, base)) = dirs.iter().find(|d| d.0 == key) else { continue };
+        let src = base.join(file);
+        let dst = dest.join(file);
+        if let Some(p) = dst.parent() {
+            std::fs::create_dir_all(p)?;
+        }
+        std::fs::copy(&src, &dst).with_context(|| format!("cannot copy {}", src.display()))?;
+    }
+    if let crate::mjcf::Node::Element(c) = &mut doc.root.children[ci] {
+        for (attr, _) in &dirs {
+            c.set_attr(attr, rel.clone());
+        }
+    }
+    Ok(doc)
+}
+
+/// Writes the policy files and `manifest.json` (node order, observation layout, actuator
+/// order, normalizer statistics) so that the policy can be run outside nge.
+fn export_policy(sdir: &Path, out: &Path, doc: &Document, task: &TaskConfig) -> Result<()> {
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    for f in ["policy.safetensors", "stats.json"] {
+        std::fs::copy(sdir.join(f), out.join(f)).with_context(|| format!("cannot copy {f}"))?;
+    }
+    let species = Species::new(doc, task)?;
+    let (_, stats) = checkpoint::load(sdir).map_err(|e| anyhow!("{e}"))?;
+    let kinds = crate::policy::gnn::KINDS;
+    let mut nodes = Vec::new();
+    for k in kinds {
+        for n in species.graph.nodes.iter().filter(|n| n.kind == k) {
+            nodes.push(serde_json::json!({"index": nodes.len(), "kind": k, "name": n.name, "mujoco_id": n.mj_id}));
+        }
+    }
+    let actuators: Vec<_> = species
+        .graph
+        .actuators
+        .iter()
+        .map(|a| serde_json::json!({"index": a.index, "name": a.name, "tag": a.tag, "node": species.graph.nodes[a.node].name}))
+        .collect();
+    let manifest = serde_json::json!({
+        "format": "nge-policy-1",
+        "nge_version": env!("CARGO_PKG_VERSION"),
+        "network": stats.net,
+        "node_order": nodes,
+        "actuators": actuators,
+        "observation": {
+            "order": "nodes grouped by kind in node_order; per kind a [nodes, features] block",
+            "root": {"features": crate::sim::obs::ROOT_OBS, "layout": "height, orientation quaternion (w x y z), linear velocity (3, world), angular velocity (3, world)"},
+            "body": {"features": crate::sim::obs::BODY_OBS, "layout": "position relative to the root (3, world axes), linear velocity (3), angular velocity (3), contact flag"},
+            "joint": {"features": crate::sim::obs::JOINT_OBS, "layout": "hinge: sin, cos, velocity, position in range [-1, 1]; slide: position, 1, velocity, position in range; ball: quaternion"},
+            "tendon": {"features": crate::sim::obs::TENDON_OBS, "layout": "length, velocity"},
+            "normalizer": stats.norms,
+            "normalize": "x' = clip((x - mean) / sqrt(max(var, 1e-2)), -5, 5), per kind",
+        },
+        "action": "Gaussian mean per actuator in document order; clipped to ctrlrange by MuJoCo",
+        "task": task,
+    });
+    std::fs::write(out.join("manifest.json"), serde_json::to_string_pretty(&manifest)?)?;
+    Ok(())
+}
+
+/// Logs the best species of the last generation as a replay under `best` (the previous one
+/// cleared), with its trained policy.
+pub fn log_best(rec: &rerun::RecordingStream, dir: &RunDir, last: &GenerationRecord, task: &TaskConfig) -> Result<()> {
+    let Some(best) = last.best() else { return Ok(()) };
+    let sdir = dir.generation(last.generation).join(&best.id);
+    let species = Species::new(&Document::load(&sdir.join("species.xml"))?, task)?;
+    let mut act = actor(&sdir.display().to_string(), &species, 0)?;
+    rec.set_time_sequence("generation", last.generation as i64);
+    rec.log("best", &rerun::Clear::recursive()).map_err(|e| anyhow!("{e}"))?;
+    viz::log_replay(rec, &format!("best/{}", best.id), &species, task, 0, &mut *act).map_err(|e| anyhow!(e))?;
+    rec.reset_time();
+    Ok(())
+}

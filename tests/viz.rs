@@ -1,0 +1,130 @@
+//! Recordings, the viewer command and export, checked with the tools users have: the Rerun
+//! viewer's own CLI (`rerun rrd verify` / `rrd print`), MuJoCo 3.17's Python bindings and Debian's
+//! MuJoCo 2.2.2 compiler, all installed by scripts/setup.sh.
+
+mod common;
+use common::*;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn home() -> PathBuf {
+    PathBuf::from(std::env::var("NGE_HOME").unwrap_or_else(|_| "/opt/nge".into()))
+}
+
+fn rerun_cli(args: &[&str], file: &Path) -> String {
+    let out = Command::new(home().join("bin/rerun")).args(args).arg(file).output().expect("the rerun CLI");
+    format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr))
+}
+
+fn ok(c: &mut Command) -> String {
+    let o = c.output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    String::from_utf8_lossy(&o.stdout).to_string()
+}
+
+/// A tiny fish run (short episodes) in `dir/run`.
+fn tiny_run(dir: &Path) -> PathBuf {
+    let short = write(dir, "short.toml", "episode_steps = 50\n");
+    let run = dir.join("run");
+    ok(nge()
+        .args(["evolve", "--task", "fish", "--population", "3", "--envs", "2", "--steps-per-generation", "100"])
+        .args(["--generations", "2", "--epochs", "1", "--task-config", short.to_str().unwrap()])
+        .args(["--out", run.to_str().unwrap()]));
+    run
+}
+
+#[test]
+fn replay_logs_the_creature_as_primitives_the_viewer_reads() {
+    let dir = tempdir();
+    let out = dir.path().join("sub/cheetah.rrd");
+    ok(nge().args(["replay", assets()[2].to_str().unwrap(), "--task", "cheetah", "-o", out.to_str().unwrap()]));
+    assert!(rerun_cli(&["rrd", "verify"], &out).contains("1 file verified"));
+    let printed = rerun_cli(&["rrd", "print", "--verbose"], &out);
+    for what in ["Capsules3D", "Transform3D", "/creature/geom"] {
+        assert!(printed.contains(what), "the recording lacks {what}");
+    }
+}
+
+#[test]
+fn an_evolution_run_records_fitness_genealogy_and_the_best_creature() {
+    let dir = tempdir();
+    let run = tiny_run(dir.path());
+    let rrd = run.join("run.rrd");
+    assert!(rerun_cli(&["rrd", "verify"], &rrd).contains("1 file verified"));
+    let printed = rerun_cli(&["rrd", "print", "--verbose"], &rrd);
+    for what in ["/fitness/best", "/fitness/mean", "GraphNodes", "GraphEdges", "/best/", "Ellipsoids3D"] {
+        assert!(printed.contains(what), "run.rrd lacks {what}");
+    }
+}
+
+#[test]
+fn export_writes_mjcf_that_mujoco_3_and_2_load_and_a_policy_manifest() {
+    let dir = tempdir();
+    let run = tiny_run(dir.path());
+    let xml = dir.path().join("out/best.xml");
+    let pol = dir.path().join("out/policy");
+    ok(nge()
+        .args(["export", run.to_str().unwrap(), "--best", "-o", xml.to_str().unwrap()])
+        .args(["--policy-out", pol.to_str().unwrap()]));
+    let text = std::fs::read_to_string(&xml).unwrap();
+    assert!(!text.contains("nge:") && !text.contains("nge-uid"), "no nge-only markup");
+    let py = home().join("venv/bin/python");
+    let script = "import mujoco,sys; m=mujoco.MjModel.from_xml_path(sys.argv[1]); d=mujoco.MjData(m); \
+                  mujoco.mj_step(m,d); print(mujoco.__version__, m.nu)";
+    let o = Command::new(py).args(["-c", script]).arg(&xml).output().unwrap();
+    let said = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success() && said.starts_with("3.17.0"), "{said}{}", String::from_utf8_lossy(&o.stderr));
+    let mjb = dir.path().join("best.mjb");
+    let o = Command::new("mujoco-compile").arg(&xml).arg(&mjb).stdin(std::process::Stdio::null()).output().unwrap();
+    assert!(
+        String::from_utf8_lossy(&o.stdout).contains("Done"),
+        "MuJoCo 2.2.2: {}",
+        String::from_utf8_lossy(&o.stdout)
+    );
+    let manifest: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(pol.join("manifest.json")).unwrap()).unwrap();
+    for key in ["node_order", "actuators", "observation", "network", "task"] {
+        assert!(!manifest[key].is_null(), "manifest lacks {key}");
+    }
+    assert!(pol.join("policy.safetensors").is_file());
+    let bad = nge().args(["export", run.to_str().unwrap(), "--species", "nope", "-o", "x.xml"]).output().unwrap();
+    assert_eq!(bad.status.code(), Some(1));
+}
+
+#[test]
+fn the_template_creatures_export_for_mujoco_2_2() {
+    let dir = tempdir();
+    for (asset, task) in [(&assets()[1], "walker"), (&assets()[2], "cheetah")] {
+        let short = write(dir.path(), "short.toml", "episode_steps = 50\n");
+        let run = dir.path().join(task);
+        ok(nge()
+            .args(["finetune", asset.to_str().unwrap(), "--task", task, "--population", "2", "--envs", "2"])
+            .args(["--steps-per-generation", "100", "--generations", "1", "--epochs", "1"])
+            .args(["--task-config", short.to_str().unwrap(), "--out", run.to_str().unwrap()]));
+        let xml = dir.path().join(format!("{task}.xml"));
+        ok(nge().args(["export", run.to_str().unwrap(), "-o", xml.to_str().unwrap()]));
+        let mjb = dir.path().join(format!("{task}.mjb"));
+        let o = Command::new("mujoco-compile").arg(&xml).arg(&mjb).stdin(std::process::Stdio::null()).output().unwrap();
+        assert!(String::from_utf8_lossy(&o.stdout).contains("Done"), "{task}: {}", String::from_utf8_lossy(&o.stdout));
+    }
+}
+
+#[test]
+fn view_opens_the_viewer_on_a_run_a_recording_or_a_robot() {
+    let dir = tempdir();
+    let log = dir.path().join("viewer.log");
+    let fake = write(dir.path(), "viewer.sh", &format!("#!/bin/sh\necho \"$@\" >> {}\n", log.display()));
+    std::fs::set_permissions(&fake, std::os::unix::fs::PermissionsExt::from_mode(0o755)).unwrap();
+    let run = tiny_run(dir.path());
+    ok(nge().env("NGE_RERUN", &fake).args(["view", run.to_str().unwrap()]));
+    ok(nge().env("NGE_RERUN", &fake).args(["view", assets()[0].to_str().unwrap(), "--task", "fish"]));
+    let calls = std::fs::read_to_string(&log).unwrap();
+    let lines: Vec<&str> = calls.lines().collect();
+    assert_eq!(lines.len(), 2);
+    assert!(lines[0].ends_with("run.rrd"));
+    let replay = PathBuf::from(lines[1].trim());
+    assert!(rerun_cli(&["rrd", "verify"], &replay).contains("1 file verified"));
+    let _ = std::fs::remove_file(replay);
+    let missing = nge().env("NGE_RERUN", &fake).args(["view", dir.path().to_str().unwrap()]).output().unwrap();
+    assert_eq!(missing.status.code(), Some(1), "a folder without run.rrd is refused");
+}
