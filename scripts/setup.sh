@@ -77,14 +77,18 @@ demo() {
   cargo build --release --locked || fail "cargo build failed"
   local nge; nge="$(cargo metadata --format-version 1 --no-deps | "$VENV/bin/python" -c 'import json,sys; print(json.load(sys.stdin)["target_directory"])')/release/nge"
   mkdir -p runs/quickstart
-  step "demo: check, inspect, mutate, simulate and briefly train the bundled fish into runs/quickstart/"
+  step "demo: check and mutate the bundled fish, then evolve fish briefly into runs/quickstart/fish-evolve"
   "$nge" check assets/fish.xml
-  "$nge" inspect assets/fish.xml --json > runs/quickstart/fish-graph.json
   "$nge" mutate assets/fish.xml --op random --count 5 --seed 1 -o runs/quickstart/fish-mutant.xml
-  "$nge" check runs/quickstart/fish-mutant.xml
   "$nge" rollout runs/quickstart/fish-mutant.xml --task fish --policy random --episodes 2
-  "$nge" train runs/quickstart/fish-mutant.xml --task fish --steps 4000 --out runs/quickstart/fish-train
-  "$nge" rollout runs/quickstart/fish-mutant.xml --task fish --policy runs/quickstart/fish-train --episodes 2
+  local run=runs/quickstart/fish-evolve
+  local resume=(); [ -f "$run/run.toml" ] && resume=(--resume)
+  "$nge" evolve --task fish --population 6 --envs 4 --generations 3 --minibatch 512 --epochs 4 \
+    --out "$run" "${resume[@]}"
+  "$nge" export "$run" --best -o runs/quickstart/best-fish.xml --policy-out runs/quickstart/best-fish-policy
+  "$nge" replay runs/quickstart/best-fish.xml --task fish --policy runs/quickstart/best-fish-policy \
+    -o runs/quickstart/best-fish.rrd
+  echo "open the search with: $nge view $run   (or: $nge view runs/quickstart/best-fish.rrd)"
   step "done: see runs/quickstart/"
 }
 
