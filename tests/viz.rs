@@ -128,3 +128,51 @@ fn view_opens_the_viewer_on_a_run_a_recording_or_a_robot() {
     let missing = nge().env("NGE_RERUN", &fake).args(["view", dir.path().to_str().unwrap()]).output().unwrap();
     assert_eq!(missing.status.code(), Some(1), "a folder without run.rrd is refused");
 }
+
+fn is_png_with_content(p: &Path) -> bool {
+    let bytes = std::fs::read(p).unwrap_or_default();
+    // A uniform image compresses to a few hundred bytes; a drawing does not.
+    bytes.starts_with(b"\x89PNG\r\n\x1a\n") && bytes.len() > 4000
+}
+
+#[test]
+fn plot_draws_fitness_against_steps_for_runs_and_train_folders() {
+    let dir = tempdir();
+    let run = tiny_run(dir.path());
+    let cart = write(
+        dir.path(),
+        "cart.xml",
+        r#"<mujoco><worldbody><body name="cart"><joint name="s" type="slide" axis="1 0 0" damping="5"/>
+        <geom type="box" size="0.1 0.1 0.1" mass="1"/></body></worldbody>
+        <actuator><motor joint="s" gear="5" ctrlrange="-1 1"/></actuator></mujoco>"#,
+    );
+    let short = write(dir.path(), "short.toml", "episode_steps = 50\n");
+    let train = dir.path().join("train");
+    ok(nge()
+        .args(["train", cart.to_str().unwrap(), "--task", "forward", "--steps", "1200", "--steps-per-update", "400"])
+        .args(["--task-config", short.to_str().unwrap(), "--out", train.to_str().unwrap()]));
+    assert!(rerun_cli(&["rrd", "verify"], &train.join("train.rrd")).contains("1 file verified"));
+    assert!(rerun_cli(&["rrd", "print", "--verbose"], &train.join("train.rrd")).contains("/train/mean_return"));
+    let png = dir.path().join("plots/fitness.png");
+    ok(nge().args(["plot", run.to_str().unwrap(), train.to_str().unwrap(), "-o", png.to_str().unwrap()]));
+    assert!(is_png_with_content(&png));
+    let bad = nge().args(["plot", dir.path().to_str().unwrap(), "-o", png.to_str().unwrap()]).output().unwrap();
+    assert_eq!(bad.status.code(), Some(1), "a folder that is no run is refused");
+}
+
+#[test]
+fn render_makes_a_picture_with_mujocos_offscreen_renderer() {
+    let dir = tempdir();
+    let png = dir.path().join("fish.png");
+    ok(nge().args([
+        "render",
+        assets()[0].to_str().unwrap(),
+        "--task",
+        "fish",
+        "--steps",
+        "5",
+        "-o",
+        png.to_str().unwrap(),
+    ]));
+    assert!(is_png_with_content(&png));
+}

@@ -74,6 +74,16 @@ pub enum Command {
         after_help = "Examples:\n  nge export runs/fish --best -o best_fish.xml --policy-out best_fish_policy\n  nge export runs/fish --species s00012 -o s12.xml"
     )]
     Export(viz::ExportArgs),
+    /// Plot fitness against environment steps for runs (PNG).
+    #[command(
+        after_help = "Examples:\n  nge plot runs/fish -o fitness.png\n  nge plot runs/exp/fig2-fish-* -o fig2.png --title \"fish: NGE vs baselines\""
+    )]
+    Plot(viz::PlotArgs),
+    /// Render a still image of a robot with MuJoCo's offscreen renderer (software OpenGL).
+    #[command(
+        after_help = "Examples:\n  nge render best_fish.xml --task fish -o fish.png\n  nge render assets/cheetah.xml --task cheetah --policy runs/cheetah --steps 200 -o cheetah.png"
+    )]
+    Render(viz::RenderArgs),
     /// Benchmarks (JSON with --json).
     #[command(subcommand)]
     Bench(simulate::BenchCommand),
@@ -93,6 +103,8 @@ pub fn main() -> i32 {
         Command::Replay(a) => viz::run_replay(a),
         Command::View(a) => viz::run_view(a),
         Command::Export(a) => viz::run_export(a),
+        Command::Plot(a) => viz::run_plot(a),
+        Command::Render(a) => viz::run_render(a),
         Command::Finetune(a) => evolve::run_finetune(a),
         Command::Bench(simulate::BenchCommand::Sim(a)) => simulate::run_bench_sim(a),
         Command::Bench(simulate::BenchCommand::Policy(a)) => simulate::run_bench_policy(a),

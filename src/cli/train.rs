@@ -25,7 +25,7 @@ pub struct TrainArgs {
     /// Seed of libtorch and of the environments.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Output folder: policy.safetensors, stats.json, metrics.jsonl.
+    /// Output folder: policy.safetensors, stats.json, metrics.jsonl, train.rrd.
     #[arg(long, default_value = "runs/train")]
     pub out: PathBuf,
     /// Continue from the checkpoint in --out (the optimizer's moments start afresh).
@@ -120,7 +120,15 @@ pub fn run(a: TrainArgs) -> Result<i32> {
         indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} steps  {msg}").expect("a valid template"),
     );
     bar.set_position(steps as u64);
-    let mut metrics = std::fs::OpenOptions::new().create(true).append(true).open(a.out.join("metrics.jsonl"))?;
+    let metrics_path = a.out.join("metrics.jsonl");
+    let kept = kept_metrics(&metrics_path, updates)?;
+    super::write_atomic(&metrics_path, kept.iter().map(|v| format!("{v}\n")).collect::<String>().as_bytes())?;
+    let mut metrics = std::fs::OpenOptions::new().append(true).open(&metrics_path)?;
+    let rec =
+        crate::viz::open("nge", &crate::viz::Sink::File(a.out.join("train.rrd"))).map_err(|e| anyhow::anyhow!(e))?;
+    for v in &kept {
+        crate::viz::log_update(&rec, v).map_err(|e| anyhow::anyhow!(e))?;
+    }
     while steps < a.steps {
         let t0 = Instant::now();
         let s = trainer.update(&species, &mut env, &mut hidden);
@@ -131,10 +139,23 @@ pub fn run(a: TrainArgs) -> Result<i32> {
             "lr": s.lr, "policy_loss": s.policy_loss, "value_loss": s.value_loss, "steps_per_s": speed});
         writeln!(metrics, "{line}")?;
         checkpoint::save(&a.out, &trainer, steps, updates, &task)?;
+        crate::viz::log_update(&rec, &line).map_err(|e| anyhow::anyhow!(e))?;
         bar.set_position(steps.min(a.steps) as u64);
         bar.set_message(format!("return {:.2}  {:.0} steps/s", s.mean_return, speed));
     }
     bar.finish();
-    println!("trained {steps} steps; checkpoint in {}", a.out.display());
+    rec.flush_blocking().map_err(|e| anyhow::anyhow!("{e}"))?;
+    println!("trained {steps} steps; checkpoint in {} (curves in train.rrd)", a.out.display());
     Ok(0)
+}
+
+/// The metrics lines of the updates the checkpoint holds (a line written after the last
+/// checkpoint by a killed run is dropped, so a resumed run never doubles an update).
+fn kept_metrics(path: &std::path::Path, updates: usize) -> Result<Vec<serde_json::Value>> {
+    let text = std::fs::read_to_string(path).unwrap_or_default();
+    Ok(text
+        .lines()
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+        .filter(|v| v["update"].as_u64().is_some_and(|u| u as usize <= updates))
+        .collect())
 }

@@ -287,3 +287,93 @@ pub fn log_best(rec: &rerun::RecordingStream, dir: &RunDir, last: &GenerationRec
     rec.reset_time();
     Ok(())
 }
+
+/// `nge plot`.
+#[derive(Debug, Args)]
+pub struct PlotArgs {
+    /// Run directories (or `nge train` folders); runs named `<name>-s<seed>` share a color.
+    #[arg(required = true)]
+    pub runs: Vec<PathBuf>,
+    /// The PNG to write.
+    #[arg(short = 'o', long, default_value = "fitness.png")]
+    pub output: PathBuf,
+    /// The title [default: the first run's name].
+    #[arg(long)]
+    pub title: Option<String>,
+}
+
+/// `nge plot RUN... -o fitness.png`.
+pub fn run_plot(a: PlotArgs) -> Result<i32> {
+    let curves: Vec<_> = a.runs.iter().map(|r| viz::plot::curve(r).map_err(|e| anyhow!(e))).collect::<Result<_>>()?;
+    let title = a.title.clone().unwrap_or_else(|| curves[0].group.clone());
+    if let Some(d) = a.output.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(d).with_context(|| format!("cannot create {}", d.display()))?;
+    }
+    viz::plot::plot(&curves, &title, &a.output).map_err(|e| anyhow!(e))?;
+    println!("wrote {} ({} runs)", a.output.display(), curves.len());
+    Ok(0)
+}
+
+/// `nge render`.
+#[derive(Debug, Args)]
+pub struct RenderArgs {
+    /// The robot and the task.
+    #[command(flatten)]
+    pub robot: RobotTask,
+    /// The policy moving the robot before the picture: zero, random or a trained policy folder.
+    #[arg(long, default_value = "zero")]
+    pub policy: String,
+    /// Actions to simulate before the picture (0: the initial pose).
+    #[arg(long, default_value_t = 0)]
+    pub steps: usize,
+    /// The PNG to write.
+    #[arg(short = 'o', long, default_value = "creature.png")]
+    pub output: PathBuf,
+    /// Image width.
+    #[arg(long, default_value_t = 960)]
+    pub width: u32,
+    /// Image height.
+    #[arg(long, default_value_t = 640)]
+    pub height: u32,
+    /// Camera azimuth (degrees).
+    #[arg(long, default_value_t = 135.0)]
+    pub azimuth: f64,
+    /// Camera elevation (degrees).
+    #[arg(long, default_value_t = -25.0)]
+    pub elevation: f64,
+    /// Camera distance in robot sizes.
+    #[arg(long, default_value_t = 3.0)]
+    pub zoom: f64,
+    /// Seed of the reset noise.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+}
+
+/// `nge render FILE --task T -o creature.png`.
+pub fn run_render(a: RenderArgs) -> Result<i32> {
+    anyhow::ensure!(
+        (16..=4096).contains(&a.width) && (16..=4096).contains(&a.height),
+        "--width and --height must be in 16..=4096"
+    );
+    anyhow::ensure!(a.zoom.is_finite() && a.zoom > 0.0, "--zoom must be positive");
+    let (species, task) = a.robot.load()?;
+    let mut act = actor(&a.policy, &species, a.seed)?;
+    let mut env = VecEnv::new(&species, &task, 1, a.seed);
+    for _ in 0..a.steps.min(task.episode_steps.saturating_sub(1)) {
+        let u = act(&env);
+        env.step(&u);
+    }
+    if let Some(d) = a.output.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(d).with_context(|| format!("cannot create {}", d.display()))?;
+    }
+    let shot = viz::render::Shot {
+        width: a.width,
+        height: a.height,
+        azimuth: a.azimuth,
+        elevation: a.elevation,
+        zoom: a.zoom,
+    };
+    viz::render::render(&species, &env, &shot, &a.output).map_err(|e| anyhow!(e))?;
+    println!("wrote {}", a.output.display());
+    Ok(0)
+}

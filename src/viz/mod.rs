@@ -1,6 +1,10 @@
 //! Rerun recordings: creature replays as 3D primitives posed from MuJoCo's geom frames on a
 //! simulation-time timeline, the evolution's fitness scalars and genealogy graph on a generation
-//! timeline, and training curves. Recordings go to an `.rrd` file or stream to a viewer.
+//! timeline, and training curves. Recordings go to an `.rrd` file or stream to a viewer. Also
+//! fitness plots (`plot`) and still images through MuJoCo's renderer (`render`).
+
+pub mod plot;
+pub mod render;
 
 use crate::evolve::GenerationRecord;
 use crate::sim::{Species, TaskConfig, VecEnv};
@@ -201,5 +205,16 @@ pub fn log_generation(rec: &rerun::RecordingStream, history: &[GenerationRecord]
     let edges: Vec<(String, String)> =
         latest.values().filter_map(|s| s.parent.clone().map(|p| (p, s.id.clone()))).collect();
     rec.log("genealogy", &rerun::GraphEdges::new(edges).with_directed_edges()).map_err(e)?;
+    Ok(())
+}
+
+/// Logs one PPO update's line of `metrics.jsonl` (return, KL, lr, speed) on an `env_steps` timeline.
+pub fn log_update(rec: &rerun::RecordingStream, line: &serde_json::Value) -> Result<(), String> {
+    rec.set_time_sequence("env_steps", line["steps"].as_i64().unwrap_or(0));
+    for key in ["mean_return", "kl", "lr", "steps_per_s", "value_loss"] {
+        if let Some(v) = line[key].as_f64() {
+            rec.log(format!("train/{key}"), &rerun::Scalars::new([v])).map_err(|e| e.to_string())?;
+        }
+    }
     Ok(())
 }

@@ -1,0 +1,127 @@
+//! Fitness against environment steps as a PNG (plotters, bitmap backend): one line per run (the
+//! best fitness reached so far), runs that differ only by their `-s<seed>` suffix share a color
+//! and a legend entry. Evolution runs and `nge train` folders can be mixed. Text uses the DejaVu
+//! Sans font of Debian's `fonts-dejavu-core` (installed by scripts/setup.sh).
+
+use crate::evolve::RunDir;
+use plotters::prelude::*;
+use std::path::{Path, PathBuf};
+
+/// One run's curve.
+#[derive(Debug, Clone)]
+pub struct Curve {
+    /// Legend group (the run's folder name without a `-s<seed>` suffix).
+    pub group: String,
+    /// (environment steps, best fitness so far).
+    pub points: Vec<(f64, f64)>,
+}
+
+/// Fonts tried, in order.
+const FONTS: [&str; 2] = [
+    "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
+    "/usr/share/fonts/truetype/liberation/LiberationSans-Regular.ttf",
+];
+
+fn group_of(dir: &Path) -> String {
+    let name = dir.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default();
+    match name.rfind("-s") {
+        Some(i) if name[i + 2..].chars().all(|c| c.is_ascii_digit()) && i + 2 < name.len() => name[..i].to_string(),
+        _ => name,
+    }
+}
+
+fn running_max(raw: impl Iterator<Item = (f64, f64)>) -> Vec<(f64, f64)> {
+    let mut best = f64::NEG_INFINITY;
+    raw.filter(|p| p.1.is_finite())
+        .map(|(x, y)| {
+            best = best.max(y);
+            (x, best)
+        })
+        .collect()
+}
+
+/// The curve of a run directory or a `nge train` folder.
+pub fn curve(dir: &Path) -> Result<Curve, String> {
+    let run = RunDir::new(dir);
+    let points = if run.config_path().is_file() {
+        let gens = run.complete_generations();
+        let recs: Vec<_> = gens.iter().map(|&g| run.read_generation(g)).collect::<Result<_, _>>()?;
+        running_max(
+            recs.iter().map(|r| (r.steps_total as f64, r.fitnesses().into_iter().fold(f64::NEG_INFINITY, f64::max))),
+        )
+    } else {
+        let p = dir.join("metrics.jsonl");
+        let text = std::fs::read_to_string(&p)
+            .map_err(|e| format!("{}: {e} (neither a run nor a train folder)", p.display()))?;
+        running_max(
+            text.lines()
+                .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+                .filter_map(|v| Some((v["steps"].as_f64()?, v["mean_return"].as_f64()?))),
+        )
+    };
+    if points.is_empty() {
+        return Err(format!("{} has no fitness yet", dir.display()));
+    }
+    Ok(Curve { group: group_of(dir), points })
+}
+
+fn load_font() -> Result<(), String> {
+    for f in FONTS {
+        if let Ok(bytes) = std::fs::read(f) {
+            let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
+            return plotters::style::register_font("sans-serif", FontStyle::Normal, bytes)
+                .map_err(|_| format!("{f} is not a usable font"));
+        }
+    }
+    Err("no font found: install fonts-dejavu-core (scripts/setup.sh does)".into())
+}
+
+/// Draws the curves into a PNG.
+pub fn plot(curves: &[Curve], title: &str, output: &PathBuf) -> Result<(), String> {
+    load_font()?;
+    let e = |x: &dyn std::fmt::Display| x.to_string();
+    let xmax = curves.iter().flat_map(|c| c.points.iter().map(|p| p.0)).fold(1.0, f64::max);
+    let ys: Vec<f64> = curves.iter().flat_map(|c| c.points.iter().map(|p| p.1)).collect();
+    let (lo, hi) =
+        (ys.iter().cloned().fold(f64::INFINITY, f64::min), ys.iter().cloned().fold(f64::NEG_INFINITY, f64::max));
+    let pad = ((hi - lo) * 0.08).max(1e-3);
+    let root = BitMapBackend::new(output, (960, 560)).into_drawing_area();
+    root.fill(&WHITE).map_err(|x| e(&x))?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 24))
+        .margin(16)
+        .x_label_area_size(44)
+        .y_label_area_size(64)
+        .build_cartesian_2d(0.0..xmax, (lo - pad)..(hi + pad))
+        .map_err(|x| e(&x))?;
+    chart
+        .configure_mesh()
+        .x_desc("environment steps")
+        .y_desc("best fitness so far")
+        .x_label_formatter(&|x| format!("{:.0}k", x / 1000.0))
+        .draw()
+        .map_err(|x| e(&x))?;
+    let mut groups: Vec<&str> = curves.iter().map(|c| c.group.as_str()).collect();
+    groups.dedup();
+    groups.sort_unstable();
+    groups.dedup();
+    for (gi, g) in groups.iter().enumerate() {
+        let color = Palette99::pick(gi).to_rgba();
+        for (k, c) in curves.iter().filter(|c| c.group == *g).enumerate() {
+            let s = chart.draw_series(LineSeries::new(c.points.clone(), color.stroke_width(2))).map_err(|x| e(&x))?;
+            if k == 0 {
+                s.label(g.to_string())
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+            }
+        }
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::LowerRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 16))
+        .draw()
+        .map_err(|x| e(&x))?;
+    root.present().map_err(|x| e(&x))
+}
