@@ -336,10 +336,10 @@ pub struct RenderArgs {
     #[arg(long, default_value_t = 640)]
     pub height: u32,
     /// Camera azimuth (degrees).
-    #[arg(long, default_value_t = 135.0)]
+    #[arg(long, default_value_t = 135.0, allow_negative_numbers = true)]
     pub azimuth: f64,
     /// Camera elevation (degrees).
-    #[arg(long, default_value_t = -25.0)]
+    #[arg(long, default_value_t = -25.0, allow_negative_numbers = true)]
     pub elevation: f64,
     /// Camera distance in robot sizes.
     #[arg(long, default_value_t = 3.0)]
