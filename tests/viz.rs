@@ -176,3 +176,29 @@ fn render_makes_a_picture_with_mujocos_offscreen_renderer() {
     ]));
     assert!(is_png_with_content(&png));
 }
+
+#[test]
+fn replay_draws_mesh_geoms_from_the_compiled_model() {
+    let dir = tempdir();
+    write(
+        dir.path(),
+        "meshes/tet.obj",
+        "v 0 0 0\nv 0.1 0 0\nv 0 0.1 0\nv 0 0 0.1\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n",
+    );
+    let robot = write(
+        dir.path(),
+        "robot.xml",
+        r#"<mujoco><compiler meshdir="meshes"/><asset><mesh name="tet" file="tet.obj"/></asset>
+        <worldbody><geom type="plane" size="5 5 0.1"/><body name="torso" pos="0 0 0.3"><freejoint/>
+        <geom type="mesh" mesh="tet"/><body name="leg" pos="0.05 0 0"><joint name="hip" axis="0 1 0" range="-30 30"/>
+        <geom type="capsule" fromto="0 0 0 0 0 -0.2" size="0.02"/></body></body></worldbody>
+        <actuator><motor joint="hip" gear="5"/></actuator></mujoco>"#,
+    );
+    let short = write(dir.path(), "short.toml", "episode_steps = 20\n");
+    let out = dir.path().join("mesh.rrd");
+    ok(nge()
+        .args(["replay", robot.to_str().unwrap(), "--task", "forward", "-o", out.to_str().unwrap()])
+        .args(["--task-config", short.to_str().unwrap()]));
+    let printed = rerun_cli(&["rrd", "print", "--verbose"], &out);
+    assert!(printed.contains("Mesh3D") && printed.contains("Capsules3D"), "meshes and primitives are drawn");
+}

@@ -62,8 +62,9 @@ fn color(body: usize, rgba: [f32; 4]) -> rerun::Color {
     rerun::Color::from_unmultiplied_rgba(c[0], c[1], c[2], (rgba[3].clamp(0.1, 1.0) * 255.0) as u8)
 }
 
-/// Logs each geom's shape under `prefix/geom<i>` (at the current time) and, for planes, a floor.
-/// Meshes and height fields are not drawn. Returns the geoms drawn.
+/// Logs each geom's shape under `prefix/geom<i>` (at the current time): primitives, meshes from
+/// the compiled model's vertices, and planes as a floor. Height fields and SDFs are not drawn.
+/// Returns the geoms drawn.
 pub fn log_shapes(rec: &rerun::RecordingStream, prefix: &str, model: &MjModel) -> Result<Vec<usize>, String> {
     let e = |x: rerun::RecordingStreamError| x.to_string();
     let mut drawn = Vec::new();
@@ -113,11 +114,25 @@ pub fn log_shapes(rec: &rerun::RecordingStream, prefix: &str, model: &MjModel) -
                         .with_fill_mode(rerun::FillMode::Solid),
                 )
                 .map_err(e)?,
+            7 => match mesh(model, model.geom_dataid()[i]) {
+                Some(m) => rec.log(path.as_str(), &m.with_albedo_factor(c.0)).map_err(e)?,
+                None => continue,
+            },
             _ => continue,
         }
         drawn.push(i);
     }
     Ok(drawn)
+}
+
+/// A compiled mesh (vertices in the geom's frame, as MuJoCo stores them) as a Rerun mesh.
+fn mesh(model: &MjModel, id: i32) -> Option<rerun::Mesh3D> {
+    let id = usize::try_from(id).ok()?;
+    let (va, vn) = (model.mesh_vertadr()[id] as usize, model.mesh_vertnum()[id] as usize);
+    let (fa, fnum) = (model.mesh_faceadr()[id] as usize, model.mesh_facenum()[id] as usize);
+    let verts = model.mesh_vert().get(va..va + vn)?.to_vec();
+    let faces: Vec<[u32; 3]> = model.mesh_face().get(fa..fa + fnum)?.iter().map(|f| f.map(|x| x as u32)).collect();
+    Some(rerun::Mesh3D::new(verts).with_triangle_indices(faces))
 }
 
 /// Logs the poses of the drawn geoms of environment 0 at the current time.
