@@ -80,7 +80,9 @@ pub struct GraphTensors {
     pub dst: Tensor,
     /// Per node: 1 / degree (mean) or 1 (sum), `[N, 1]`.
     pub scale: Tensor,
-    /// Per actuator: index into the flattened `[N * SLOTS]` outputs.
+    /// The nodes that drive an actuator (network order), `[A]`.
+    pub act_nodes: Tensor,
+    /// Per actuator: index into the flattened `[A * SLOTS]` outputs of `act_nodes`.
     pub act_index: Tensor,
     /// Per actuator: its node's kind index (for the log-std).
     pub act_kind: Tensor,
@@ -113,10 +115,14 @@ impl GraphTensors {
             Aggregation::Sum => vec![1.0; n],
         };
         let mut used = vec![0i64; n];
-        let (mut act_index, mut act_kind) = (Vec::new(), Vec::new());
+        let (mut act_nodes, mut act_index, mut act_kind) = (Vec::<i64>::new(), Vec::new(), Vec::new());
         for a in &g.actuators {
             let p = pos(a.node);
-            act_index.push(p * SLOTS + used[p as usize].min(SLOTS - 1));
+            let row = act_nodes.iter().position(|&x| x == p).unwrap_or_else(|| {
+                act_nodes.push(p);
+                act_nodes.len() - 1
+            }) as i64;
+            act_index.push(row * SLOTS + used[p as usize].min(SLOTS - 1));
             used[p as usize] += 1;
             act_kind.push(kind_index(g.nodes[a.node].kind) as i64);
         }
@@ -126,6 +132,7 @@ impl GraphTensors {
             src: Tensor::from_slice(&src),
             dst: Tensor::from_slice(&dst),
             scale: Tensor::from_slice(&scale).view([n as i64, 1]),
+            act_nodes: Tensor::from_slice(&act_nodes),
             act_index: Tensor::from_slice(&act_index),
             act_kind: Tensor::from_slice(&act_kind),
         }
@@ -139,6 +146,7 @@ impl GraphTensors {
             src: self.src.shallow_clone(),
             dst: self.dst.shallow_clone(),
             scale: self.scale.shallow_clone(),
+            act_nodes: self.act_nodes.shallow_clone(),
             act_index: self.act_index.shallow_clone(),
             act_kind: self.act_kind.shallow_clone(),
         }
@@ -288,7 +296,8 @@ impl NerveNet {
             off += n;
         }
         let h = Tensor::cat(&parts, 1);
-        let out = self.output.forward(&h).view([b, g.nodes() * SLOTS]);
+        let driving = h.index_select(1, &g.act_nodes);
+        let out = self.output.forward(&driving).view([b, g.act_nodes.size()[0] * SLOTS]);
         let mean = out.index_select(1, &g.act_index);
         let value = self.value.forward(&h.mean_dim(1, false, Kind::Float)).squeeze_dim(-1);
         Step { mean, log_std: self.log_std.index_select(0, &g.act_kind), value, hidden: h }
