@@ -106,15 +106,45 @@ fn the_hidden_state_carries_across_steps() {
     assert_eq!(first.hidden.size(), vec![2, s.graph.nodes.len() as i64, 64]);
 }
 
+/// A small regression problem: the loss of `w · x` against `y`.
+fn quadratic(w: &Tensor) -> Tensor {
+    let x = Tensor::from_slice(&[1.0f32, -2.0, 0.5, 3.0]);
+    (w * &x - Tensor::from_slice(&[0.3f32, 1.0, -0.7, 2.0])).square().sum(tch::Kind::Float)
+}
+
 #[test]
-fn the_optimizers_learning_rate_can_be_changed() {
-    let vs = nn::VarStore::new(Device::Cpu);
-    let w = vs.root().var("w", &[1], nn::Init::Const(1.0));
-    let mut opt = nn::OptimizerConfig::build(nn::Adam::default(), &vs, 1.0).unwrap();
-    opt.set_lr(0.0);
-    opt.backward_step(&(&w * &w).sum(tch::Kind::Float));
-    assert_eq!(w.double_value(&[0]), 1.0, "lr 0 leaves the weight");
-    opt.set_lr(0.5);
-    opt.backward_step(&(&w * &w).sum(tch::Kind::Float));
-    assert!((w.double_value(&[0]) - 0.5).abs() < 1e-3, "{}", w.double_value(&[0]));
+fn our_adam_matches_libtorchs_and_its_state_survives_a_save() {
+    use nge::policy::adam::Adam;
+    let make = || {
+        let vs = nn::VarStore::new(Device::Cpu);
+        let w = vs.root().var("w", &[4], nn::Init::Const(0.5));
+        (vs, w)
+    };
+    let (vs_a, w_a) = make();
+    let (vs_b, w_b) = make();
+    let mut ours = Adam::new(&vs_a, 0.05);
+    let mut theirs = nn::OptimizerConfig::build(nn::Adam::default(), &vs_b, 0.05).unwrap();
+    for _ in 0..20 {
+        ours.backward_step_clip_norm(&quadratic(&w_a), 1e9);
+        theirs.backward_step(&quadratic(&w_b));
+    }
+    assert!(w_a.allclose(&w_b, 1e-5, 1e-6, false), "{w_a} vs {w_b}");
+    // Save after 20 steps, load into a fresh optimizer, continue: same as never stopping.
+    let dir = tempdir();
+    ours.save(&dir.path().join("opt.safetensors")).unwrap();
+    let (vs_c, w_c) = make();
+    tch::no_grad(|| w_c.shallow_clone().copy_(&w_a));
+    let mut resumed = Adam::new(&vs_c, 0.05);
+    resumed.load(&dir.path().join("opt.safetensors")).unwrap();
+    for _ in 0..5 {
+        ours.backward_step_clip_norm(&quadratic(&w_a), 1e9);
+        resumed.backward_step_clip_norm(&quadratic(&w_c), 1e9);
+    }
+    assert!(w_a.allclose(&w_c, 1e-6, 1e-7, false), "resumed {w_c} vs continuous {w_a}");
+    // The clip bounds the first step's size.
+    let (vs_d, w_d) = make();
+    let mut clipped = Adam::new(&vs_d, 1.0);
+    let before = w_d.copy();
+    clipped.backward_step_clip_norm(&(quadratic(&w_d) * 1e6), 1e-3);
+    assert!(bool::try_from((&w_d - before).abs().max().le(1.0 + 1e-4)).unwrap());
 }

@@ -129,7 +129,7 @@ fn train_writes_checkpoints_resumes_and_rollout_uses_them() {
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     };
     train("2000", false);
-    for name in ["policy.safetensors", "stats.json", "metrics.jsonl"] {
+    for name in ["policy.safetensors", "optimizer.safetensors", "stats.json", "metrics.jsonl", "train.rrd"] {
         assert!(out.join(name).is_file(), "{name} missing");
     }
     let stats: serde_json::Value =

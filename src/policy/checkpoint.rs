@@ -1,5 +1,6 @@
-//! A trained policy on disk: `policy.safetensors` (the VarStore) and `stats.json` (network and
-//! PPO settings, learning rate, normalizer statistics, steps trained, task). Writes are atomic.
+//! A trained policy on disk: `policy.safetensors` (the VarStore), `optimizer.safetensors` (Adam's
+//! moments) and `stats.json` (network and PPO settings, learning rate, normalizer statistics,
+//! steps trained, task). Writes are atomic.
 
 use super::net::NetConfig;
 use super::normalize::RunningNorm;
@@ -46,7 +47,8 @@ fn io(path: &Path, e: impl std::fmt::Display) -> CheckpointError {
     CheckpointError::Io { path: path.display().to_string(), message: e.to_string() }
 }
 
-/// Writes `policy.safetensors` and `stats.json` into `dir` (created if missing), atomically.
+/// Writes `policy.safetensors`, `optimizer.safetensors` and `stats.json` into `dir` (created if
+/// missing), atomically.
 pub fn save(
     dir: &Path,
     trainer: &Trainer,
@@ -59,6 +61,10 @@ pub fn save(
     let tmp = dir.join(".policy.tmp.safetensors");
     trainer.vs.save(&tmp).map_err(|e| io(&tmp, e))?;
     std::fs::rename(&tmp, &weights).map_err(|e| io(&weights, e))?;
+    let opt = dir.join("optimizer.safetensors");
+    let tmp = dir.join(".optimizer.tmp.safetensors");
+    trainer.opt.save(&tmp).map_err(|e| io(&tmp, e))?;
+    std::fs::rename(&tmp, &opt).map_err(|e| io(&opt, e))?;
     let stats = Stats {
         nge_version: env!("CARGO_PKG_VERSION").into(),
         net: trainer.net.config(),
@@ -75,7 +81,7 @@ pub fn save(
     std::fs::write(&tmp, text).and_then(|_| std::fs::rename(&tmp, &path)).map_err(|e| io(&path, e))
 }
 
-/// Reads a checkpoint into a trainer (the optimizer's moments start afresh).
+/// Reads a checkpoint into a trainer, with the optimizer's moments when they were saved.
 pub fn load(dir: &Path) -> Result<(Trainer, Stats), CheckpointError> {
     let path = dir.join("stats.json");
     let text = std::fs::read_to_string(&path).map_err(|e| io(&path, e))?;
@@ -83,6 +89,10 @@ pub fn load(dir: &Path) -> Result<(Trainer, Stats), CheckpointError> {
     let mut trainer = Trainer::new(stats.net.clone(), stats.ppo.clone());
     let weights = dir.join("policy.safetensors");
     trainer.vs.load(&weights).map_err(|e| io(&weights, e))?;
+    let opt = dir.join("optimizer.safetensors");
+    if opt.is_file() {
+        trainer.opt.load(&opt).map_err(|e| io(&opt, e))?;
+    }
     trainer.norms = stats.norms.clone();
     trainer.set_lr(stats.lr);
     Ok((trainer, stats))

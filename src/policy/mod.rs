@@ -2,6 +2,7 @@
 //! robot's graph, so one VarStore fits every topology of a task; the MLP baseline; PPO, the running
 //! normalizer, checkpoints and the policy benchmarks.
 
+pub mod adam;
 pub mod bench;
 pub mod checkpoint;
 pub mod gnn;

@@ -3,6 +3,7 @@
 //! truncated back-propagation chunks (Γ steps replayed from the stored GRU state), Adam with a
 //! global grad-norm clip and the KL-adaptive learning rate.
 
+use super::adam::Adam;
 use super::gnn::{GraphTensors, KINDS, obs_tensors};
 use super::net::{Net, NetConfig};
 use super::normalize::RunningNorm;
@@ -10,7 +11,7 @@ use super::ppo::{GaeConfig, Trajectory, adapt_lr, clipped_surrogate, gae};
 use crate::sim::obs::{ObsBuffers, features};
 use crate::sim::{Species, VecEnv};
 use serde::{Deserialize, Serialize};
-use tch::nn::{self, OptimizerConfig};
+use tch::nn;
 use tch::{Device, Kind, Tensor};
 
 /// PPO settings (defaults: the reference implementation's).
@@ -95,7 +96,8 @@ pub struct Trainer {
     pub lr: f64,
     /// Settings.
     pub cfg: PpoConfig,
-    opt: nn::Optimizer,
+    /// The optimizer (its state is saved with checkpoints).
+    pub opt: Adam,
 }
 
 /// The recorded rollout, stacked for training.
@@ -117,7 +119,7 @@ impl Trainer {
     pub fn new(net: NetConfig, cfg: PpoConfig) -> Trainer {
         let vs = nn::VarStore::new(Device::Cpu);
         let net = Net::new(&vs.root(), net);
-        let opt = nn::Adam::default().build(&vs, cfg.lr).expect("Adam over a CPU VarStore");
+        let opt = Adam::new(&vs, cfg.lr);
         let norms = KINDS.iter().map(|&k| RunningNorm::new(features(k))).collect();
         Trainer { vs, net, norms, lr: cfg.lr, cfg, opt }
     }
@@ -148,7 +150,7 @@ impl Trainer {
         let (kl, policy_loss, value_loss) = self.optimize(&g, &batch);
         let optimize_secs = t1.elapsed().as_secs_f64();
         self.lr = adapt_lr(self.lr, kl, self.cfg.target_kl);
-        self.opt.set_lr(self.lr);
+        self.opt.lr = self.lr;
         UpdateStats { steps, mean_return, kl, lr: self.lr, policy_loss, value_loss, rollout_secs, optimize_secs }
     }
 
@@ -276,7 +278,7 @@ impl Trainer {
     /// Sets the learning rate.
     pub fn set_lr(&mut self, lr: f64) {
         self.lr = lr;
-        self.opt.set_lr(lr);
+        self.opt.lr = lr;
     }
 
     /// The deterministic action (the Gaussian mean) for the current observations.
