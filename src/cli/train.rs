@@ -28,7 +28,7 @@ pub struct TrainArgs {
     /// Output folder: policy.safetensors, stats.json, metrics.jsonl, train.rrd.
     #[arg(long, default_value = "runs/train")]
     pub out: PathBuf,
-    /// Continue from the checkpoint in --out (the optimizer's moments start afresh).
+    /// Continue from the checkpoint in --out (weights, Adam's moments, normalizer, learning rate).
     #[arg(long)]
     pub resume: bool,
     /// The policy network: gnn (NerveNet++), bodyshare (the GNN without messages) or mlp (a
