@@ -108,6 +108,10 @@ fn every_baseline_runs_in_the_same_loop() {
         let predicted = second.iter().any(|s| s.predicted.is_some());
         assert_eq!(predicted, method == "ess-gm-uc", "{method}: only surrogate methods predict");
     }
+    ok(&mut evolve(dir.path(), "reset", &["--generations", "3", "--reset-every", "2"]));
+    let gens = generations(&dir.path().join("reset"));
+    assert!(gens[1].species.iter().all(|s| s.policy_from.is_some()), "no reset after generation 0");
+    assert!(gens[2].species.iter().all(|s| s.policy_from.is_none()), "every controller reset after generation 1");
 }
 
 fn snapshot(run: &Path, gens: usize) -> Vec<(PathBuf, Vec<u8>)> {

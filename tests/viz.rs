@@ -52,7 +52,7 @@ fn an_evolution_run_records_fitness_genealogy_and_the_best_creature() {
     let rrd = run.join("run.rrd");
     assert!(rerun_cli(&["rrd", "verify"], &rrd).contains("1 file verified"));
     let printed = rerun_cli(&["rrd", "print", "--verbose"], &rrd);
-    for what in ["/fitness/best", "/fitness/mean", "GraphNodes", "GraphEdges", "/best/", "Ellipsoids3D"] {
+    for what in ["/fitness/best", "/fitness/mean", "GraphNodes", "GraphEdges", "/best/", "Ellipsoids3D", "/fluid"] {
         assert!(printed.contains(what), "run.rrd lacks {what}");
     }
 }

@@ -150,6 +150,22 @@ fn log_poses(rec: &rerun::RecordingStream, prefix: &str, env: &VecEnv, geoms: &[
     Ok(())
 }
 
+/// In a fluid (density > 0), a translucent volume around the robot's start (ten robot sizes).
+fn log_fluid(rec: &rerun::RecordingStream, prefix: &str, env: &VecEnv, geoms: &[usize]) -> Result<(), String> {
+    let m = env.model();
+    if m.opt().density <= 0.0 || geoms.is_empty() {
+        return Ok(());
+    }
+    let d = env.data(0);
+    let (pos, rb) = (d.geom_xpos(), m.geom_rbound());
+    let size = geoms.iter().map(|&i| pos[i].iter().map(|x| x.abs()).fold(0.0, f64::max) + rb[i]).fold(0.01, f64::max);
+    let half = (10.0 * size) as f32;
+    let water = rerun::Boxes3D::from_half_sizes([[half, half, half]])
+        .with_colors([rerun::Color::from_unmultiplied_rgba(60, 120, 200, 40)])
+        .with_fill_mode(rerun::FillMode::Solid);
+    rec.log(format!("{prefix}/fluid"), &water).map_err(|e| e.to_string())
+}
+
 /// Replays one episode of a species under `prefix` on the `sim_time` timeline (seconds); `act`
 /// gives the actions for the current observations. Returns the episode's return.
 pub fn log_replay(
@@ -164,6 +180,7 @@ pub fn log_replay(
     let dt = task.action_dt(species.model.opt().timestep);
     rec.set_duration_secs("sim_time", 0.0);
     let geoms = log_shapes(rec, prefix, &species.model)?;
+    log_fluid(rec, prefix, &env, &geoms)?;
     let mut t = 0usize;
     while env.episodes.is_empty() && env.invalid.is_none() {
         rec.set_duration_secs("sim_time", t as f64 * dt);
