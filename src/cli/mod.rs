@@ -16,7 +16,7 @@ use clap::{Parser, Subcommand};
 #[derive(Debug, Parser)]
 #[command(name = "nge", version, about, long_about = None, propagate_version = true)]
 #[command(
-    after_help = "Examples:\n  nge check assets/fish.xml\n  nge inspect assets/walker.xml --json\n  nge mutate assets/fish.xml --op add-graph --mirror --seed 3 -o fish2.xml"
+    after_help = "Examples:\n  nge evolve --task fish --generations 10 --out runs/fish\n  nge view runs/fish\n  nge export runs/fish --best -o best_fish.xml --policy-out best_fish_policy\n  nge finetune my_robot.xml --task forward --generations 10\n  nge check assets/fish.xml\n  nge mutate assets/fish.xml --op add-graph --mirror --seed 3 -o fish2.xml"
 )]
 pub struct Cli {
     /// What to do.
@@ -41,7 +41,7 @@ pub enum Command {
         after_help = "Examples:\n  nge mutate assets/fish.xml --op add-node --seed 1 -o out.xml\n  nge mutate my_robot.xml --op random --count 10 --seed 7 -o out.xml\n  nge mutate assets/walker.xml --op add-graph --mirror -o out.xml"
     )]
     Mutate(model::MutateArgs),
-    /// Simulate episodes of a fixed policy (zero or random) and print returns and lengths.
+    /// Simulate episodes of a policy (zero, random or trained) and print returns and lengths.
     #[command(
         after_help = "Examples:\n  nge rollout assets/fish.xml --task fish --episodes 3 --json\n  nge rollout my_ant.xml --task forward --axis x --policy random"
     )]
