@@ -202,3 +202,35 @@ fn replay_draws_mesh_geoms_from_the_compiled_model() {
     let printed = rerun_cli(&["rrd", "print", "--verbose"], &out);
     assert!(printed.contains("Mesh3D") && printed.contains("Capsules3D"), "meshes and primitives are drawn");
 }
+
+#[test]
+fn replay_streams_live_to_a_running_viewer_server() {
+    let dir = tempdir();
+    let saved = dir.path().join("live.rrd");
+    let port = 20000 + std::process::id() % 20000;
+    let mut server = Command::new(home().join("bin/rerun"))
+        .args(["--save", saved.to_str().unwrap(), "--port", &port.to_string()])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("the rerun CLI");
+    let url = format!("rerun+http://127.0.0.1:{port}/proxy");
+    let t0 = std::time::Instant::now();
+    let mut streamed = false;
+    while !streamed && t0.elapsed().as_secs() < 30 {
+        std::thread::sleep(std::time::Duration::from_millis(500));
+        let o = nge()
+            .args(["replay", assets()[0].to_str().unwrap(), "--task", "fish", "--rerun-connect", &url])
+            .output()
+            .unwrap();
+        streamed = o.status.success() && String::from_utf8_lossy(&o.stdout).contains("streamed");
+    }
+    std::thread::sleep(std::time::Duration::from_secs(2));
+    server.kill().unwrap();
+    server.wait().unwrap();
+    assert!(streamed, "nge replay could not stream to the viewer server");
+    assert!(
+        rerun_cli(&["rrd", "print", "--verbose"], &saved).contains("/creature/geom"),
+        "the server received the replay"
+    );
+}
