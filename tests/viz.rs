@@ -216,15 +216,15 @@ fn replay_streams_live_to_a_running_viewer_server() {
         .expect("the rerun CLI");
     let url = format!("rerun+http://127.0.0.1:{port}/proxy");
     let t0 = std::time::Instant::now();
-    let mut streamed = false;
-    while !streamed && t0.elapsed().as_secs() < 30 {
-        std::thread::sleep(std::time::Duration::from_millis(500));
-        let o = nge()
-            .args(["replay", assets()[0].to_str().unwrap(), "--task", "fish", "--rerun-connect", &url])
-            .output()
-            .unwrap();
-        streamed = o.status.success() && String::from_utf8_lossy(&o.stdout).contains("streamed");
+    while std::net::TcpStream::connect(("127.0.0.1", port as u16)).is_err() {
+        assert!(t0.elapsed().as_secs() < 30, "the viewer server did not start");
+        std::thread::sleep(std::time::Duration::from_millis(100));
     }
+    let o = nge()
+        .args(["replay", assets()[0].to_str().unwrap(), "--task", "fish", "--rerun-connect", &url])
+        .output()
+        .unwrap();
+    let streamed = o.status.success() && String::from_utf8_lossy(&o.stdout).contains("streamed");
     std::thread::sleep(std::time::Duration::from_secs(2));
     server.kill().unwrap();
     server.wait().unwrap();
