@@ -286,3 +286,23 @@ fn the_surrogate_learns_to_rank_graphs_by_a_function_of_their_shape() {
     let m1 = s.predict(&tests, Some(&Surrogate::sample_mask()));
     assert!(m1.iter().zip(&pred).any(|(a, b)| (a - b).abs() > 1e-9), "a dropout mask changes predictions");
 }
+
+#[test]
+fn a_robot_no_mutation_applies_to_competes_as_copies() {
+    let dir = tempdir();
+    let cart = write(
+        dir.path(),
+        "cart.xml",
+        r#"<mujoco><worldbody><body name="cart"><joint name="s" type="slide" axis="1 0 0" damping="5"/>
+        <geom type="box" size="0.1 0.1 0.1" mass="1"/></body></worldbody>
+        <actuator><motor joint="s" gear="5" ctrlrange="-1 1"/></actuator></mujoco>"#,
+    );
+    let short = short_task(dir.path());
+    let out = dir.path().join("ft");
+    ok(nge()
+        .args(["finetune", cart.to_str().unwrap(), "--task", "forward", "--keep-topology", "--population", "3"])
+        .args(["--envs", "2", "--steps-per-generation", "100", "--generations", "2", "--epochs", "1"])
+        .args(["--task-config", short.to_str().unwrap(), "--out", out.to_str().unwrap()]));
+    let gens = generations(&out);
+    assert!(gens.iter().flat_map(|r| &r.species).all(|s| s.mutation == "start" || s.mutation == "copy"));
+}

@@ -183,8 +183,10 @@ impl Evolution {
             } else if i == 0 {
                 (self.start.clone(), "start".into())
             } else {
-                let (d, m) = mutate(&self.start, &self.space, self.request(), &mut rng).map_err(|e| e.to_string())?;
-                (d, describe(&m))
+                match (0..10).find_map(|_| mutate(&self.start, &self.space, self.request(), &mut rng).ok()) {
+                    Some((d, m)) => (d, describe(&m)),
+                    None => (self.start.clone(), "copy".into()),
+                }
             };
             pop.push(Member {
                 id: species_id(i),
@@ -323,11 +325,19 @@ impl Evolution {
         let g = history.last().map_or(0, |r| r.generation);
         let count = if self.cfg.uses_surrogate() { self.cfg.candidates.max(n) } else { n };
         let mut cands: Vec<Child> = Vec::new();
-        for _ in 0..count {
+        let mut attempts = 0;
+        while cands.len() < count {
             let p = parents.choose(rng).ok_or("no parent")?;
-            let doc = Document::parse_str(&self.species_xml(g, &p.id)?, &p.id).map_err(|e| e.to_string())?;
-            let (child, m) = mutate(&doc, &self.space, self.request(), rng).map_err(|e| e.to_string())?;
-            cands.push((child.to_xml(), Some(p.id.clone()), describe(&m), None));
+            let xml = self.species_xml(g, &p.id)?;
+            let doc = Document::parse_str(&xml, &p.id).map_err(|e| e.to_string())?;
+            attempts += 1;
+            match mutate(&doc, &self.space, self.request(), rng) {
+                Ok((child, m)) => cands.push((child.to_xml(), Some(p.id.clone()), describe(&m), None)),
+                // A parent no operator applies to (e.g. nothing to perturb): after many tries,
+                // its unchanged copy competes instead of stopping the run.
+                Err(_) if attempts > 10 * count => cands.push((xml, Some(p.id.clone()), "copy".into(), None)),
+                Err(_) => {}
+            }
         }
         if !self.cfg.uses_surrogate() || cands.len() <= n {
             cands.truncate(n);
