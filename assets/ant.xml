@@ -1,5 +1,6 @@
 <!-- An ordinary MuJoCo quadruped in the style of gym's Ant (written for nge): no nge markup, its own
-     world and floor. Train it with: nge train assets/ant.xml --task forward --axis x -->
+     world and floor. Train it with the forward task along x, ending episodes on a fall (see
+     docs/BENCHMARKS.md). -->
 <mujoco model="ant">
   <compiler angle="degree"/>
   <option timestep="0.01"/>
