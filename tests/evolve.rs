@@ -306,3 +306,28 @@ fn a_robot_no_mutation_applies_to_competes_as_copies() {
     let gens = generations(&out);
     assert!(gens.iter().flat_map(|r| &r.species).all(|s| s.mutation == "start" || s.mutation == "copy"));
 }
+
+#[test]
+fn an_ordinary_mjcf_quadruped_trains_and_evolves_in_its_own_world() {
+    let dir = tempdir();
+    let ant = root().join("assets/ant.xml");
+    let short = short_task(dir.path());
+    let train = dir.path().join("train");
+    ok(nge()
+        .args(["train", ant.to_str().unwrap(), "--task", "forward", "--axis", "x", "--steps", "400"])
+        .args(["--steps-per-update", "200", "--envs", "2", "--task-config", short.to_str().unwrap()])
+        .args(["--out", train.to_str().unwrap()]));
+    assert!(train.join("policy.safetensors").is_file());
+    let out = dir.path().join("ft");
+    ok(nge()
+        .args(["finetune", ant.to_str().unwrap(), "--task", "forward", "--population", "3", "--envs", "2"])
+        .args(["--steps-per-generation", "100", "--generations", "2", "--epochs", "1"])
+        .args(["--task-config", short.to_str().unwrap(), "--out", out.to_str().unwrap()]));
+    let gens = generations(&out);
+    assert_eq!(gens.len(), 2);
+    assert!(
+        gens[0].species.iter().any(|s| s.mutation != "start" && s.mutation != "copy"),
+        "the inferred space mutates"
+    );
+    assert!(gens.iter().flat_map(|r| &r.species).any(|s| s.fitness.is_some()));
+}
