@@ -226,7 +226,10 @@ fn replay_streams_live_to_a_running_viewer_server() {
         .unwrap();
     let streamed = o.status.success() && String::from_utf8_lossy(&o.stdout).contains("streamed");
     std::thread::sleep(std::time::Duration::from_secs(2));
-    server.kill().unwrap();
+    // The `rerun` launcher runs the real server as a child: end every process serving this
+    // test's file, so that none outlives the test.
+    let _ = Command::new("pkill").args(["-KILL", "-f"]).arg(&saved).status();
+    let _ = server.kill();
     server.wait().unwrap();
     assert!(streamed, "nge replay could not stream to the viewer server");
     assert!(
