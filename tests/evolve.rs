@@ -290,13 +290,7 @@ fn the_surrogate_learns_to_rank_graphs_by_a_function_of_their_shape() {
 #[test]
 fn a_robot_no_mutation_applies_to_competes_as_copies() {
     let dir = tempdir();
-    let cart = write(
-        dir.path(),
-        "cart.xml",
-        r#"<mujoco><worldbody><body name="cart"><joint name="s" type="slide" axis="1 0 0" damping="5"/>
-        <geom type="box" size="0.1 0.1 0.1" mass="1"/></body></worldbody>
-        <actuator><motor joint="s" gear="5" ctrlrange="-1 1"/></actuator></mujoco>"#,
-    );
+    let cart = write(dir.path(), "cart.xml", SLIDING_CART);
     let short = short_task(dir.path());
     let out = dir.path().join("ft");
     ok(nge()

@@ -139,13 +139,7 @@ fn is_png_with_content(p: &Path) -> bool {
 fn plot_draws_fitness_against_steps_for_runs_and_train_folders() {
     let dir = tempdir();
     let run = tiny_run(dir.path());
-    let cart = write(
-        dir.path(),
-        "cart.xml",
-        r#"<mujoco><worldbody><body name="cart"><joint name="s" type="slide" axis="1 0 0" damping="5"/>
-        <geom type="box" size="0.1 0.1 0.1" mass="1"/></body></worldbody>
-        <actuator><motor joint="s" gear="5" ctrlrange="-1 1"/></actuator></mujoco>"#,
-    );
+    let cart = write(dir.path(), "cart.xml", SLIDING_CART);
     let short = write(dir.path(), "short.toml", "episode_steps = 50\n");
     let train = dir.path().join("train");
     ok(nge()

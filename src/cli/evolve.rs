@@ -217,11 +217,7 @@ fn resume(dir: RunDir, a: &SearchArgs) -> Result<i32> {
 
 fn drive(mut evo: Evolution, a: &SearchArgs) -> Result<i32> {
     let exec = LocalExecutor::new(evo.cfg.workers).map_err(|e| anyhow!(e))?;
-    let sink = match (&a.rerun_connect, a.rerun_spawn) {
-        (Some(url), _) => crate::viz::Sink::Connect(url.clone()),
-        (None, true) => crate::viz::Sink::Spawn(crate::viz::viewer()),
-        (None, false) => crate::viz::Sink::File(evo.dir.root.join("run.rrd")),
-    };
+    let sink = super::viz::sink(&evo.dir.root.join("run.rrd"), a.rerun_spawn, &a.rerun_connect);
     let rec = crate::viz::open("nge", &sink).map_err(|e| anyhow!(e))?;
     let seen = Mutex::new(Vec::new());
     let (run_dir, task) = (evo.dir.clone(), evo.cfg.task.clone());
@@ -289,15 +285,14 @@ fn drive(mut evo: Evolution, a: &SearchArgs) -> Result<i32> {
 }
 
 fn summary_line(rec: &GenerationRecord, budget: Option<u64>, gens: Option<usize>) -> String {
-    let f = rec.fitnesses();
-    let mean = f.iter().sum::<f64>() / f.len().max(1) as f64;
-    let best = f.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+    let valid = rec.fitnesses().len();
+    let (best, mean, _) = rec.summary().unwrap_or((f64::NAN, f64::NAN, f64::NAN));
     let of = budget.map_or(String::new(), |b| format!("/{b}"));
     let g_of = gens.map_or(String::new(), |g| format!("/{g}"));
     format!(
         "gen {}{g_of}: best {best:.2} mean {mean:.2} ({} valid of {}), steps {}{of}, {:.1} s",
         rec.generation,
-        f.len(),
+        valid,
         rec.species.len(),
         rec.steps_total,
         rec.secs

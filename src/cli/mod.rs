@@ -119,17 +119,12 @@ pub fn main() -> i32 {
     }
 }
 
-/// Writes a file atomically: a temporary file beside it, then a rename. Nothing is left behind
-/// on failure.
+/// Writes a file atomically (a temporary file beside it, then a rename; nothing is left behind
+/// on failure), creating its folder.
 pub fn write_atomic(path: &std::path::Path, bytes: &[u8]) -> anyhow::Result<()> {
     use anyhow::Context;
     let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(std::path::Path::new("."));
-    let name = path.file_name().context("output path has no file name")?.to_string_lossy();
+    anyhow::ensure!(path.file_name().is_some(), "output path has no file name");
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
-    let res = std::fs::write(&tmp, bytes).and_then(|_| std::fs::rename(&tmp, path));
-    if res.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    res.with_context(|| format!("cannot write {}", path.display()))
+    crate::evolve::rundir::write_atomic(path, bytes).with_context(|| format!("cannot write {}", path.display()))
 }

@@ -35,7 +35,7 @@ pub struct ReplayArgs {
 }
 
 /// The recording's destination from the command line.
-fn sink(file: &Path, spawn: bool, connect: &Option<String>) -> Sink {
+pub fn sink(file: &Path, spawn: bool, connect: &Option<String>) -> Sink {
     match (spawn, connect) {
         (_, Some(url)) => Sink::Connect(url.clone()),
         (true, None) => Sink::Spawn(viz::viewer()),

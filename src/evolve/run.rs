@@ -325,17 +325,22 @@ impl Evolution {
         let g = history.last().map_or(0, |r| r.generation);
         let count = if self.cfg.uses_surrogate() { self.cfg.candidates.max(n) } else { n };
         let mut cands: Vec<Child> = Vec::new();
+        let mut docs = HashMap::new();
+        for p in parents {
+            let xml = self.species_xml(g, &p.id)?;
+            let doc = Document::parse_str(&xml, &p.id).map_err(|e| e.to_string())?;
+            docs.insert(p.id.as_str(), (xml, doc));
+        }
         let mut attempts = 0;
         while cands.len() < count {
             let p = parents.choose(rng).ok_or("no parent")?;
-            let xml = self.species_xml(g, &p.id)?;
-            let doc = Document::parse_str(&xml, &p.id).map_err(|e| e.to_string())?;
+            let (xml, doc) = &docs[p.id.as_str()];
             attempts += 1;
-            match mutate(&doc, &self.space, self.request(), rng) {
+            match mutate(doc, &self.space, self.request(), rng) {
                 Ok((child, m)) => cands.push((child.to_xml(), Some(p.id.clone()), describe(&m), None)),
                 // A parent no operator applies to (e.g. nothing to perturb): after many tries,
                 // its unchanged copy competes instead of stopping the run.
-                Err(_) if attempts > 10 * count => cands.push((xml, Some(p.id.clone()), "copy".into(), None)),
+                Err(_) if attempts > 10 * count => cands.push((xml.clone(), Some(p.id.clone()), "copy".into(), None)),
                 Err(_) => {}
             }
         }

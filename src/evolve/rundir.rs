@@ -72,12 +72,22 @@ impl GenerationRecord {
         self.species.iter().filter(|s| s.fitness.is_some()).max_by(|a, b| a.fitness.partial_cmp(&b.fitness).unwrap())
     }
 
+    /// Best, mean and worst fitness of the valid species (`None`: none is valid).
+    pub fn summary(&self) -> Option<(f64, f64, f64)> {
+        let f = self.fitnesses();
+        if f.is_empty() {
+            return None;
+        }
+        let best = f.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+        let worst = f.iter().cloned().fold(f64::INFINITY, f64::min);
+        Some((best, f.iter().sum::<f64>() / f.len() as f64, worst))
+    }
+
     /// The line of `metrics.jsonl` for this generation.
     pub fn metrics_line(&self) -> serde_json::Value {
         let f = self.fitnesses();
-        let mean = if f.is_empty() { None } else { Some(f.iter().sum::<f64>() / f.len() as f64) };
-        let best = f.iter().cloned().fold(None, |m: Option<f64>, x| Some(m.map_or(x, |m| m.max(x))));
-        let worst = f.iter().cloned().fold(None, |m: Option<f64>, x| Some(m.map_or(x, |m| m.min(x))));
+        let sum = self.summary();
+        let (best, mean, worst) = (sum.map(|s| s.0), sum.map(|s| s.1), sum.map(|s| s.2));
         serde_json::json!({"type": "generation", "generation": self.generation, "best": best, "mean": mean,
             "worst": worst, "valid": f.len(), "invalid": self.species.len() - f.len(), "steps": self.steps,
             "steps_total": self.steps_total, "secs": self.secs, "surrogate_loss": self.surrogate_loss})

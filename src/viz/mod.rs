@@ -199,11 +199,7 @@ pub fn log_generation(rec: &rerun::RecordingStream, history: &[GenerationRecord]
     let Some(last) = history.last() else { return Ok(()) };
     rec.set_time_sequence("generation", last.generation as i64);
     rec.set_time_sequence("env_steps", last.steps_total as i64);
-    let f = last.fitnesses();
-    if !f.is_empty() {
-        let mean = f.iter().sum::<f64>() / f.len() as f64;
-        let best = f.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
-        let worst = f.iter().cloned().fold(f64::INFINITY, f64::min);
+    if let Some((best, mean, worst)) = last.summary() {
         for (name, v) in [("best", best), ("mean", mean), ("worst", worst)] {
             rec.log(format!("fitness/{name}"), &rerun::Scalars::new([v])).map_err(e)?;
         }

@@ -77,3 +77,8 @@ pub fn load(path: &Path) -> Document {
 pub fn nge() -> std::process::Command {
     std::process::Command::new(env!("CARGO_BIN_EXE_nge"))
 }
+
+/// An ordinary MJCF robot with one actuator: a box on a damped slider along x.
+pub const SLIDING_CART: &str = r#"<mujoco><worldbody><body name="cart"><joint name="s" type="slide" axis="1 0 0" damping="5"/>
+  <geom type="box" size="0.1 0.1 0.1" mass="1"/></body></worldbody>
+  <actuator><motor joint="s" gear="5" ctrlrange="-1 1"/></actuator></mujoco>"#;
