@@ -65,6 +65,33 @@ link_deps() {
   ln -sfn "$VENV/bin/python" "$NGE_HOME/bin/python"
 }
 
+# Public hand designs the experiments and tests compare against: the MJCF files of the gymnasium
+# and dm_control wheels from PyPI, unpacked (not installed: only their XML is used).
+PUBLIC_ROBOTS="$NGE_HOME/public-robots"
+public_robots() {
+  [ -f "$PUBLIC_ROBOTS/.stamp" ] && return 0
+  step "unpacking public MuJoCo robots (gymnasium 1.4.0, dm_control 1.0.52 wheels) into $PUBLIC_ROBOTS"
+  local tmp; tmp=$(mktemp -d)
+  "$VENV/bin/pip" download -q --no-deps gymnasium==1.4.0 dm_control==1.0.52 -d "$tmp" \
+    || fail "pip download gymnasium dm_control failed"
+  mkdir -p "$PUBLIC_ROBOTS"
+  "$VENV/bin/python" - "$tmp" "$PUBLIC_ROBOTS" <<'PY' || fail "unpacking the public robots failed"
+import pathlib, sys, zipfile
+src, dst = pathlib.Path(sys.argv[1]), pathlib.Path(sys.argv[2])
+for wheel in src.glob("*.whl"):
+    with zipfile.ZipFile(wheel) as z:
+        for name in z.namelist():
+            for prefix, to in (("gymnasium/envs/mujoco/assets/", "gymnasium"), ("dm_control/suite/", "dm_control")):
+                rest = name[len(prefix):]
+                if name.startswith(prefix) and rest.endswith(".xml"):
+                    out = dst / to / rest
+                    out.parent.mkdir(parents=True, exist_ok=True)
+                    out.write_bytes(z.read(name))
+PY
+  rm -rf "$tmp"
+  touch "$PUBLIC_ROBOTS/.stamp"
+}
+
 rust_toolchain() {
   command -v cargo >/dev/null || fail "cargo not found: install Rust 1.95 or newer (rustup)"
   if ! cargo fmt --version >/dev/null 2>&1 || ! cargo clippy --version >/dev/null 2>&1; then
@@ -95,5 +122,6 @@ demo() {
 debian_packages
 python_venv
 link_deps
+public_robots
 rust_toolchain
 if [ "${1:-}" != "--deps" ]; then demo; fi

@@ -204,7 +204,7 @@ fn an_exploding_robot_is_invalid_with_a_reason_and_finetune_goes_on() {
         id: "s0".into(),
         dir: job_dir,
         init_policy: None,
-        net: nge::policy::net::NetKind::Gnn,
+        net: nge::policy::net::NetKind::Hyper,
         task,
         ppo: PpoConfig { envs: 2, steps_per_update: 100, epochs: 1, ..PpoConfig::default() },
         steps: 200,

@@ -1,11 +1,14 @@
-//! The NerveNet++ network on real libtorch: one VarStore fits every topology (a parent's weights
-//! run a child with more and with fewer nodes), the GRU state carries, messages propagate.
+//! The graph networks on real libtorch: one VarStore fits every topology (a parent's weights run a
+//! child with more and with fewer nodes) for the hypernetwork, the transformer and NerveNet++;
+//! the hypernetwork's precomputed weights act as its direct forward; attention reaches every node
+//! in one step; NerveNet++'s GRU state carries and its messages propagate one hop per step.
 
 mod common;
 use common::*;
 use nge::mjcf::mutate::mutate;
 use nge::mjcf::{Document, Op, Request};
 use nge::policy::gnn::{GnnConfig, GraphTensors, NerveNet};
+use nge::policy::net::{Net, NetKind};
 use nge::sim::{Species, TaskConfig, VecEnv};
 use rand::SeedableRng;
 use tch::{Device, Tensor, nn};
@@ -14,15 +17,17 @@ fn obs_tensors(env: &VecEnv) -> Vec<Tensor> {
     nge::policy::gnn::obs_tensors(&env.obs, &env.layout, None)
 }
 
-fn run(net: &NerveNet, s: &Species, task: &TaskConfig) -> (Tensor, Tensor) {
+fn run(net: &Net, s: &Species, task: &TaskConfig) -> (Tensor, Tensor) {
     let env = VecEnv::new(s, task, 3, 0);
-    let g = GraphTensors::new(&s.graph, net.config.aggregation);
+    let g = GraphTensors::new(&s.graph, net.aggregation());
     let step = net.step(&g, &obs_tensors(&env), &net.zero_state(&g, 3));
     assert_eq!(step.mean.size(), vec![3, s.model.nu()]);
     assert_eq!(step.value.size(), vec![3]);
     assert_eq!(step.log_std.size(), vec![s.model.nu()]);
     (step.mean, step.value)
 }
+
+const GRAPH_NETS: [NetKind; 4] = [NetKind::Hyper, NetKind::Transformer, NetKind::Nervenet, NetKind::Bodyshare];
 
 #[test]
 fn one_varstore_runs_parents_and_children_of_any_size() {
@@ -35,26 +40,70 @@ fn one_varstore_runs_parents_and_children_of_any_size() {
     let bigger = mutate(&parent, &space, Request { op: Some(Op::AddNode), ..Default::default() }, &mut rng).unwrap().0;
     let smaller =
         mutate(&parent, &space, Request { op: Some(Op::DelGraph), ..Default::default() }, &mut rng).unwrap().0;
-    let vs = nn::VarStore::new(Device::Cpu);
-    let net = NerveNet::new(&vs.root(), GnnConfig::default());
-    let dir = tempdir();
-    let file = dir.path().join("policy.safetensors");
-    vs.save(&file).unwrap();
-    let mut vs2 = nn::VarStore::new(Device::Cpu);
-    let net2 = NerveNet::new(&vs2.root(), GnnConfig::default());
-    vs2.load(&file).unwrap();
-    for doc in [&parent, &bigger, &smaller] {
-        let s = Species::new(doc, &task).unwrap();
-        let (m1, v1) = run(&net, &s, &task);
-        let (m2, v2) = run(&net2, &s, &task);
-        assert!(
-            m1.allclose(&m2, 1e-6, 1e-6, false) && v1.allclose(&v2, 1e-6, 1e-6, false),
-            "loaded weights act the same"
-        );
-        assert!(bool::try_from(m1.isfinite().all()).unwrap());
+    let g0 = GraphTensors::new(&Species::new(&parent, &task).unwrap().graph, nge::policy::gnn::Aggregation::Mean);
+    for kind in GRAPH_NETS {
+        let vs = nn::VarStore::new(Device::Cpu);
+        let net = Net::new(&vs.root(), kind.config(&g0));
+        let dir = tempdir();
+        let file = dir.path().join("policy.safetensors");
+        vs.save(&file).unwrap();
+        let mut vs2 = nn::VarStore::new(Device::Cpu);
+        let net2 = Net::new(&vs2.root(), kind.config(&g0));
+        vs2.load(&file).unwrap();
+        for doc in [&parent, &bigger, &smaller] {
+            let s = Species::new(doc, &task).unwrap();
+            let (m1, v1) = run(&net, &s, &task);
+            let (m2, v2) = run(&net2, &s, &task);
+            assert!(
+                m1.allclose(&m2, 1e-6, 1e-6, false) && v1.allclose(&v2, 1e-6, 1e-6, false),
+                "{kind:?}: loaded weights act the same"
+            );
+            assert!(bool::try_from(m1.isfinite().all()).unwrap(), "{kind:?}");
+        }
     }
     let n = |d: &Document| Species::new(d, &task).unwrap().graph.nodes.len();
     assert!(n(&bigger) > n(&parent) && n(&smaller) < n(&parent));
+}
+
+#[test]
+fn the_hypernetworks_generated_weights_act_as_its_forward() {
+    tch::manual_seed(4);
+    let task = TaskConfig::named("cheetah", None).unwrap();
+    let s = Species::new(&Document::load(&assets()[2]).unwrap(), &task).unwrap();
+    let env = VecEnv::new(&s, &task, 5, 0);
+    let g = GraphTensors::new(&s.graph, nge::policy::gnn::Aggregation::Mean);
+    let vs = nn::VarStore::new(Device::Cpu);
+    let net = Net::new(&vs.root(), NetKind::Hyper.config(&g));
+    let (obs, h) = (obs_tensors(&env), net.zero_state(&g, 5));
+    let plan = net.plan(&g);
+    assert!(matches!(plan, nge::policy::net::Plan::Hyper(_)));
+    let (a, b) = (net.step(&g, &obs, &h), net.step_planned(&plan, &g, &obs, &h));
+    assert!(a.mean.allclose(&b.mean, 1e-6, 1e-6, false) && a.value.allclose(&b.value, 1e-6, 1e-6, false));
+    // Every actuator's output comes from a different generated row: the means differ.
+    let m: Vec<f32> = Vec::try_from(a.mean.get(0)).unwrap();
+    let distinct = m.iter().zip(m.iter().skip(1)).all(|(x, y)| (x - y).abs() > 1e-7);
+    assert!(distinct, "actuators share outputs: {m:?}");
+}
+
+#[test]
+fn attention_carries_a_far_nodes_observation_in_one_step_and_bodyshare_does_not() {
+    tch::manual_seed(5);
+    let task = TaskConfig::named("walker", None).unwrap();
+    let s = Species::new(&Document::load(&assets()[1]).unwrap(), &task).unwrap();
+    let env = VecEnv::new(&s, &task, 1, 0);
+    let g = GraphTensors::new(&s.graph, nge::policy::gnn::Aggregation::Mean);
+    for (kind, reaches) in [(NetKind::Transformer, true), (NetKind::Bodyshare, false), (NetKind::Hyper, true)] {
+        let vs = nn::VarStore::new(Device::Cpu);
+        let net = Net::new(&vs.root(), kind.config(&g));
+        let obs = obs_tensors(&env);
+        let poked = obs.iter().map(|t| t.copy()).collect::<Vec<_>>();
+        // The left ankle's observation changes; the right hip's actuator (output 0) is far away.
+        let _ = poked[2].get(0).get(5).fill_(3.0);
+        let h = net.zero_state(&g, 1);
+        let out = |o: &[Tensor]| net.step(&g, o, &h).mean.get(0).get(0).double_value(&[]);
+        let moved = (out(&obs) - out(&poked)).abs();
+        assert_eq!(moved > 1e-7, reaches, "{kind:?}: the right hip hears the left ankle: {moved}");
+    }
 }
 
 #[test]

@@ -26,9 +26,9 @@ fn zero_policy_returns_are_deterministic_for_a_seed() {
         let a = rollout(&s, &task, FixedPolicy::Zero, 2, 5);
         let b = rollout(&s, &task, FixedPolicy::Zero, 2, 5);
         let c = rollout(&s, &task, FixedPolicy::Zero, 2, 6);
-        assert_eq!(a.returns, b.returns, "{}", path.display());
+        assert_eq!((&a.returns, &a.lengths), (&b.returns, &b.lengths), "{}", path.display());
         assert_ne!(a.returns, c.returns, "reset noise depends on the seed");
-        assert_eq!(a.lengths, vec![60, 60]);
+        assert!(a.lengths.iter().all(|&l| (1..=60).contains(&l)), "{:?}", a.lengths);
         assert!(a.invalid.is_none() && a.returns.iter().all(|r| r.is_finite()));
     }
 }
@@ -148,7 +148,8 @@ fn forward_task_runs_imported_free_and_planar_robots() {
         let s = species(&path, &task);
         let r = rollout(&s, &task, FixedPolicy::Random, 2, 3);
         assert!(r.invalid.is_none(), "{}: {r:?}", path.display());
-        assert_eq!(r.lengths, vec![100, 100]);
+        // A hopper driven at random falls (the forward task's fall rule ends its episodes).
+        assert!(r.lengths.iter().all(|&l| (10..=100).contains(&l)), "{}: {r:?}", path.display());
         assert!(r.returns.iter().all(|x| x.is_finite()));
     }
 }
@@ -241,7 +242,7 @@ fn a_humanoid_with_a_ball_joint_runs_the_forward_task() {
     let norm: f32 = q.iter().map(|x| x * x).sum();
     assert!((norm - 1.0).abs() < 1e-4, "a ball joint's features are its quaternion: {q:?}");
     let r = rollout(&s, &task, FixedPolicy::Random, 2, 1);
-    assert!(r.invalid.is_none() && r.lengths == vec![80, 80], "{r:?}");
+    assert!(r.invalid.is_none() && r.lengths.iter().all(|&l| (10..=80).contains(&l)), "{r:?}");
 }
 
 #[test]
@@ -263,4 +264,44 @@ fn many_episodes_run_in_bounded_rounds() {
     assert_eq!(a.returns.len(), n);
     assert_eq!(a.lengths, vec![5; n]);
     assert_eq!(a.returns, rollout(&s, &task, FixedPolicy::Random, n, 2).returns);
+}
+
+#[test]
+fn the_forward_task_ends_the_episode_of_an_unpowered_biped_that_falls() {
+    let walker = &assets()[1];
+    let task = TaskConfig::named("forward", None).unwrap();
+    let s = species(walker, &task);
+    let r = rollout(&s, &task, FixedPolicy::Zero, 2, 0);
+    assert!(r.lengths.iter().all(|&l| l < 200), "an unpowered walker falls within seconds: {r:?}");
+    // Its fall rule comes from its initial pose: half its standing height, 75 degrees of tilt.
+    let h = nge::sim::health::Health::new(&s.model, &task, s.layout.root_body);
+    assert!(h.active());
+    // Without the rule the same episodes run to the time limit.
+    let off = TaskConfig { fall_fraction: 0.0, max_tilt_deg: 180.0, ..task };
+    let r = rollout(&species(walker, &off), &off, FixedPolicy::Zero, 2, 0);
+    assert_eq!(r.lengths, vec![1000, 1000]);
+    // No rule without gravity (the fish's world), whatever the settings say.
+    let fish = &assets()[0];
+    let task = TaskConfig { fall_fraction: 0.9, max_tilt_deg: 1.0, ..TaskConfig::named("fish", None).unwrap() };
+    let s = species(fish, &task);
+    assert!(!nge::sim::health::Health::new(&s.model, &task, s.layout.root_body).active());
+}
+
+#[test]
+fn a_robot_that_moves_on_its_own_is_caught_and_one_at_rest_is_not() {
+    for path in assets() {
+        let task = TaskConfig::named(task_of(&path), None).unwrap();
+        species(&path, &task).check_idle(&task).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    }
+    // A cart whose actuator pushes with a constant bias force even at zero control keeps moving.
+    let dir = tempdir();
+    let pushed = r#"<mujoco><option gravity="0 0 0"/><worldbody>
+      <body name="cart"><joint name="x" type="slide" axis="1 0 0"/><geom type="box" size="0.1 0.1 0.1" mass="1"/>
+        <body pos="0.2 0 0"><joint name="h" axis="0 0 1"/><geom size="0.05" mass="0.1"/></body></body>
+    </worldbody><actuator><general joint="x" biastype="affine" biasprm="0.5 0 0"/><motor joint="h"/></actuator>
+    </mujoco>"#;
+    let f = write(dir.path(), "pushed.xml", pushed);
+    let task = TaskConfig::named("forward", None).unwrap();
+    let err = species(&f, &task).check_idle(&task).unwrap_err();
+    assert!(err.contains("moves on its own"), "{err}");
 }

@@ -28,8 +28,10 @@ fn episode_return(species: &Species, task: &TaskConfig, policy: &mut dyn FnMut(&
     env.episodes[0].ret
 }
 
-/// Trains the network `net` picks for the cart's graph; asserts a near-optimal greedy return.
-fn learns_the_cart(net: impl Fn(&nge::policy::GraphTensors) -> NetConfig) {
+/// Trains the network `net` picks for the cart's graph for 25 updates; asserts a near-optimal
+/// greedy return. Returns the trained policy, the cart, the task, the last update's training
+/// return and the optimum.
+fn learns_the_cart(net: impl Fn(&nge::policy::GraphTensors) -> NetConfig) -> (Trainer, Species, TaskConfig, f64, f64) {
     tch::manual_seed(0);
     tch::set_num_threads(1);
     let dir = tempdir();
@@ -54,22 +56,39 @@ fn learns_the_cart(net: impl Fn(&nge::policy::GraphTensors) -> NetConfig) {
     let mut h = trainer.net.zero_state(&g, 1);
     eprintln!("training returns: {log:.1?}");
     let learned = episode_return(&species, &task, &mut |env| {
-        let (a, h2) = trainer.act(&g, env, &h);
+        let (a, h2) = trainer.act(&g, None, env, &h, false);
         h = h2;
         a
     });
     assert!(learned > 0.9 * best, "learned {learned:.2} vs best {best:.2}; training returns {log:?}");
+    let last = log.iter().rev().copied().find(|r| r.is_finite()).expect("episodes finished");
+    (trainer, species, task, last, best)
 }
 
 #[test]
-fn ppo_with_the_graph_network_reaches_near_optimal_return_on_a_cart() {
+fn ppo_with_the_default_network_reaches_near_optimal_return_on_a_cart() {
     learns_the_cart(|_| NetConfig::default());
 }
 
 #[test]
-fn ppo_with_the_mlp_baseline_and_without_messages_reaches_near_optimal_return() {
-    learns_the_cart(|g| NetConfig::Mlp(nge::policy::mlp::MlpConfig::for_graph(g)));
-    learns_the_cart(|_| NetConfig::Gnn(nge::policy::GnnConfig { message_passing: false, ..Default::default() }));
+fn ppo_with_every_other_network_reaches_near_optimal_return() {
+    use nge::policy::net::NetKind;
+    for kind in [NetKind::Transformer, NetKind::Nervenet, NetKind::Bodyshare, NetKind::Mlp] {
+        eprintln!("{kind:?}");
+        learns_the_cart(|g| kind.config(g));
+    }
+}
+
+#[test]
+fn a_stochastic_rollout_reproduces_the_training_return() {
+    use nge::policy::train::{Acting, evaluate};
+    let (mut trainer, species, task, trained, best) = learns_the_cart(|_| NetConfig::default());
+    let sampled = evaluate(&mut trainer, &species, &task, 16, 7, Acting::Sample);
+    let mean = sampled.returns.iter().sum::<f64>() / sampled.returns.len() as f64;
+    assert!((mean - trained).abs() < 0.05 * best, "sampled {mean:.2} vs training {trained:.2} (best {best:.2})");
+    // The sampled actions are not the mean's: two seeds give different returns.
+    let other = evaluate(&mut trainer, &species, &task, 16, 8, Acting::Sample);
+    assert_ne!(sampled.returns, other.returns);
 }
 
 #[test]
@@ -84,17 +103,19 @@ fn training_replays_exactly_what_the_rollout_did() {
     let task = TaskConfig { episode_steps: 50, ..TaskConfig::named("forward", None).unwrap() };
     let species = Species::new(&Document::load(&f).unwrap(), &task).unwrap();
     let cfg = PpoConfig { steps_per_update: 320, envs: 8, epochs: 2, ..PpoConfig::default() };
-    let mut trainer = Trainer::new(NetConfig::default(), cfg.clone());
-    let g = nge::policy::GraphTensors::new(&species.graph, trainer.net.aggregation());
-    let mut env = VecEnv::new(&species, &task, cfg.envs, 1);
-    let mut hidden = trainer.net.zero_state(&g, cfg.envs as i64);
-    for _ in 0..4 {
-        trainer.update(&species, &mut env, &mut hidden);
-    }
-    for _ in 0..4 {
-        trainer.set_lr(0.0);
-        let s = trainer.update(&species, &mut env, &mut hidden);
-        assert!(s.kl.abs() < 1e-6, "replay differs from the rollout: KL {}", s.kl);
+    for net in [NetConfig::Gnn(nge::policy::GnnConfig::default()), NetConfig::default()] {
+        let mut trainer = Trainer::new(net, cfg.clone());
+        let g = nge::policy::GraphTensors::new(&species.graph, trainer.net.aggregation());
+        let mut env = VecEnv::new(&species, &task, cfg.envs, 1);
+        let mut hidden = trainer.net.zero_state(&g, cfg.envs as i64);
+        for _ in 0..4 {
+            trainer.update(&species, &mut env, &mut hidden);
+        }
+        for _ in 0..4 {
+            trainer.set_lr(0.0);
+            let s = trainer.update(&species, &mut env, &mut hidden);
+            assert!(s.kl.abs() < 1e-6, "replay differs from the rollout: KL {}", s.kl);
+        }
     }
 }
 
@@ -171,6 +192,11 @@ fn bench_policy_and_bench_train_print_json() {
         assert!(p[key].as_f64().unwrap() > 0.0, "{key}: {p}");
     }
     let t = run(&["bench", "train", f.to_str().unwrap(), "--task", "forward", "--json"]);
-    assert_eq!(t["steps"], 2016);
-    assert!(t["env_steps_per_s"].as_f64().unwrap() > 0.0 && t["fraction_of_sim"].as_f64().unwrap() > 0.0);
+    assert_eq!(t["steps"], 4000, "two measured updates of 2000 steps: {t}");
+    assert_eq!(t["net"]["kind"], "hyper");
+    let (rate, frac) = (t["env_steps_per_s"].as_f64().unwrap(), t["fraction_of_sim"].as_f64().unwrap());
+    let sim = t["sim_env_steps_per_s"].as_f64().unwrap();
+    assert!(rate > 10.0 && sim > rate && (frac - rate / sim).abs() < 1e-9 && frac < 1.0, "{t}");
+    let t = run(&["bench", "train", f.to_str().unwrap(), "--task", "forward", "--net", "nervenet", "--json"]);
+    assert_eq!(t["steps"], 4032, "nervenet rounds updates to whole Γ = 4 chunks of 8 envs: {t}");
 }

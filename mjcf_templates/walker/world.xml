@@ -4,7 +4,7 @@
   <compiler angle="degree"/>
   <option timestep="0.0025"/>
   <default>
-    <joint type="hinge" limited="true" damping="0.1" armature="0.01"/>
+    <joint type="hinge" limited="true" damping="0.1" armature="0.1"/>
     <geom type="capsule" contype="1" conaffinity="0" friction="0.7 0.1 0.1" density="300" rgba="0.8 0.6 0.4 1"/>
     <motor ctrlrange="-1 1" ctrllimited="true"/>
   </default>

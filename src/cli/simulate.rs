@@ -1,6 +1,7 @@
 //! `rollout` and `bench sim`: commands that simulate a robot in a task.
 
 use crate::mjcf::Document;
+use crate::policy::train::Acting;
 use crate::sim::rollout::{FixedPolicy, bench, rollout};
 use crate::sim::{Axis, Species, TaskConfig};
 use anyhow::{Context, Result, bail};
@@ -44,9 +45,14 @@ pub struct RolloutArgs {
     /// The robot and the task.
     #[command(flatten)]
     pub robot: RobotTask,
-    /// The policy: zero, random, or a folder written by `nge train` (its mean action is used).
+    /// The policy: zero, random, or a folder written by `nge train` (its mean action is used,
+    /// unless --stochastic).
     #[arg(long, default_value = "zero")]
     pub policy: String,
+    /// Sample actions from a trained policy's Gaussian as training does, instead of taking its
+    /// mean.
+    #[arg(long)]
+    pub stochastic: bool,
     /// Episodes to run.
     #[arg(long, default_value_t = 1)]
     pub episodes: usize,
@@ -79,6 +85,9 @@ pub struct BenchPolicyArgs {
     /// The robot and the task.
     #[command(flatten)]
     pub robot: RobotTask,
+    /// The policy network (as `nge train --net`).
+    #[arg(long, value_enum, default_value_t = crate::policy::net::NetKind::Hyper)]
+    pub net: crate::policy::net::NetKind,
     /// Seconds per forward measurement.
     #[arg(long, default_value_t = 2.0)]
     pub seconds: f64,
@@ -96,6 +105,12 @@ pub struct BenchTrainArgs {
     /// Environments stepped in lockstep.
     #[arg(long, default_value_t = 8)]
     pub envs: usize,
+    /// The policy network (as `nge train --net`).
+    #[arg(long, value_enum, default_value_t = crate::policy::net::NetKind::Hyper)]
+    pub net: crate::policy::net::NetKind,
+    /// A TOML file overriding the network's settings (as `nge train --net-config`).
+    #[arg(long)]
+    pub net_config: Option<PathBuf>,
     /// PPO settings.
     #[command(flatten)]
     pub ppo: super::train::PpoArgs,
@@ -110,7 +125,8 @@ pub fn run_bench_policy(a: BenchPolicyArgs) -> Result<i32> {
         bail!("--seconds must be positive");
     }
     let (s, task) = a.robot.load()?;
-    let b = crate::policy::bench::policy_bench(&s, &task, a.seconds);
+    let g = crate::policy::GraphTensors::new(&s.graph, crate::policy::gnn::Aggregation::Mean);
+    let b = crate::policy::bench::policy_bench(&s, &task, &a.net.config(&g), a.seconds);
     if a.json {
         println!("{}", serde_json::to_string(&b)?);
     } else {
@@ -138,7 +154,9 @@ pub fn run_bench_train(a: BenchTrainArgs) -> Result<i32> {
     let (s, task) = a.robot.load()?;
     let cfg = a.ppo.apply(crate::policy::train::PpoConfig { envs: a.envs, ..Default::default() })?;
     tch::set_num_threads(a.ppo.threads as i32);
-    let b = crate::policy::bench::train_bench(&s, &task, cfg);
+    let g = crate::policy::GraphTensors::new(&s.graph, crate::policy::gnn::Aggregation::Mean);
+    let net = super::train::net_config(a.net, &g, a.net_config.as_deref())?;
+    let b = crate::policy::bench::train_bench(&s, &task, net, cfg);
     if a.json {
         println!("{}", serde_json::to_string(&b)?);
     } else {
@@ -176,6 +194,9 @@ pub fn run_rollout(a: RolloutArgs) -> Result<i32> {
     if a.episodes == 0 || a.episodes > 100_000 {
         bail!("--episodes must be in 1..=100000");
     }
+    if a.stochastic && matches!(a.policy.as_str(), "zero" | "random") {
+        bail!("--stochastic needs a trained policy folder as --policy");
+    }
     let (s, task) = a.robot.load()?;
     let r = match a.policy.as_str() {
         "zero" => rollout(&s, &task, FixedPolicy::Zero, a.episodes, a.seed),
@@ -183,7 +204,8 @@ pub fn run_rollout(a: RolloutArgs) -> Result<i32> {
         dir => {
             let (mut trainer, _) = crate::policy::checkpoint::load(std::path::Path::new(dir))
                 .with_context(|| format!("--policy '{dir}' is neither zero, random nor a trained policy folder"))?;
-            crate::policy::train::evaluate(&mut trainer, &s, &task, a.episodes, a.seed)
+            let acting = if a.stochastic { Acting::Sample } else { Acting::Mean };
+            crate::policy::train::evaluate(&mut trainer, &s, &task, a.episodes, a.seed, acting)
         }
     };
     if a.json {

@@ -31,10 +31,16 @@ pub struct TrainArgs {
     /// Continue from the checkpoint in --out (weights, Adam's moments, normalizer, learning rate).
     #[arg(long)]
     pub resume: bool,
-    /// The policy network: gnn (NerveNet++), bodyshare (the GNN without messages) or mlp (a
-    /// 3-layer MLP on the flat observation). Ignored with --resume.
-    #[arg(long, value_enum, default_value_t = NetKind::Gnn)]
+    /// The policy network: hyper (an MLP whose per-node weights a transformer over the body
+    /// graph generates; the default), transformer (attention over the nodes' observations),
+    /// nervenet (the paper's NerveNet++; alias gnn), bodyshare (the transformer without attention
+    /// between nodes) or mlp (a 3-layer MLP on the flat observation). Ignored with --resume.
+    #[arg(long, value_enum, default_value_t = NetKind::Hyper)]
     pub net: NetKind,
+    /// A TOML file overriding the network's sizes and options (e.g. `layers = 3`, `width = 96`
+    /// for the transformer; `propagation = 3`, `carry = false` for nervenet). Ignored with --resume.
+    #[arg(long)]
+    pub net_config: Option<PathBuf>,
     /// PPO settings.
     #[command(flatten)]
     pub ppo: PpoArgs,
@@ -107,7 +113,7 @@ pub fn run(a: TrainArgs) -> Result<i32> {
         (t, s.steps, s.updates)
     } else {
         let g = GraphTensors::new(&species.graph, crate::policy::gnn::Aggregation::Mean);
-        (Trainer::new(a.net.config(&g), ppo), 0, 0)
+        (Trainer::new(net_config(a.net, &g, a.net_config.as_deref())?, ppo), 0, 0)
     };
     std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
     let envs = trainer.cfg.envs;
@@ -136,17 +142,43 @@ pub fn run(a: TrainArgs) -> Result<i32> {
         updates += 1;
         let speed = s.steps as f64 / t0.elapsed().as_secs_f64();
         let line = serde_json::json!({"update": updates, "steps": steps, "mean_return": s.mean_return, "kl": s.kl,
-            "lr": s.lr, "policy_loss": s.policy_loss, "value_loss": s.value_loss, "steps_per_s": speed});
+            "lr": s.lr, "policy_loss": s.policy_loss, "value_loss": s.value_loss, "exploded": s.exploded,
+            "steps_per_s": speed});
         writeln!(metrics, "{line}")?;
         checkpoint::save(&a.out, &trainer, steps, updates, &task)?;
         crate::viz::log_update(&rec, &line).map_err(|e| anyhow::anyhow!(e))?;
         bar.set_position(steps.min(a.steps) as u64);
         bar.set_message(format!("return {:.2}  {:.0} steps/s", s.mean_return, speed));
+        if let Some(why) = &env.invalid {
+            bar.abandon();
+            eprintln!("stopped after {steps} steps: the robot is invalid: {why} (checkpoint in {})", a.out.display());
+            return Ok(3);
+        }
     }
     bar.finish();
     rec.flush_blocking().map_err(|e| anyhow::anyhow!("{e}"))?;
     println!("trained {steps} steps; checkpoint in {} (curves in train.rrd)", a.out.display());
     Ok(0)
+}
+
+/// The configuration of a fresh network: the kind's defaults with the keys of a TOML file replaced
+/// (unknown keys are an error).
+pub fn net_config(kind: NetKind, g: &GraphTensors, file: Option<&std::path::Path>) -> Result<crate::policy::NetConfig> {
+    let base = kind.config(g);
+    let Some(file) = file else { return Ok(base) };
+    let text = std::fs::read_to_string(file).with_context(|| format!("cannot read {}", file.display()))?;
+    let extra: toml::Table = toml::from_str(&text).with_context(|| format!("{}: not TOML", file.display()))?;
+    let mut table = toml::Table::try_from(&base)?;
+    for (k, v) in extra {
+        anyhow::ensure!(
+            table.contains_key(&k) && k != "kind",
+            "{}: the {kind:?} network has no setting '{k}' (it has: {})",
+            file.display(),
+            table.keys().filter(|k| *k != "kind").cloned().collect::<Vec<_>>().join(", ")
+        );
+        table.insert(k, v);
+    }
+    table.try_into().with_context(|| format!("{}: a setting has the wrong type", file.display()))
 }
 
 /// The metrics lines of the updates the checkpoint holds (a line written after the last

@@ -69,7 +69,7 @@ fn trained_actor(mut trainer: Trainer, species: &Species) -> Result<Actor> {
     anyhow::ensure!(trainer.net.fits(&g), "the policy was trained on a robot of another shape");
     let mut h = trainer.net.zero_state(&g, 1);
     Ok(Box::new(move |env| {
-        let (a, h2) = trainer.act(&g, env, &h);
+        let (a, h2) = trainer.act(&g, None, env, &h, false);
         h = h2;
         a
     }))

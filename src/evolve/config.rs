@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
 pub enum Method {
-    /// Neural Graph Evolution: shared NerveNet++ policies, GM-UC pruning.
+    /// Neural Graph Evolution: shared graph policies, GM-UC pruning.
     Nge,
     /// Random graph search: fresh random graphs every generation, MLP trained from scratch.
     Rgs,
@@ -20,7 +20,7 @@ pub enum Method {
     EssSimsAf,
     /// ESS-Sims-AF with the GM-UC surrogate pruning the children.
     EssGmUc,
-    /// Evolution with the GNN without message passing, shared with children.
+    /// Evolution with the graph network without message passing, shared with children.
     EssBodyshare,
 }
 
@@ -28,7 +28,7 @@ impl Method {
     /// The policy network this method trains.
     pub fn net(self) -> NetKind {
         match self {
-            Method::Nge => NetKind::Gnn,
+            Method::Nge => NetKind::Hyper,
             Method::EssBodyshare => NetKind::Bodyshare,
             _ => NetKind::Mlp,
         }

@@ -95,6 +95,7 @@ fn train_species(job: &Job) -> Result<Outcome, String> {
     if species.model.nu() == 0 {
         return Err("the robot has no actuator".into());
     }
+    species.check_idle(&job.task)?;
     let g = GraphTensors::new(&species.graph, Aggregation::Mean);
     let (mut trainer, trained_before) = trainer_for(job, &g)?;
     let g = GraphTensors::new(&species.graph, trainer.net.aggregation());
@@ -108,7 +109,7 @@ fn train_species(job: &Job) -> Result<Outcome, String> {
         steps += s.steps;
         updates += 1;
         let line = serde_json::json!({"update": updates, "steps": steps, "mean_return": s.mean_return,
-            "kl": s.kl, "lr": s.lr, "policy_loss": s.policy_loss, "value_loss": s.value_loss,
+            "kl": s.kl, "lr": s.lr, "policy_loss": s.policy_loss, "value_loss": s.value_loss, "exploded": s.exploded,
             "steps_per_s": s.steps as f64 / (s.rollout_secs + s.optimize_secs)});
         writeln!(log, "{line}").map_err(|e| e.to_string())?;
         if let Some(why) = &env.invalid {
@@ -120,7 +121,7 @@ fn train_species(job: &Job) -> Result<Outcome, String> {
     }
     trainer.cfg.steps_per_update = job.ppo.steps_per_update;
     checkpoint::save(&job.dir, &trainer, trained_before + steps, updates, &job.task).map_err(|e| e.to_string())?;
-    let last: Vec<f64> = env.episodes.iter().rev().take(job.ppo.envs).map(|e| e.ret).collect();
+    let last: Vec<f64> = env.episodes.iter().rev().filter(|e| !e.exploded).take(job.ppo.envs).map(|e| e.ret).collect();
     let fitness = if last.is_empty() { f64::NAN } else { last.iter().sum::<f64>() / last.len() as f64 };
     let invalid = last.is_empty().then(|| "no episode finished".to_string());
     Ok(Outcome { fitness, invalid, steps, updates })

@@ -1,8 +1,8 @@
 //! Measurements behind `nge bench policy` and `nge bench train`: the batched forward's cost per
 //! environment step, the PPO update's cost per sample, and end-to-end training throughput.
 
-use super::gnn::{GnnConfig, GraphTensors, NerveNet, obs_tensors};
-use super::net::NetConfig;
+use super::gnn::{GraphTensors, obs_tensors};
+use super::net::{Net, NetConfig};
 use super::train::{PpoConfig, Trainer};
 use crate::sim::rollout::bench as sim_bench;
 use crate::sim::{Species, TaskConfig, VecEnv};
@@ -34,19 +34,21 @@ pub struct PolicyBench {
     pub forward32_over_sim: f64,
 }
 
-/// Forward cost of the default network on a species at a batch size, over about `seconds`.
-pub fn forward_cost(species: &Species, task: &TaskConfig, batch: usize, seconds: f64) -> ForwardCost {
+/// Forward cost of a network on a species at a batch size, over about `seconds`, as the rollout
+/// runs it (the network's per-graph plan made once).
+pub fn forward_cost(species: &Species, task: &TaskConfig, net: &NetConfig, batch: usize, seconds: f64) -> ForwardCost {
     let vs = nn::VarStore::new(Device::Cpu);
-    let net = NerveNet::new(&vs.root(), GnnConfig::default());
-    let g = GraphTensors::new(&species.graph, net.config.aggregation);
+    let net = Net::new(&vs.root(), net.clone());
+    let g = GraphTensors::new(&species.graph, net.aggregation());
     let env = VecEnv::new(species, task, batch, 0);
     let obs = obs_tensors(&env.obs, &env.layout, None);
     let h = net.zero_state(&g, batch as i64);
     let start = Instant::now();
     let mut calls = 0usize;
     tch::no_grad(|| {
+        let plan = net.plan(&g);
         while start.elapsed().as_secs_f64() < seconds {
-            let _ = net.step(&g, &obs, &h);
+            let _ = net.step_planned(&plan, &g, &obs, &h);
             calls += 1;
         }
     });
@@ -54,23 +56,41 @@ pub fn forward_cost(species: &Species, task: &TaskConfig, batch: usize, seconds:
     ForwardCost { batch, us_per_call: us, us_per_env_step: us / batch as f64 }
 }
 
-/// One PPO update with `cfg` on a fresh policy.
-pub fn one_update(species: &Species, task: &TaskConfig, cfg: PpoConfig) -> super::train::UpdateStats {
+/// PPO updates with `cfg` on a fresh policy: one to warm up, then `measured` whose times and
+/// steps are summed.
+pub fn updates(
+    species: &Species,
+    task: &TaskConfig,
+    net: NetConfig,
+    cfg: PpoConfig,
+    measured: usize,
+) -> super::train::UpdateStats {
     let envs = cfg.envs;
-    let mut trainer = Trainer::new(NetConfig::default(), cfg);
+    let mut trainer = Trainer::new(net, cfg);
     let mut env = VecEnv::new(species, task, envs, 0);
     let g = GraphTensors::new(&species.graph, trainer.net.aggregation());
     let mut hidden = trainer.net.zero_state(&g, envs as i64);
-    trainer.update(species, &mut env, &mut hidden)
+    let mut total = trainer.update(species, &mut env, &mut hidden);
+    for i in 0..measured {
+        let u = trainer.update(species, &mut env, &mut hidden);
+        if i == 0 {
+            total = u;
+        } else {
+            total.steps += u.steps;
+            total.rollout_secs += u.rollout_secs;
+            total.optimize_secs += u.optimize_secs;
+        }
+    }
+    total
 }
 
-/// Everything `nge bench policy` reports.
-pub fn policy_bench(species: &Species, task: &TaskConfig, seconds: f64) -> PolicyBench {
+/// Everything `nge bench policy` reports, for one network.
+pub fn policy_bench(species: &Species, task: &TaskConfig, net: &NetConfig, seconds: f64) -> PolicyBench {
     tch::set_num_threads(1);
-    let forward: Vec<ForwardCost> = [1, 8, 32].iter().map(|&b| forward_cost(species, task, b, seconds)).collect();
+    let forward: Vec<ForwardCost> = [1, 8, 32].iter().map(|&b| forward_cost(species, task, net, b, seconds)).collect();
     let cfg = PpoConfig { envs: 8, ..PpoConfig::default() };
     let epochs = cfg.epochs as f64;
-    let u = one_update(species, task, cfg);
+    let u = updates(species, task, net.clone(), cfg, 1);
     let sim = sim_bench(species, task, 8, seconds);
     let sim_us = 1e6 / sim.env_steps_per_s;
     PolicyBench {
@@ -96,16 +116,19 @@ pub struct TrainBench {
     pub sim_env_steps_per_s: f64,
     /// `env_steps_per_s / sim_env_steps_per_s`.
     pub fraction_of_sim: f64,
+    /// The network measured.
+    pub net: NetConfig,
     /// The PPO settings measured.
     pub ppo: PpoConfig,
     /// libtorch threads.
     pub threads: i32,
 }
 
-/// One PPO iteration with `cfg` (libtorch threads as set by the caller), end to end.
-pub fn train_bench(species: &Species, task: &TaskConfig, cfg: PpoConfig) -> TrainBench {
+/// PPO iterations with `cfg` (libtorch threads as set by the caller), end to end: one to warm up,
+/// then two measured.
+pub fn train_bench(species: &Species, task: &TaskConfig, net: NetConfig, cfg: PpoConfig) -> TrainBench {
     let envs = cfg.envs;
-    let u = one_update(species, task, cfg.clone());
+    let u = updates(species, task, net.clone(), cfg.clone(), 2);
     let total = u.rollout_secs + u.optimize_secs;
     let sim = sim_bench(species, task, envs, 2.0).env_steps_per_s;
     let rate = u.steps as f64 / total;
@@ -116,6 +139,7 @@ pub fn train_bench(species: &Species, task: &TaskConfig, cfg: PpoConfig) -> Trai
         optimize_secs: u.optimize_secs,
         sim_env_steps_per_s: sim,
         fraction_of_sim: rate / sim,
+        net,
         ppo: cfg,
         threads: tch::get_num_threads(),
     }

@@ -42,11 +42,51 @@ pub struct GnnConfig {
     pub aggregation: Aggregation,
     /// Whether messages are passed at all (off: the ESS-BodyShare baseline).
     pub message_passing: bool,
+    /// Propagation steps per environment step (the reference: 1).
+    #[serde(default = "one")]
+    pub propagation: i64,
+    /// Whether the GRU state is carried across environment steps (the reference: yes); without
+    /// it every step starts from a zero state and the network is feed-forward.
+    #[serde(default = "yes")]
+    pub carry: bool,
+    /// Whether the value has its own trunk (Φ, ζ, messages, GRU) instead of reading the policy's.
+    #[serde(default)]
+    pub separate_value: bool,
+    /// Initial log standard deviation of the actions.
+    #[serde(default = "init_log_std")]
+    pub init_log_std: f64,
+    /// Orthogonal-init gain of the output MLP.
+    #[serde(default = "output_gain")]
+    pub output_gain: f64,
+}
+
+fn one() -> i64 {
+    1
+}
+fn yes() -> bool {
+    true
+}
+fn init_log_std() -> f64 {
+    -0.5
+}
+fn output_gain() -> f64 {
+    0.01
 }
 
 impl Default for GnnConfig {
     fn default() -> Self {
-        GnnConfig { obs_embed: 32, attr_embed: 32, hidden: 64, aggregation: Aggregation::Mean, message_passing: true }
+        GnnConfig {
+            obs_embed: 32,
+            attr_embed: 32,
+            hidden: 64,
+            aggregation: Aggregation::Mean,
+            message_passing: true,
+            propagation: one(),
+            carry: yes(),
+            separate_value: false,
+            init_log_std: init_log_std(),
+            output_gain: output_gain(),
+        }
     }
 }
 
@@ -86,6 +126,8 @@ pub struct GraphTensors {
     pub act_index: Tensor,
     /// Per actuator: its node's kind index (for the log-std).
     pub act_kind: Tensor,
+    /// Hop distances between nodes along the graph's edges, `[N, N]` (unreachable: `N`).
+    pub distance: Tensor,
 }
 
 impl GraphTensors {
@@ -126,9 +168,11 @@ impl GraphTensors {
             used[p as usize] += 1;
             act_kind.push(kind_index(g.nodes[a.node].kind) as i64);
         }
+        let distance = hop_distances(n, &src, &dst);
         GraphTensors {
             counts,
             attrs,
+            distance: Tensor::from_slice(&distance).view([n as i64, n as i64]),
             src: Tensor::from_slice(&src),
             dst: Tensor::from_slice(&dst),
             scale: Tensor::from_slice(&scale).view([n as i64, 1]),
@@ -149,6 +193,7 @@ impl GraphTensors {
             act_nodes: self.act_nodes.shallow_clone(),
             act_index: self.act_index.shallow_clone(),
             act_kind: self.act_kind.shallow_clone(),
+            distance: self.distance.shallow_clone(),
         }
     }
 
@@ -161,6 +206,28 @@ impl GraphTensors {
     pub fn actuators(&self) -> i64 {
         self.act_index.size()[0]
     }
+}
+
+/// All-pairs hop distances (breadth-first from every node) over directed edge lists that hold
+/// both directions; `n` where unreachable.
+fn hop_distances(n: usize, src: &[i64], dst: &[i64]) -> Vec<i64> {
+    let mut adj = vec![Vec::new(); n];
+    src.iter().zip(dst).for_each(|(&a, &b)| adj[a as usize].push(b as usize));
+    let mut out = vec![n as i64; n * n];
+    for s in 0..n {
+        let row = &mut out[s * n..(s + 1) * n];
+        row[s] = 0;
+        let mut queue = std::collections::VecDeque::from([s]);
+        while let Some(u) = queue.pop_front() {
+            for &v in &adj[u] {
+                if row[v] > row[u] + 1 {
+                    row[v] = row[u] + 1;
+                    queue.push_back(v);
+                }
+            }
+        }
+    }
+    out
 }
 
 /// One environment batch's observations as the network's per-kind inputs `[B, n_k, F_k]`,
@@ -224,15 +291,39 @@ pub(crate) fn mlp(p: nn::Path, sizes: &[i64], gain: f64) -> nn::Sequential {
     s
 }
 
+/// Encoders, messages and GRUs: what turns observations into node states.
+#[derive(Debug)]
+struct Propagator {
+    phi: Vec<nn::Linear>,
+    zeta: Vec<nn::Linear>,
+    message: nn::Sequential,
+    gru: Vec<GruCell>,
+}
+
+impl Propagator {
+    fn new(p: &nn::Path, config: &GnnConfig) -> Propagator {
+        let lin = |q: nn::Path, i, o| {
+            nn::linear(q, i, o, nn::LinearConfig { ws_init: nn::Init::Orthogonal { gain: 1.0 }, ..Default::default() })
+        };
+        let name = |k: NodeKind| format!("{k:?}").to_lowercase();
+        let x = config.obs_embed + config.attr_embed;
+        let h = config.hidden;
+        Propagator {
+            phi: KINDS.iter().map(|&k| lin(p / "phi" / name(k), obs_features(k), config.obs_embed)).collect(),
+            zeta: KINDS.iter().map(|&k| lin(p / "zeta" / name(k), attr_features(k), config.attr_embed)).collect(),
+            message: mlp(p / "message", &[h, h, h, h], 1.0),
+            gru: KINDS.iter().map(|&k| GruCell::new(p / "gru" / name(k), x + h, h)).collect(),
+        }
+    }
+}
+
 /// The network. Its parameters depend on the config only, never on a graph.
 #[derive(Debug)]
 pub struct NerveNet {
     /// Sizes.
     pub config: GnnConfig,
-    phi: Vec<nn::Linear>,
-    zeta: Vec<nn::Linear>,
-    message: nn::Sequential,
-    gru: Vec<GruCell>,
+    policy: Propagator,
+    value_trunk: Option<Propagator>,
     output: nn::Sequential,
     value: nn::Sequential,
     /// Log standard deviation per node kind.
@@ -255,74 +346,84 @@ pub struct Step {
 impl NerveNet {
     /// Builds the network under `p`.
     pub fn new(p: &nn::Path, config: GnnConfig) -> NerveNet {
-        let lin = |q: nn::Path, i, o| {
-            nn::linear(q, i, o, nn::LinearConfig { ws_init: nn::Init::Orthogonal { gain: 1.0 }, ..Default::default() })
-        };
-        let name = |k: NodeKind| format!("{k:?}").to_lowercase();
-        let phi = KINDS.iter().map(|&k| lin(p / "phi" / name(k), obs_features(k), config.obs_embed)).collect();
-        let zeta = KINDS.iter().map(|&k| lin(p / "zeta" / name(k), attr_features(k), config.attr_embed)).collect();
-        let x = config.obs_embed + config.attr_embed;
         let h = config.hidden;
-        let gru = KINDS.iter().map(|&k| GruCell::new(p / "gru" / name(k), x + h, h)).collect();
         NerveNet {
-            message: mlp(p / "message", &[h, h, h, h], 1.0),
-            output: mlp(p / "output", &[h, h, SLOTS], 0.01),
+            policy: Propagator::new(p, &config),
+            value_trunk: config.separate_value.then(|| Propagator::new(&(p / "value_trunk"), &config)),
+            output: mlp(p / "output", &[h, h, SLOTS], config.output_gain),
             value: mlp(p / "value", &[h, h, 1], 1.0),
-            log_std: p.var("log_std", &[4], nn::Init::Const(-0.5)),
-            phi,
-            zeta,
-            gru,
+            log_std: p.var("log_std", &[4], nn::Init::Const(config.init_log_std)),
             config,
         }
     }
 
-    /// A zero hidden state for `batch` copies of a graph.
+    /// A zero hidden state for `batch` copies of a graph (`[B, N, H]`, or `[B, N, 2H]` with a
+    /// separate value trunk).
     pub fn zero_state(&self, g: &GraphTensors, batch: i64) -> Tensor {
-        Tensor::zeros([batch, g.nodes(), self.config.hidden], (Kind::Float, Device::Cpu))
+        let trunks = 1 + self.value_trunk.is_some() as i64;
+        Tensor::zeros([batch, g.nodes(), trunks * self.config.hidden], (Kind::Float, Device::Cpu))
     }
 
-    /// One propagation step. `obs[k]` is `[B, n_k, F_k]` (normalized), `hidden` `[B, N, H]`.
+    /// One environment step: `propagation` propagation steps. `obs[k]` is `[B, n_k, F_k]`
+    /// (normalized), `hidden` as [`NerveNet::zero_state`].
     pub fn step(&self, g: &GraphTensors, obs: &[Tensor], hidden: &Tensor) -> Step {
         let b = hidden.size()[0];
-        let x = self.inputs(g, obs, b);
-        let agg = self.messages(g, hidden);
-        let u = Tensor::cat(&[x, agg], 2);
-        let mut parts = Vec::new();
-        let mut off = 0;
-        for (ki, &n) in g.counts.iter().enumerate() {
-            if n > 0 {
-                parts.push(self.gru[ki].step(&u.narrow(1, off, n), &hidden.narrow(1, off, n)));
-            }
-            off += n;
-        }
-        let h = Tensor::cat(&parts, 1);
+        let hd = self.config.hidden;
+        let h = self.propagate(&self.policy, g, obs, &hidden.narrow(2, 0, hd), b);
         let driving = h.index_select(1, &g.act_nodes);
         let out = self.output.forward(&driving).view([b, g.act_nodes.size()[0] * SLOTS]);
         let mean = out.index_select(1, &g.act_index);
-        let value = self.value.forward(&h.mean_dim(1, false, Kind::Float)).squeeze_dim(-1);
-        Step { mean, log_std: self.log_std.index_select(0, &g.act_kind), value, hidden: h }
+        let (hv, carried) = match &self.value_trunk {
+            Some(t) => {
+                let hv = self.propagate(t, g, obs, &hidden.narrow(2, hd, hd), b);
+                let both = Tensor::cat(&[&h, &hv], 2);
+                (hv, both)
+            }
+            None => (h.shallow_clone(), h),
+        };
+        let value = self.value.forward(&hv.mean_dim(1, false, Kind::Float)).squeeze_dim(-1);
+        let hidden = if self.config.carry { carried } else { hidden.shallow_clone() };
+        Step { mean, log_std: self.log_std.index_select(0, &g.act_kind), value, hidden }
     }
 
-    fn inputs(&self, g: &GraphTensors, obs: &[Tensor], b: i64) -> Tensor {
+    fn propagate(&self, t: &Propagator, g: &GraphTensors, obs: &[Tensor], hidden: &Tensor, b: i64) -> Tensor {
+        let x = self.inputs(t, g, obs, b);
+        let mut h = hidden.shallow_clone();
+        for _ in 0..self.config.propagation.max(1) {
+            let agg = self.messages(t, g, &h);
+            let u = Tensor::cat(&[&x, &agg], 2);
+            let mut parts = Vec::new();
+            let mut off = 0;
+            for (ki, &n) in g.counts.iter().enumerate() {
+                if n > 0 {
+                    parts.push(t.gru[ki].step(&u.narrow(1, off, n), &h.narrow(1, off, n)));
+                }
+                off += n;
+            }
+            h = Tensor::cat(&parts, 1);
+        }
+        h
+    }
+
+    fn inputs(&self, t: &Propagator, g: &GraphTensors, obs: &[Tensor], b: i64) -> Tensor {
         let mut xs = Vec::new();
         for (ki, &n) in g.counts.iter().enumerate() {
             if n == 0 {
                 continue;
             }
-            let o = self.phi[ki].forward(&obs[ki]).tanh();
-            let a =
-                self.zeta[ki].forward(&g.attrs[ki]).tanh().unsqueeze(0).expand([b, n, self.config.attr_embed], false);
+            let o = t.phi[ki].forward(&obs[ki]).tanh();
+            let a = t.zeta[ki].forward(&g.attrs[ki]).tanh().unsqueeze(0).expand([b, n, self.config.attr_embed], false);
             xs.push(Tensor::cat(&[o, a], 2));
         }
         Tensor::cat(&xs, 1)
     }
 
-    fn messages(&self, g: &GraphTensors, hidden: &Tensor) -> Tensor {
+    fn messages(&self, t: &Propagator, g: &GraphTensors, hidden: &Tensor) -> Tensor {
         let zeros = hidden.zeros_like();
         if !self.config.message_passing || g.src.size()[0] == 0 {
             return zeros;
         }
-        let m = self.message.forward(hidden).index_select(1, &g.src);
+        let m = t.message.forward(hidden).index_select(1, &g.src);
         zeros.index_add(1, &g.dst, &m) * &g.scale
     }
 }

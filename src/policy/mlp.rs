@@ -18,13 +18,20 @@ pub struct MlpConfig {
     pub inputs: i64,
     /// Actuators.
     pub actuators: i64,
+    /// Initial log standard deviation of the actions.
+    #[serde(default = "init_log_std")]
+    pub init_log_std: f64,
+}
+
+fn init_log_std() -> f64 {
+    -0.5
 }
 
 impl MlpConfig {
     /// The sizes for a graph (hidden width 64, as the reference's).
     pub fn for_graph(g: &GraphTensors) -> MlpConfig {
         let inputs = super::gnn::KINDS.iter().zip(g.counts).map(|(&k, n)| n * obs::features(k) as i64).sum();
-        MlpConfig { hidden: 64, inputs, actuators: g.actuators() }
+        MlpConfig { hidden: 64, inputs, actuators: g.actuators(), init_log_std: init_log_std() }
     }
 }
 
@@ -45,14 +52,15 @@ impl MlpNet {
         MlpNet {
             policy: mlp(p / "policy", &[i, h, h, config.actuators], 0.01),
             value: mlp(p / "value", &[i, h, h, 1], 1.0),
-            log_std: p.var("log_std", &[config.actuators], nn::Init::Const(-0.5)),
+            log_std: p.var("log_std", &[config.actuators], nn::Init::Const(config.init_log_std)),
             config,
         }
     }
 
     /// Whether the network fits a graph's observation and actuators.
     pub fn fits(&self, g: &GraphTensors) -> bool {
-        MlpConfig::for_graph(g) == MlpConfig { hidden: self.config.hidden, ..self.config.clone() }
+        let own = MlpConfig::for_graph(g);
+        own.inputs == self.config.inputs && own.actuators == self.config.actuators
     }
 
     /// A placeholder state `[B, 1, 1]` (the MLP has none).

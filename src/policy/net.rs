@@ -1,8 +1,10 @@
-//! The policy a trainer holds: the NerveNet++ graph network (NGE, ESS-BodyShare) or the MLP
-//! baseline (ESS-Sims, RGS), behind one `step`.
+//! The policy a trainer holds: the graph transformer (the default, NGE and ESS-BodyShare), the
+//! paper's NerveNet++ graph network, or the MLP baseline (ESS-Sims, RGS), behind one `step`.
 
 use super::gnn::{Aggregation, GnnConfig, GraphTensors, NerveNet, Step};
+use super::hyper::{GraphHyperNet, HyperConfig};
 use super::mlp::{MlpConfig, MlpNet};
+use super::transformer::{GraphTransformer, TransformerConfig};
 use serde::{Deserialize, Serialize};
 use tch::{Tensor, nn};
 
@@ -10,7 +12,11 @@ use tch::{Tensor, nn};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "lowercase")]
 pub enum NetConfig {
-    /// The graph network (shapes independent of the graph).
+    /// The graph hypernetwork (shapes independent of the graph).
+    Hyper(HyperConfig),
+    /// The graph transformer (shapes independent of the graph).
+    Transformer(TransformerConfig),
+    /// NerveNet++ (shapes independent of the graph).
     Gnn(GnnConfig),
     /// The flat MLP (shapes fixed by one graph).
     Mlp(MlpConfig),
@@ -18,13 +24,17 @@ pub enum NetConfig {
 
 impl Default for NetConfig {
     fn default() -> Self {
-        NetConfig::Gnn(GnnConfig::default())
+        NetConfig::Hyper(HyperConfig::default())
     }
 }
 
 /// A network built from a [`NetConfig`].
 #[derive(Debug)]
 pub enum Net {
+    /// The graph hypernetwork.
+    Hyper(GraphHyperNet),
+    /// The graph transformer.
+    Transformer(GraphTransformer),
     /// NerveNet++.
     Gnn(NerveNet),
     /// The MLP baseline.
@@ -35,6 +45,8 @@ impl Net {
     /// Builds the network under `p`.
     pub fn new(p: &nn::Path, config: NetConfig) -> Net {
         match config {
+            NetConfig::Hyper(c) => Net::Hyper(GraphHyperNet::new(p, c)),
+            NetConfig::Transformer(c) => Net::Transformer(GraphTransformer::new(p, c)),
             NetConfig::Gnn(c) => Net::Gnn(NerveNet::new(p, c)),
             NetConfig::Mlp(c) => Net::Mlp(MlpNet::new(p, c)),
         }
@@ -43,6 +55,8 @@ impl Net {
     /// Its configuration.
     pub fn config(&self) -> NetConfig {
         match self {
+            Net::Hyper(n) => NetConfig::Hyper(n.config.clone()),
+            Net::Transformer(n) => NetConfig::Transformer(n.config.clone()),
             Net::Gnn(n) => NetConfig::Gnn(n.config.clone()),
             Net::Mlp(n) => NetConfig::Mlp(n.config.clone()),
         }
@@ -52,14 +66,19 @@ impl Net {
     pub fn aggregation(&self) -> Aggregation {
         match self {
             Net::Gnn(n) => n.config.aggregation,
-            Net::Mlp(_) => Aggregation::Mean,
+            Net::Hyper(_) | Net::Transformer(_) | Net::Mlp(_) => Aggregation::Mean,
         }
     }
 
-    /// Whether it can run a graph (a GNN runs any; an MLP only its own shape).
+    /// Whether it carries a recurrent state between steps (then PPO replays chunks of Γ steps).
+    pub fn recurrent(&self) -> bool {
+        matches!(self, Net::Gnn(n) if n.config.carry)
+    }
+
+    /// Whether it can run a graph (a graph network runs any; an MLP only its own shape).
     pub fn fits(&self, g: &GraphTensors) -> bool {
         match self {
-            Net::Gnn(_) => true,
+            Net::Hyper(_) | Net::Transformer(_) | Net::Gnn(_) => true,
             Net::Mlp(n) => n.fits(g),
         }
     }
@@ -67,27 +86,64 @@ impl Net {
     /// A zero recurrent state for `batch` copies of a graph.
     pub fn zero_state(&self, g: &GraphTensors, batch: i64) -> Tensor {
         match self {
+            Net::Hyper(n) => n.zero_state(batch),
+            Net::Transformer(n) => n.zero_state(batch),
             Net::Gnn(n) => n.zero_state(g, batch),
             Net::Mlp(n) => n.zero_state(batch),
+        }
+    }
+
+    /// What the network precomputes for a graph with its current weights (the hypernetwork's
+    /// generated weights); valid until the weights change.
+    pub fn plan(&self, g: &GraphTensors) -> Plan {
+        match self {
+            Net::Hyper(n) => Plan::Hyper(n.generate(g)),
+            _ => Plan::None,
+        }
+    }
+
+    /// One step for a batch with a plan made by [`Net::plan`] for the same graph and weights.
+    pub fn step_planned(&self, plan: &Plan, g: &GraphTensors, obs: &[Tensor], hidden: &Tensor) -> Step {
+        match (self, plan) {
+            (Net::Hyper(n), Plan::Hyper(w)) => n.step_with(w, obs, hidden),
+            _ => self.step(g, obs, hidden),
         }
     }
 
     /// One step for a batch.
     pub fn step(&self, g: &GraphTensors, obs: &[Tensor], hidden: &Tensor) -> Step {
         match self {
+            Net::Hyper(n) => n.step(g, obs, hidden),
+            Net::Transformer(n) => n.step(g, obs, hidden),
             Net::Gnn(n) => n.step(g, obs, hidden),
             Net::Mlp(n) => n.step(obs, hidden),
         }
     }
 }
 
+/// Work a network does once per graph and weights rather than once per step.
+#[derive(Debug)]
+pub enum Plan {
+    /// Nothing to precompute.
+    None,
+    /// The hypernetwork's generated weights.
+    Hyper(super::hyper::Generation),
+}
+
 /// The networks a run can pick.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum NetKind {
-    /// NerveNet++ (shared across topologies).
-    Gnn,
-    /// NerveNet++ without message passing (ESS-BodyShare).
+    /// The graph hypernetwork: an MLP whose per-node weights a graph transformer generates
+    /// (shared across topologies; the default).
+    Hyper,
+    /// The graph transformer (shared across topologies).
+    Transformer,
+    /// The paper's NerveNet++ (shared across topologies).
+    #[value(alias = "gnn")]
+    #[serde(alias = "gnn")]
+    Nervenet,
+    /// The graph transformer without attention between nodes (ESS-BodyShare).
     Bodyshare,
     /// A 3-layer MLP on the flat observation (ESS-Sims, RGS).
     Mlp,
@@ -97,8 +153,12 @@ impl NetKind {
     /// The network's configuration for a graph.
     pub fn config(self, g: &GraphTensors) -> NetConfig {
         match self {
-            NetKind::Gnn => NetConfig::default(),
-            NetKind::Bodyshare => NetConfig::Gnn(GnnConfig { message_passing: false, ..GnnConfig::default() }),
+            NetKind::Hyper => NetConfig::Hyper(HyperConfig::default()),
+            NetKind::Transformer => NetConfig::Transformer(TransformerConfig::default()),
+            NetKind::Nervenet => NetConfig::Gnn(GnnConfig::default()),
+            NetKind::Bodyshare => {
+                NetConfig::Transformer(TransformerConfig { attention: false, ..TransformerConfig::default() })
+            }
             NetKind::Mlp => NetConfig::Mlp(MlpConfig::for_graph(g)),
         }
     }

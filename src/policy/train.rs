@@ -5,7 +5,7 @@
 
 use super::adam::Adam;
 use super::gnn::{GraphTensors, KINDS, obs_tensors};
-use super::net::{Net, NetConfig};
+use super::net::{Net, NetConfig, Plan};
 use super::normalize::RunningNorm;
 use super::ppo::{GaeConfig, Trajectory, adapt_lr, clipped_surrogate, gae};
 use crate::sim::obs::{ObsBuffers, features};
@@ -78,6 +78,8 @@ pub struct UpdateStats {
     pub policy_loss: f64,
     /// Mean value loss.
     pub value_loss: f64,
+    /// Episodes of the rollout that ended in unstable physics.
+    pub exploded: usize,
     /// Seconds spent collecting the rollout.
     pub rollout_secs: f64,
     /// Seconds spent in the PPO epochs.
@@ -124,6 +126,12 @@ impl Trainer {
         Trainer { vs, net, norms, lr: cfg.lr, cfg, opt }
     }
 
+    /// Steps per replayed chunk: Γ for a recurrent network, 1 for a feed-forward one (its samples
+    /// are independent).
+    fn chunk_len(&self) -> usize {
+        if self.net.recurrent() { self.cfg.bptt.max(1) } else { 1 }
+    }
+
     /// Normalized network inputs; `update` first adds the observations to the statistics.
     fn obs_tensors(&mut self, obs: &ObsBuffers, env: &VecEnv, update: bool) -> Vec<Tensor> {
         if update {
@@ -136,36 +144,46 @@ impl Trainer {
     /// Collects `steps_per_update` steps and performs one PPO update.
     pub fn update(&mut self, species: &Species, env: &mut VecEnv, hidden: &mut Tensor) -> UpdateStats {
         let g = GraphTensors::new(&species.graph, self.net.aggregation());
-        let episodes_before = env.episodes.len();
+        let (episodes_before, exploded_before) = (env.episodes.len(), env.exploded);
         let t0 = std::time::Instant::now();
         let (batch, steps) = tch::no_grad(|| self.collect(&g, env, hidden));
         let rollout_secs = t0.elapsed().as_secs_f64();
-        let finished = &env.episodes[episodes_before..];
-        let mean_return = if finished.is_empty() {
-            f64::NAN
-        } else {
-            finished.iter().map(|e| e.ret).sum::<f64>() / finished.len() as f64
-        };
+        let finished: Vec<f64> =
+            env.episodes[episodes_before..].iter().filter(|e| !e.exploded).map(|e| e.ret).collect();
+        let mean_return =
+            if finished.is_empty() { f64::NAN } else { finished.iter().sum::<f64>() / finished.len() as f64 };
         let t1 = std::time::Instant::now();
         let (kl, policy_loss, value_loss) = self.optimize(&g, &batch);
         let optimize_secs = t1.elapsed().as_secs_f64();
         self.lr = adapt_lr(self.lr, kl, self.cfg.target_kl);
         self.opt.lr = self.lr;
-        UpdateStats { steps, mean_return, kl, lr: self.lr, policy_loss, value_loss, rollout_secs, optimize_secs }
+        let exploded = env.exploded - exploded_before;
+        UpdateStats {
+            steps,
+            mean_return,
+            kl,
+            lr: self.lr,
+            policy_loss,
+            value_loss,
+            exploded,
+            rollout_secs,
+            optimize_secs,
+        }
     }
 
     fn collect(&mut self, g: &GraphTensors, env: &mut VecEnv, hidden: &mut Tensor) -> (Batch, usize) {
         let b = env.envs();
-        let gamma = self.cfg.bptt.max(1);
+        let gamma = self.chunk_len();
         let t_len = (self.cfg.steps_per_update.div_ceil(b)).div_ceil(gamma) * gamma;
         let (mut obs_t, mut hid_t, mut starts, mut acts, mut logps) =
             (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
         let mut tr = Trajectory { envs: b, ..Default::default() };
+        let plan = self.net.plan(g);
         // The carried state is replayed as stored: nothing is zeroed before the first step.
         let mut start = vec![0f32; b];
         for _ in 0..t_len {
             let obs = self.obs_tensors(&env.obs, env, true);
-            let step = self.net.step(g, &obs, hidden);
+            let step = self.net.step_planned(&plan, g, &obs, hidden);
             let std = step.log_std.exp();
             let action = &step.mean + step.mean.randn_like() * &std;
             let logp = log_prob(&action, &step.mean, &step.log_std);
@@ -175,7 +193,7 @@ impl Trainer {
             tr.values.extend(Vec::<f32>::try_from(&step.value).unwrap_or_default());
             tr.terminated.extend_from_slice(&env.terminated);
             tr.truncated.extend_from_slice(&env.truncated);
-            tr.bootstrap.extend(self.bootstrap_values(g, env, &step.hidden));
+            tr.bootstrap.extend(self.bootstrap_values(&plan, g, env, &step.hidden));
             obs_t.push(obs);
             hid_t.push(hidden.shallow_clone());
             starts.push(Tensor::from_slice(&start));
@@ -187,7 +205,7 @@ impl Trainer {
             *hidden = step.hidden * keep;
         }
         let last = self.obs_tensors(&env.obs, env, false);
-        tr.last_values = Vec::try_from(self.net.step(g, &last, hidden).value).unwrap_or_default();
+        tr.last_values = Vec::try_from(self.net.step_planned(&plan, g, &last, hidden).value).unwrap_or_default();
         let (adv, ret) = gae(&tr, self.cfg.gae);
         let adv = Tensor::from_slice(&adv);
         let adv = (&adv - adv.mean(Kind::Float)) / (adv.std(true) + 1e-8);
@@ -205,16 +223,16 @@ impl Trainer {
     }
 
     /// V(last observation) of environments cut by the time limit in the last step.
-    fn bootstrap_values(&mut self, g: &GraphTensors, env: &VecEnv, hidden: &Tensor) -> Vec<f32> {
+    fn bootstrap_values(&mut self, plan: &Plan, g: &GraphTensors, env: &VecEnv, hidden: &Tensor) -> Vec<f32> {
         if !env.truncated.iter().any(|&t| t) {
             return vec![0.0; env.envs()];
         }
         let obs = self.obs_tensors(&env.terminal_obs, env, false);
-        Vec::try_from(self.net.step(g, &obs, hidden).value).unwrap_or_default()
+        Vec::try_from(self.net.step_planned(plan, g, &obs, hidden).value).unwrap_or_default()
     }
 
     fn optimize(&mut self, g: &GraphTensors, batch: &Batch) -> (f64, f64, f64) {
-        let gamma = self.cfg.bptt.max(1) as i64;
+        let gamma = self.chunk_len() as i64;
         let t_len = batch.adv.size()[0];
         let b = batch.adv.size()[1];
         let chunks = (t_len / gamma) * b;
@@ -281,11 +299,28 @@ impl Trainer {
         self.opt.lr = lr;
     }
 
-    /// The deterministic action (the Gaussian mean) for the current observations.
-    pub fn act(&mut self, g: &GraphTensors, env: &VecEnv, hidden: &Tensor) -> (Vec<f32>, Tensor) {
+    /// The action for the current observations: the Gaussian mean, or a sample as in training
+    /// (`stochastic`).
+    /// `plan` is [`Net::plan`] of the graph with the current weights (`None`: made here).
+    pub fn act(
+        &mut self,
+        g: &GraphTensors,
+        plan: Option<&Plan>,
+        env: &VecEnv,
+        hidden: &Tensor,
+        stochastic: bool,
+    ) -> (Vec<f32>, Tensor) {
         let obs = self.obs_tensors(&env.obs, env, false);
-        let step = tch::no_grad(|| self.net.step(g, &obs, hidden));
-        (Vec::try_from(step.mean.flatten(0, -1)).unwrap_or_default(), step.hidden)
+        let step = tch::no_grad(|| match plan {
+            Some(p) => self.net.step_planned(p, g, &obs, hidden),
+            None => self.net.step(g, &obs, hidden),
+        });
+        let action = if stochastic {
+            &step.mean + step.mean.randn_like() * step.log_std.exp()
+        } else {
+            step.mean.shallow_clone()
+        };
+        (Vec::try_from(action.flatten(0, -1)).unwrap_or_default(), step.hidden)
     }
 }
 
@@ -296,16 +331,30 @@ pub fn log_prob(action: &Tensor, mean: &Tensor, log_std: &Tensor) -> Tensor {
     per.sum_dim_intlist(&[-1i64][..], false, Kind::Float)
 }
 
-/// Runs `episodes` episodes with the policy's mean action, in rounds of up to
-/// `sim::rollout::MAX_LOCKSTEP` environments in lockstep.
+/// How a policy acts in an evaluation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Acting {
+    /// The Gaussian mean (deterministic).
+    Mean,
+    /// Samples, as in training (libtorch's generator seeded from the evaluation's seed).
+    Sample,
+}
+
+/// Runs `episodes` episodes with the policy, in rounds of up to `sim::rollout::MAX_LOCKSTEP`
+/// environments in lockstep.
 pub fn evaluate(
     trainer: &mut Trainer,
     species: &Species,
     task: &crate::sim::TaskConfig,
     episodes: usize,
     seed: u64,
+    acting: Acting,
 ) -> crate::sim::rollout::RolloutResult {
-    crate::sim::rollout::in_rounds(episodes, seed, |n, s| evaluate_round(trainer, species, task, n, s))
+    if acting == Acting::Sample {
+        tch::manual_seed(seed as i64);
+    }
+    let stochastic = acting == Acting::Sample;
+    crate::sim::rollout::in_rounds(episodes, seed, |n, s| evaluate_round(trainer, species, task, n, s, stochastic))
 }
 
 fn evaluate_round(
@@ -314,13 +363,15 @@ fn evaluate_round(
     task: &crate::sim::TaskConfig,
     episodes: usize,
     seed: u64,
+    stochastic: bool,
 ) -> crate::sim::rollout::RolloutResult {
-    let mut env = VecEnv::new(species, task, episodes.max(1), seed);
+    let mut env = VecEnv::new(species, task, episodes.max(1), seed).strict();
     let g = GraphTensors::new(&species.graph, trainer.net.aggregation());
     let mut hidden = trainer.net.zero_state(&g, env.envs() as i64);
     let mut first: Vec<Option<crate::sim::Episode>> = vec![None; env.envs()];
+    let plan = tch::no_grad(|| trainer.net.plan(&g));
     while first.iter().any(Option::is_none) && env.invalid.is_none() {
-        let (a, h) = trainer.act(&g, &env, &hidden);
+        let (a, h) = trainer.act(&g, Some(&plan), &env, &hidden, stochastic);
         let before = env.episodes.len();
         env.step(&a);
         let mut done = env.episodes[before..].iter();
@@ -335,9 +386,5 @@ fn evaluate_round(
         hidden = h * Tensor::from_slice(&keep).view([env.envs() as i64, 1, 1]);
     }
     let eps: Vec<_> = first.into_iter().flatten().collect();
-    crate::sim::rollout::RolloutResult {
-        returns: eps.iter().map(|e| e.ret).collect(),
-        lengths: eps.iter().map(|e| e.len).collect(),
-        invalid: env.invalid.clone(),
-    }
+    crate::sim::rollout::RolloutResult::from_episodes(&eps, env.invalid.clone())
 }

@@ -20,6 +20,14 @@ pub enum SimError {
     /// The document itself is invalid.
     #[error(transparent)]
     Mjcf(#[from] MjcfError),
+    /// No proposal of a mutation was physically plausible.
+    #[error("no plausible mutation in {tries} proposals; the last: {last}")]
+    Implausible {
+        /// Proposals tried.
+        tries: usize,
+        /// What the last proposal ran into.
+        last: String,
+    },
 }
 
 /// The numbers `nge check` prints.

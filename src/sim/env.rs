@@ -1,7 +1,8 @@
 //! The vectorized environment: B copies of one species (one shared `Arc<MjModel>`, B `MjData`)
 //! stepped in lockstep. Actions come in as one `[B, nu]` buffer; observations, rewards and done
 //! flags go out as contiguous buffers; finished episodes reset themselves with seeded noise.
-//! Unstable physics ends the episode and marks the species invalid; it never panics.
+//! Unstable physics ends the episode (MuJoCo resets such a state itself); a species whose episodes
+//! keep exploding is marked invalid. Nothing here panics.
 
 use super::compile::{SimError, compile_doc};
 use super::obs::{ObsBuffers, ObsLayout};
@@ -12,6 +13,10 @@ use mujoco_rs::prelude::*;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::sync::Arc;
+
+/// Exploded episodes a training run tolerates before the fraction rule of
+/// `VecEnv::note_explosion` applies.
+pub const EXPLOSIONS_ALLOWED: usize = 2;
 
 /// A species ready to simulate: its composed MJCF, compiled model, graph and index tables.
 #[derive(Debug)]
@@ -36,6 +41,21 @@ impl Species {
         let layout = ObsLayout::new(&model, &graph);
         Ok(Species { doc, model, graph, layout })
     }
+
+    /// `Err(reason)` when the robot, left alone with zero control, blows up or still moves faster
+    /// than the task's `max_idle_speed` after settling: it would collect reward without a policy.
+    pub fn check_idle(&self, task: &TaskConfig) -> Result<(), String> {
+        let v = super::stability::idle_speed(&self.model, self.layout.root_body)?;
+        if v > task.max_idle_speed {
+            return Err(format!(
+                "it moves on its own: after {} s under zero control its root still moves at {v:.3} m/s \
+                 (the task allows {} m/s)",
+                super::stability::SETTLE_SECONDS,
+                task.max_idle_speed
+            ));
+        }
+        Ok(())
+    }
 }
 
 /// A finished episode.
@@ -45,6 +65,8 @@ pub struct Episode {
     pub ret: f64,
     /// Actions taken.
     pub len: usize,
+    /// The episode ended in unstable physics (its return is not a measurement).
+    pub exploded: bool,
 }
 
 /// B environments of one species.
@@ -60,6 +82,7 @@ pub struct VecEnv {
     ep_return: Vec<f64>,
     ctrl_range: Vec<Option<(f64, f64)>>,
     action_dt: f64,
+    health: super::health::Health,
     /// Observation after the last step (after the reset, for environments that finished).
     pub obs: ObsBuffers,
     /// The last observation of environments that finished in the last step (for bootstrapping).
@@ -70,8 +93,14 @@ pub struct VecEnv {
     pub terminated: Vec<bool>,
     /// The episode was cut by the time limit in the last step.
     pub truncated: Vec<bool>,
-    /// Why the species is invalid (unstable physics), if it is.
+    /// Why the species is invalid (unstable physics in too many episodes), if it is.
     pub invalid: Option<String>,
+    /// Episodes that ended in unstable physics so far.
+    pub exploded: usize,
+    /// Exploded episodes tolerated before the fraction rule applies (see
+    /// [`VecEnv::note_explosion`]; 0 for evaluations, where any explosion makes the species
+    /// invalid).
+    pub explosions_allowed: usize,
     /// Episodes finished so far.
     pub episodes: Vec<Episode>,
 }
@@ -98,12 +127,15 @@ impl VecEnv {
             ep_return: vec![0.0; envs],
             ctrl_range,
             action_dt: task.action_dt(model.opt().timestep),
+            health: super::health::Health::new(&model, task, layout.root_body),
             obs: ObsBuffers::new(&layout, envs),
             terminal_obs: ObsBuffers::new(&layout, envs),
             rewards: vec![0.0; envs],
             terminated: vec![false; envs],
             truncated: vec![false; envs],
             invalid: None,
+            exploded: 0,
+            explosions_allowed: EXPLOSIONS_ALLOWED,
             episodes: Vec::new(),
             layout,
             model,
@@ -198,19 +230,81 @@ impl VecEnv {
         self.rewards[i] = reward as f32;
         self.ep_return[i] += reward;
         self.t[i] += 1;
-        let fell = self.task.fall_height.is_some_and(|h| self.datas[i].xpos()[self.layout.root_body][2] < h);
+        let fell = self.health.fallen(&self.datas[i]);
+        let exploded = unstable.is_some();
         if let Some(reason) = unstable {
-            self.invalid.get_or_insert(reason);
+            self.note_explosion(reason);
         }
-        self.terminated[i] = fell || self.invalid.is_some();
+        self.terminated[i] = fell || exploded || self.invalid.is_some();
         self.truncated[i] = !self.terminated[i] && self.t[i] >= self.task.episode_steps;
-        if self.invalid.is_none() {
+        if !exploded && self.invalid.is_none() {
             self.obs.write(i, &self.layout, &self.datas[i]);
         }
         if self.terminated[i] || self.truncated[i] {
             self.terminal_obs.copy_env(i, &self.obs);
-            self.episodes.push(Episode { ret: self.ep_return[i], len: self.t[i] });
+            self.episodes.push(Episode { ret: self.ep_return[i], len: self.t[i], exploded });
             self.reset(i);
         }
+    }
+
+    /// These environments for an evaluation: any exploded episode makes the species invalid.
+    pub fn strict(mut self) -> VecEnv {
+        self.explosions_allowed = 0;
+        self
+    }
+
+    /// Counts an exploded episode; the species is invalid once more than `explosions_allowed`
+    /// and more than a tenth of its episodes have exploded (a robot that explodes on its own does
+    /// so in every episode; one that a violent policy drives into a rare instability does not).
+    fn note_explosion(&mut self, reason: String) {
+        self.exploded += 1;
+        let finished = self.episodes.len() + 1;
+        if self.exploded > self.explosions_allowed && self.exploded * 10 > finished {
+            let why = format!("unstable physics in {} of {finished} episodes (last: {reason})", self.exploded);
+            self.invalid.get_or_insert(why);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const CART: &str = r#"<mujoco><worldbody><body name="cart"><joint name="s" type="slide" axis="1 0 0"/>
+        <geom type="box" size="0.1 0.1 0.1" mass="1"/></body></worldbody>
+        <actuator><motor joint="s"/></actuator></mujoco>"#;
+
+    fn env() -> VecEnv {
+        let task = TaskConfig::named("forward", None).unwrap();
+        let s = Species::new(&Document::parse_str(CART, "cart").unwrap(), &task).unwrap();
+        VecEnv::new(&s, &task, 2, 0)
+    }
+
+    /// What `finish_step` does for an exploded episode.
+    fn explode(e: &mut VecEnv) {
+        e.note_explosion("test".into());
+        e.episodes.push(Episode { ret: 0.0, len: 1, exploded: true });
+    }
+
+    #[test]
+    fn a_rare_explosion_is_tolerated_and_a_repeated_one_makes_the_species_invalid() {
+        let mut e = env();
+        for _ in 0..EXPLOSIONS_ALLOWED {
+            explode(&mut e);
+        }
+        assert!(e.invalid.is_none(), "{} explosions are allowed", EXPLOSIONS_ALLOWED);
+        explode(&mut e);
+        assert!(e.invalid.as_deref().is_some_and(|w| w.contains("3 of 3 episodes")), "{:?}", e.invalid);
+        // Among many healthy episodes, three explosions are rare: not invalid.
+        let mut e = env();
+        e.episodes = vec![Episode { ret: 1.0, len: 10, exploded: false }; 100];
+        for _ in 0..3 {
+            explode(&mut e);
+        }
+        assert!(e.invalid.is_none());
+        for _ in 0..9 {
+            explode(&mut e);
+        }
+        assert!(e.invalid.as_deref().is_some_and(|w| w.contains("12 of 112")), "{:?}", e.invalid);
     }
 }

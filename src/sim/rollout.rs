@@ -31,6 +31,20 @@ pub struct RolloutResult {
     pub lengths: Vec<usize>,
     /// Why the species is invalid, or null.
     pub invalid: Option<String>,
+    /// Episodes that ended in unstable physics (their returns are in `returns` too).
+    pub exploded: usize,
+}
+
+impl RolloutResult {
+    /// The result of finished episodes (one per environment) and the environments' verdict.
+    pub fn from_episodes(eps: &[super::Episode], invalid: Option<String>) -> RolloutResult {
+        RolloutResult {
+            returns: eps.iter().map(|e| e.ret).collect(),
+            lengths: eps.iter().map(|e| e.len).collect(),
+            invalid,
+            exploded: eps.iter().filter(|e| e.exploded).count(),
+        }
+    }
 }
 
 /// Most environments one rollout round steps in lockstep (memory stays bounded for any count).
@@ -45,7 +59,7 @@ pub fn rollout(species: &Species, task: &TaskConfig, policy: FixedPolicy, episod
 /// Runs `episodes` episodes as rounds of at most [`MAX_LOCKSTEP`]: `round(n, seed)` runs `n`
 /// episodes in lockstep. Stops early when the species turns out invalid.
 pub fn in_rounds(episodes: usize, seed: u64, mut round: impl FnMut(usize, u64) -> RolloutResult) -> RolloutResult {
-    let mut all = RolloutResult { returns: Vec::new(), lengths: Vec::new(), invalid: None };
+    let mut all = RolloutResult { returns: Vec::new(), lengths: Vec::new(), invalid: None, exploded: 0 };
     let mut k = 0u64;
     while all.returns.len() < episodes.max(1) && all.invalid.is_none() {
         let n = (episodes.max(1) - all.returns.len()).min(MAX_LOCKSTEP);
@@ -53,6 +67,7 @@ pub fn in_rounds(episodes: usize, seed: u64, mut round: impl FnMut(usize, u64) -
         let short = r.returns.len() < n;
         all.returns.extend(r.returns);
         all.lengths.extend(r.lengths);
+        all.exploded += r.exploded;
         all.invalid = r.invalid;
         if short && all.invalid.is_none() {
             break;
@@ -69,7 +84,7 @@ fn rollout_round(
     episodes: usize,
     seed: u64,
 ) -> RolloutResult {
-    let mut env = VecEnv::new(species, task, episodes.max(1), seed);
+    let mut env = VecEnv::new(species, task, episodes.max(1), seed).strict();
     let mut rng = ChaCha8Rng::seed_from_u64(seed.wrapping_add(1));
     let mut actions = vec![0.0f32; env.envs() * env.nu()];
     let mut done = vec![false; env.envs()];
@@ -91,11 +106,7 @@ fn rollout_round(
         }
     }
     let eps: Vec<_> = out.into_iter().flatten().collect();
-    RolloutResult {
-        returns: eps.iter().map(|e| e.ret).collect(),
-        lengths: eps.iter().map(|e| e.len).collect(),
-        invalid: env.invalid,
-    }
+    RolloutResult::from_episodes(&eps, env.invalid)
 }
 
 /// Rolls out many species at once on the rayon pool, one species per worker.

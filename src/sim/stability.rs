@@ -1,5 +1,6 @@
-//! A quick physical sanity check: step a model with zero control and report the first sign of
-//! unstable physics (MuJoCo's bad-qpos/qvel/qacc warnings, non-finite state, runaway velocity).
+//! Quick physical sanity checks with zero control: the first sign of unstable physics (MuJoCo's
+//! bad-qpos/qvel/qacc warnings, non-finite state, runaway velocity), and a robot that keeps moving
+//! on its own after settling (something launches it: a limb born inside the floor, say).
 
 use mujoco_rs::prelude::*;
 
@@ -17,6 +18,34 @@ pub fn zero_control(model: &MjModel, seconds: f64) -> Result<(), String> {
         }
     }
     Ok(())
+}
+
+/// Seconds a robot settles under zero control before its idle speed is measured.
+pub const SETTLE_SECONDS: f64 = 3.0;
+/// Seconds over which the idle speed is measured after settling.
+pub const IDLE_SECONDS: f64 = 1.0;
+
+/// The mean speed of body `root` over [`IDLE_SECONDS`] after [`SETTLE_SECONDS`] of zero control
+/// from the initial pose (`Err` when the physics blows up first).
+pub fn idle_speed(model: &MjModel, root: usize) -> Result<f64, String> {
+    let mut data = MjData::new(model);
+    let dt = model.opt().timestep;
+    let steps = |secs: f64| (secs / dt).ceil() as usize;
+    let run = |n: usize, data: &mut MjData<&MjModel>| -> Result<(), String> {
+        for _ in 0..n {
+            data.step();
+            if let Some(reason) = instability(data) {
+                return Err(format!("at {:.3} s under zero control: {reason}", data.time()));
+            }
+        }
+        Ok(())
+    };
+    run(steps(SETTLE_SECONDS), &mut data)?;
+    let a = data.xpos()[root];
+    run(steps(IDLE_SECONDS), &mut data)?;
+    let b = data.xpos()[root];
+    let d = ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2) + (b[2] - a[2]).powi(2)).sqrt();
+    Ok(d / (steps(IDLE_SECONDS) as f64 * dt))
 }
 
 /// Why a state is unstable, if it is.

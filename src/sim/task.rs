@@ -59,8 +59,28 @@ pub struct TaskConfig {
     pub ctrl_cost: f64,
     /// The episode terminates when the root falls below this height (m).
     pub fall_height: Option<f64>,
+    /// The episode terminates when the root's height above the floor drops below this fraction
+    /// of its height in the robot's initial pose (0: never). Off without gravity or a floor.
+    #[serde(default)]
+    pub fall_fraction: f64,
+    /// The episode terminates when the root tilts more than this many degrees away from its
+    /// initial orientation's up direction (180: never). Off without gravity or a floor.
+    #[serde(default = "never_tilts")]
+    pub max_tilt_deg: f64,
+    /// A robot whose root still moves faster than this (m/s) after settling for a second under
+    /// zero control is invalid: something launches it (a limb inside the floor, say).
+    #[serde(default = "idle_speed")]
+    pub max_idle_speed: f64,
     /// Half-width of the uniform noise added to qpos and qvel at reset.
     pub reset_noise: f64,
+}
+
+fn never_tilts() -> f64 {
+    180.0
+}
+
+fn idle_speed() -> f64 {
+    0.1
 }
 
 impl TaskConfig {
@@ -75,6 +95,11 @@ impl TaskConfig {
             progress: Progress::SubtreeVelocity { clip: 10.0 },
             ctrl_cost: 1e-3,
             fall_height: None,
+            // A walker has fallen when its root is at half its standing height or tilts past
+            // 60 degrees (gymnasium's Walker2d: z < 0.8 of 1.25, |pitch| > 1 rad).
+            fall_fraction: 0.5,
+            max_tilt_deg: 60.0,
+            max_idle_speed: idle_speed(),
             reset_noise: 0.01,
         };
         Ok(match name {
@@ -87,12 +112,21 @@ impl TaskConfig {
                 progress: Progress::RootVelocity,
                 ctrl_cost: 0.0,
                 fall_height: None,
+                fall_fraction: 0.0,
+                max_tilt_deg: never_tilts(),
+                max_idle_speed: 0.005,
                 reset_noise: 0.01,
             },
-            "walker" | "cheetah" => walk(name),
-            "forward" => {
-                TaskConfig { timestep: None, frame_skip: 5, progress: Progress::RootVelocity, ..walk("forward") }
-            }
+            "walker" => walk(name),
+            // A cheetah's torso is low and level: it has failed when it flips over.
+            "cheetah" => TaskConfig { fall_fraction: 0.0, max_tilt_deg: 90.0, ..walk(name) },
+            "forward" => TaskConfig {
+                timestep: None,
+                frame_skip: 5,
+                progress: Progress::RootVelocity,
+                max_tilt_deg: 75.0,
+                ..walk("forward")
+            },
             other => {
                 return Err(MjcfError::Invalid {
                     pos: "--task".into(),

@@ -1,0 +1,275 @@
+//! The graph hypernetwork policy (the default network): an MLP on the robot's flat observation
+//! whose input and output weights are generated, node by node, from the robot's graph. Each node
+//! gets a context vector c_u: random Fourier features `sin(W A(u) + b)` of its attributes (so
+//! that nodes whose attributes differ a little still get clearly different contexts), optionally
+//! refined by a transformer over the body graph with a learned attention bias per hop distance.
+//! Linear maps per node kind turn c_u into that node's block of the first layer's weights (one
+//! row per observation feature, plus a bias row) and, for the nodes that drive actuators, into
+//! the output layer's weights, bias and log-std. The hidden layer in between is ordinary and
+//! shared. So per sample the network costs what an MLP costs, every node's weights differ as an
+//! MLP's do, and no weight shape depends on the graph: a parent's weights generate a child's
+//! network of any topology (policy sharing). The value function is a second generated MLP, from
+//! contexts of its own. The generators are scaled so that one Adam step moves a generated weight
+//! about as much as it moves an MLP's (else the KL-adaptive learning rate falls tenfold).
+
+use super::gnn::{GraphTensors, KINDS, SLOTS, Step, attr_features};
+use super::transformer::{TransformerConfig, Trunk};
+use crate::mjcf::graph::NodeKind;
+use crate::sim::obs;
+use tch::nn::{self, Module};
+use tch::{Device, Kind, Tensor};
+
+/// Sizes of the graph hypernetwork.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct HyperConfig {
+    /// Width of the node contexts.
+    pub context_width: i64,
+    /// Attention blocks of the context transformer (0: each node's context is its own
+    /// attributes' embedding).
+    pub context_layers: i64,
+    /// Attention heads of the context transformer.
+    pub heads: i64,
+    /// Hop distances beyond this share one attention bias.
+    pub max_distance: i64,
+    /// Width of the generated MLP's hidden layers.
+    pub hidden: i64,
+    /// Initial log standard deviation of the actions.
+    pub init_log_std: f64,
+    /// Scale of the random Fourier features the node attributes are embedded with
+    /// (`sin(W a + b)`, W's entries drawn with this standard deviation; 0: a tanh-linear
+    /// embedding). Nodes whose attributes differ a little get clearly different contexts, so
+    /// their generated weights can differ as an MLP's do.
+    #[serde(default)]
+    pub fourier: f64,
+    /// Whether the value's weights come from contexts of their own (an embedding and context
+    /// transformer of the value's), so that value gradients never move the policy's contexts.
+    #[serde(default)]
+    pub separate_value: bool,
+}
+
+impl Default for HyperConfig {
+    fn default() -> Self {
+        HyperConfig {
+            context_width: 64,
+            context_layers: 0,
+            heads: 2,
+            max_distance: 8,
+            hidden: 64,
+            init_log_std: -0.5,
+            fourier: 3.0,
+            separate_value: true,
+        }
+    }
+}
+
+/// One generated MLP (policy or value): first-layer generators per node kind and the shared
+/// hidden layer.
+#[derive(Debug)]
+struct Generated {
+    first: Vec<nn::Linear>,
+    hidden: nn::Linear,
+    width: i64,
+}
+
+impl Generated {
+    fn new(p: nn::Path, c: &HyperConfig) -> Generated {
+        let h = c.hidden;
+        // The generators' parameters have unit variance and their output is scaled by
+        // 1/sqrt(context width) in `first_layer`: generated entries start with unit
+        // variance, and one Adam step moves them about as much as it moves an MLP's weight.
+        let init = nn::LinearConfig { ws_init: nn::Init::Randn { mean: 0.0, stdev: 1.0 }, ..Default::default() };
+        let first = KINDS
+            .iter()
+            .map(|&k| nn::linear(&p / "first" / name(k), c.context_width, (obs::features(k) as i64 + 1) * h, init))
+            .collect();
+        let hidden = nn::linear(
+            &p / "hidden",
+            h,
+            h,
+            nn::LinearConfig { ws_init: nn::Init::Orthogonal { gain: 1.0 }, ..Default::default() },
+        );
+        Generated { first, hidden, width: h }
+    }
+
+    /// The first layer's weights `[Σ_k n_k (F_k + 1), hidden]` for a graph's contexts.
+    fn first_layer(&self, g: &GraphTensors, ctx: &[Tensor]) -> Tensor {
+        let blocks: Vec<Tensor> = (0..KINDS.len())
+            .filter(|&ki| g.counts[ki] > 0)
+            .map(|ki| self.first[ki].forward(&ctx[ki]).view([-1, self.width]))
+            .collect();
+        let w = Tensor::cat(&blocks, 0);
+        let fan_in = w.size()[0] as f64;
+        let scale = 1.0 / (ctx[0].size()[1] as f64).sqrt();
+        w * (scale / fan_in.sqrt())
+    }
+
+    /// The last hidden layer's output `[B, hidden]` for flat inputs `[B, D]`.
+    fn forward(&self, x: &Tensor, first: &Tensor) -> Tensor {
+        self.hidden.forward(&x.matmul(first).tanh()).tanh()
+    }
+}
+
+fn name(k: NodeKind) -> String {
+    format!("{k:?}").to_lowercase()
+}
+
+/// Node contexts: a per-kind embedding of A(u), then the context transformer.
+#[derive(Debug)]
+struct Contexts {
+    embed: Vec<nn::Linear>,
+    trunk: Option<Trunk>,
+    fourier: bool,
+}
+
+impl Contexts {
+    fn new(p: nn::Path, config: &HyperConfig) -> Contexts {
+        let d = config.context_width;
+        let tc = TransformerConfig {
+            width: d,
+            layers: config.context_layers,
+            heads: config.heads,
+            ff: 2 * d,
+            max_distance: config.max_distance,
+            attention: true,
+            value_layers: 0,
+            init_log_std: config.init_log_std,
+        };
+        let lc = if config.fourier > 0.0 {
+            let pi = std::f64::consts::PI;
+            nn::LinearConfig {
+                ws_init: nn::Init::Randn { mean: 0.0, stdev: config.fourier },
+                bs_init: Some(nn::Init::Uniform { lo: -pi, up: pi }),
+                bias: true,
+            }
+        } else {
+            Default::default()
+        };
+        let embed = KINDS.iter().map(|&k| nn::linear(&p / "embed" / name(k), attr_features(k), d, lc));
+        let trunk = (config.context_layers > 0).then(|| Trunk::new(&p / "context", &tc, config.context_layers, |_| d));
+        Contexts { embed: embed.collect(), trunk, fourier: config.fourier > 0.0 }
+    }
+
+    /// The node contexts of a graph, per kind `[n_k, d]`.
+    fn of(&self, g: &GraphTensors) -> Vec<Tensor> {
+        let act = |x: Tensor| if self.fourier { x.sin() } else { x.tanh() };
+        let tokens: Vec<Tensor> =
+            (0..KINDS.len()).map(|ki| act(self.embed[ki].forward(&g.attrs[ki])).unsqueeze(0)).collect();
+        let all = match &self.trunk {
+            Some(t) => t.forward(g, &tokens).squeeze_dim(0),
+            None => Tensor::cat(&tokens, 1).squeeze_dim(0),
+        };
+        all.split_with_sizes(g.counts.as_slice(), 0)
+    }
+}
+
+/// The network. Its parameters depend on the config only, never on a graph.
+#[derive(Debug)]
+pub struct GraphHyperNet {
+    /// Sizes.
+    pub config: HyperConfig,
+    context: Contexts,
+    value_context: Option<Contexts>,
+    policy: Generated,
+    value: Generated,
+    value_out: nn::Linear,
+    /// Per node: output weights and bias of each of its slots.
+    out: nn::Linear,
+    /// Per node: the log-std of each of its slots, relative to the initial one.
+    out_std: nn::Linear,
+}
+
+/// What a graph's contexts generate: the weights of its MLPs. Computed once per graph and
+/// parameter version, then used for any batch.
+#[derive(Debug)]
+pub struct Generation {
+    policy_first: Tensor,
+    value_first: Tensor,
+    /// `[hidden, nu]`.
+    out_w: Tensor,
+    /// `[nu]`.
+    out_b: Tensor,
+    log_std: Tensor,
+}
+
+impl GraphHyperNet {
+    /// Builds the network under `p`.
+    pub fn new(p: &nn::Path, config: HyperConfig) -> GraphHyperNet {
+        let d = config.context_width;
+        let h = config.hidden;
+        // Output weights small at init (the MLP's last layer has gain 0.01), log-std a constant.
+        // Both are scaled by 1/width: one Adam step moves a generated output weight or log-std
+        // about as much as it moves one of the MLP's.
+        let dd = d as f64;
+        let randn = |stdev| nn::LinearConfig { ws_init: nn::Init::Randn { mean: 0.0, stdev }, ..Default::default() };
+        let zero = nn::LinearConfig { ws_init: nn::Init::Const(0.0), bs_init: Some(nn::Init::Const(0.0)), bias: true };
+        let out = nn::linear(p / "out", d, SLOTS * (h + 1), randn(0.01 * dd.sqrt()));
+        let out_std = nn::linear(p / "out_std", d, SLOTS, zero);
+        GraphHyperNet {
+            // The policy's contexts live at the top level of the checkpoint ("embed", "context").
+            context: Contexts::new(p.clone(), &config),
+            value_context: config.separate_value.then(|| Contexts::new(p / "value_context", &config)),
+            policy: Generated::new(p / "policy", &config),
+            value: Generated::new(p / "value", &config),
+            value_out: nn::linear(p / "value_out", h, 1, Default::default()),
+            out,
+            out_std,
+            config,
+        }
+    }
+
+    /// The policy's node contexts of a graph, `[N, d]` in network node order.
+    pub fn contexts(&self, g: &GraphTensors) -> Tensor {
+        Tensor::cat(&self.context.of(g), 0)
+    }
+
+    /// The weights a graph's contexts generate.
+    pub fn generate(&self, g: &GraphTensors) -> Generation {
+        let ctx = self.context.of(g);
+        let all = Tensor::cat(&ctx, 0);
+        let h = self.config.hidden;
+        let driving = all.index_select(0, &g.act_nodes);
+        let width = self.config.context_width as f64;
+        let per = (self.out.forward(&driving) / width).view([-1, h + 1]).index_select(0, &g.act_index);
+        let log_std = (self.out_std.forward(&driving) / width).view([-1]).index_select(0, &g.act_index)
+            + self.config.init_log_std;
+        Generation {
+            policy_first: self.policy.first_layer(g, &ctx),
+            value_first: match &self.value_context {
+                Some(c) => self.value.first_layer(g, &c.of(g)),
+                None => self.value.first_layer(g, &ctx),
+            },
+            out_w: per.narrow(1, 0, h).transpose(0, 1),
+            out_b: per.select(1, h),
+            log_std,
+        }
+    }
+
+    /// A placeholder state `[B, 1, 1]` (nothing is carried between steps).
+    pub fn zero_state(&self, batch: i64) -> Tensor {
+        Tensor::zeros([batch, 1, 1], (Kind::Float, Device::Cpu))
+    }
+
+    /// One step for a batch with generated weights; `hidden` is passed through.
+    pub fn step_with(&self, w: &Generation, obs: &[Tensor], hidden: &Tensor) -> Step {
+        let b = obs[0].size()[0];
+        let flat: Vec<Tensor> = obs
+            .iter()
+            .filter(|o| o.size()[1] > 0)
+            .map(|o| {
+                let ones = Tensor::ones([b, o.size()[1], 1], (Kind::Float, Device::Cpu));
+                Tensor::cat(&[o, &ones], 2).view([b, -1])
+            })
+            .collect();
+        let x = Tensor::cat(&flat, 1);
+        let hp = self.policy.forward(&x, &w.policy_first);
+        let mean = hp.matmul(&w.out_w) + &w.out_b;
+        let hv = self.value.forward(&x, &w.value_first);
+        let value = self.value_out.forward(&hv).squeeze_dim(-1);
+        Step { mean, log_std: w.log_std.shallow_clone(), value, hidden: hidden.shallow_clone() }
+    }
+
+    /// One step for a batch; `hidden` is passed through.
+    pub fn step(&self, g: &GraphTensors, obs: &[Tensor], hidden: &Tensor) -> Step {
+        self.step_with(&self.generate(g), obs, hidden)
+    }
+}

@@ -1,0 +1,71 @@
+//! When a robot has fallen: the task's rule (a fraction of the root's initial height above the
+//! floor, a tilt limit from the root's initial up direction, an absolute fall height) made concrete
+//! for one compiled robot from its initial pose, as gymnasium's robots define "healthy". Without
+//! gravity or without a floor plane only the absolute fall height applies.
+
+use super::task::TaskConfig;
+use mujoco_rs::prelude::*;
+use mujoco_rs::wrappers::mj_model::traits::ModelType;
+use nalgebra::{Matrix3, Vector3};
+
+/// The fall rule of one robot in one task.
+#[derive(Debug, Clone)]
+pub struct Health {
+    root: usize,
+    /// The root's lowest healthy height (world z).
+    min_z: Option<f64>,
+    /// The root's up direction in its own frame, and the cosine of the tilt limit.
+    upright: Option<(Vector3<f64>, f64)>,
+}
+
+impl Health {
+    /// The rule for a model whose robot's root is body `root`, from its initial pose (`qpos0`).
+    pub fn new(model: &MjModel, task: &TaskConfig, root: usize) -> Health {
+        let mut data = MjData::new(model);
+        data.forward();
+        let floor = floor_height(model, &data);
+        let gravity = Vector3::from(model.opt().gravity).norm() > 1e-9;
+        let relative = floor.filter(|_| gravity);
+        let z0 = data.xpos()[root][2];
+        let fraction_z =
+            relative.filter(|&f| task.fall_fraction > 0.0 && z0 > f).map(|f| f + task.fall_fraction * (z0 - f));
+        let min_z = match (fraction_z, task.fall_height) {
+            (Some(a), Some(b)) => Some(a.max(b)),
+            (a, b) => a.or(b),
+        };
+        let upright = (relative.is_some() && task.max_tilt_deg < 180.0).then(|| {
+            let r0 = rotation(&data.xmat()[root]);
+            (r0.transpose() * Vector3::z(), task.max_tilt_deg.to_radians().cos())
+        });
+        Health { root, min_z, upright }
+    }
+
+    /// Whether the robot in `data` has fallen.
+    pub fn fallen<M: ModelType>(&self, data: &MjData<M>) -> bool {
+        let low = self.min_z.is_some_and(|z| data.xpos()[self.root][2] < z);
+        let tilted = self.upright.is_some_and(|(up, cos_limit)| {
+            let up_now = rotation(&data.xmat()[self.root]) * up;
+            up_now.z < cos_limit
+        });
+        low || tilted
+    }
+
+    /// Whether any rule applies.
+    pub fn active(&self) -> bool {
+        self.min_z.is_some() || self.upright.is_some()
+    }
+}
+
+/// MuJoCo's row-major `xmat` as a matrix (world = R · body).
+fn rotation(m: &[f64; 9]) -> Matrix3<f64> {
+    Matrix3::from_row_slice(m)
+}
+
+/// The height of the highest world plane facing up, if the world has one.
+pub fn floor_height<M: ModelType>(model: &MjModel, data: &MjData<M>) -> Option<f64> {
+    (0..model.ngeom() as usize)
+        .filter(|&g| model.geom_bodyid()[g] == 0 && model.geom_type()[g] == MjtGeomBase::mjGEOM_PLANE)
+        .filter(|&g| rotation(&data.geom_xmat()[g])[(2, 2)] > 0.9)
+        .map(|g| data.geom_xpos()[g][2])
+        .reduce(f64::max)
+}
