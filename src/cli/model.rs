@@ -59,9 +59,14 @@ pub struct MutateArgs {
     /// inferred from the robot's own limbs (0.5x-2x their sizes).
     #[arg(long)]
     pub space: Option<PathBuf>,
-    /// Use a bundled template's design space (fish, walker, cheetah).
+    /// Use a bundled template's design space (fish, walker, cheetah), and judge plausibility in
+    /// that task's world (default: the robot's own world).
     #[arg(long)]
     pub task: Option<String>,
+    /// Skip the plausibility check (a new limb inside the floor or on another limb, a robot that
+    /// moves on its own): write whatever the operator proposes.
+    #[arg(long)]
+    pub no_check: bool,
     /// Where to write the mutated robot.
     #[arg(short, long)]
     pub output: PathBuf,
@@ -184,7 +189,12 @@ pub fn mutate(a: MutateArgs) -> Result<i32> {
     let space = design_space(&doc, &a.file, a.space.as_deref(), a.task.as_deref())?;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(a.seed);
     let req = Request { op, mirror: if a.mirror { Some(true) } else { None }, keep_topology: false };
-    let (out, log) = mutate_chain(&doc, &space, req, a.count, &mut rng)?;
+    let (out, log) = if a.no_check {
+        mutate_chain(&doc, &space, req, a.count, &mut rng)?
+    } else {
+        let task = crate::sim::TaskConfig::named(a.task.as_deref().unwrap_or("forward"), None)?;
+        crate::sim::plausible::mutate_chain_plausibly(&doc, &space, req, a.count, &task, &mut rng)?
+    };
     sim::compile_doc(&out).context("the mutated robot does not compile (a bug in nge: please report it)")?;
     write_atomic(&a.output, out.to_xml().as_bytes())?;
     if a.json {

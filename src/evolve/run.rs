@@ -8,10 +8,11 @@ use super::config::{Pruning, RunConfig};
 use super::job::{Executor, Job, JobResult};
 use super::rundir::{GenerationRecord, RunDir, SpeciesRecord, write_atomic};
 use super::surrogate::Surrogate;
-use crate::mjcf::mutate::{mutate, mutate_chain};
+use crate::mjcf::mutate::Mutation;
 use crate::mjcf::{BodyGraph, DesignSpace, Document, Op, Request, View};
 use crate::policy::GraphTensors;
 use crate::policy::gnn::Aggregation;
+use crate::sim::plausible::{mutate_chain_plausibly, mutate_plausibly};
 use crate::sim::task::compose;
 use rand::seq::IndexedRandom;
 use rand::{Rng, SeedableRng};
@@ -164,10 +165,16 @@ impl Evolution {
 
     fn random_graph(&self, rng: &mut ChaCha8Rng) -> Result<(Document, String), String> {
         let first = Request { op: Some(Op::AddNode), ..Default::default() };
-        let (doc, _) = mutate(&self.start, &self.space, first, rng).map_err(|e| e.to_string())?;
+        let (doc, _) = self.mutate(&self.start, first, rng)?;
         let extra = rng.random_range(0..self.cfg.initial_mutations.max(1));
-        let (doc, _) = mutate_chain(&doc, &self.space, Request::default(), extra, rng).map_err(|e| e.to_string())?;
+        let (doc, _) = mutate_chain_plausibly(&doc, &self.space, Request::default(), extra, &self.cfg.task, rng)
+            .map_err(|e| e.to_string())?;
         Ok((doc, "random".into()))
+    }
+
+    /// A mutation of `doc` that MuJoCo judges plausible at birth in the task's world.
+    fn mutate(&self, doc: &Document, req: Request, rng: &mut ChaCha8Rng) -> Result<(Document, Mutation), String> {
+        mutate_plausibly(doc, &self.space, req, &self.cfg.task, rng).map_err(|e| e.to_string())
     }
 
     fn request(&self) -> Request {
@@ -183,7 +190,7 @@ impl Evolution {
             } else if i == 0 {
                 (self.start.clone(), "start".into())
             } else {
-                match (0..10).find_map(|_| mutate(&self.start, &self.space, self.request(), &mut rng).ok()) {
+                match (0..10).find_map(|_| self.mutate(&self.start, self.request(), &mut rng).ok()) {
                     Some((d, m)) => (d, describe(&m)),
                     None => (self.start.clone(), "copy".into()),
                 }
@@ -311,8 +318,14 @@ impl Evolution {
         Ok(pop)
     }
 
+    /// Fresh random graphs; where none can be grown plausibly (a start robot that explodes on its
+    /// own, say), a copy of the start competes instead.
     fn random_children(&self, n: usize, rng: &mut ChaCha8Rng) -> Result<Vec<Child>, String> {
-        (0..n).map(|_| self.random_graph(rng).map(|(d, how)| (d.to_xml(), None, how, None))).collect()
+        let one = |rng: &mut ChaCha8Rng| match self.random_graph(rng) {
+            Ok((d, how)) => (d.to_xml(), None, how, None),
+            Err(_) => (self.start.to_xml(), None, "copy".to_string(), None),
+        };
+        Ok((0..n).map(|_| one(rng)).collect())
     }
 
     fn mutated_children(
@@ -336,11 +349,11 @@ impl Evolution {
             let p = parents.choose(rng).ok_or("no parent")?;
             let (xml, doc) = &docs[p.id.as_str()];
             attempts += 1;
-            match mutate(doc, &self.space, self.request(), rng) {
+            match self.mutate(doc, self.request(), rng) {
                 Ok((child, m)) => cands.push((child.to_xml(), Some(p.id.clone()), describe(&m), None)),
                 // A parent no operator applies to (e.g. nothing to perturb): after many tries,
                 // its unchanged copy competes instead of stopping the run.
-                Err(_) if attempts > 10 * count => cands.push((xml.clone(), Some(p.id.clone()), "copy".into(), None)),
+                Err(_) if attempts > count => cands.push((xml.clone(), Some(p.id.clone()), "copy".into(), None)),
                 Err(_) => {}
             }
         }
@@ -402,7 +415,7 @@ impl Evolution {
 /// A proposed child: XML, parent, how it was made, predicted fitness.
 type Child = (String, Option<String>, String, Option<f64>);
 
-fn describe(m: &crate::mjcf::mutate::Mutation) -> String {
+fn describe(m: &Mutation) -> String {
     let op = serde_json::to_value(m.op).ok().and_then(|v| v.as_str().map(str::to_string)).unwrap_or_default();
     if m.mirrored { format!("{op} (mirrored) on {}", m.target) } else { format!("{op} on {}", m.target) }
 }

@@ -1,6 +1,7 @@
 //! GM-UC (the paper's section 3.3, appendix F): a surrogate GNN over the node attributes only
-//! (no observations), four propagation steps with a GRU, a mean readout and a linear output with
-//! no squashing, fitted by L2 to the standardized fitness of every species evaluated so far.
+//! (no observations), four propagation steps with a GRU, a mean readout beside the log of the node
+//! count (a mean alone cannot tell a big robot from a small one) and a linear output with no
+//! squashing, fitted by L2 to the standardized fitness of every species evaluated so far.
 //! Ranking the candidates uses one dropout mask sampled per generation (Thompson sampling over the
 //! network's uncertainty); `greedy` ranks without dropout.
 
@@ -41,7 +42,7 @@ impl Surrogate {
         Surrogate {
             message: lin(&p / "message", HIDDEN, HIDDEN),
             gru: GruCell::new(&p / "gru", HIDDEN, HIDDEN),
-            readout: lin(&p / "readout", HIDDEN, HIDDEN),
+            readout: lin(&p / "readout", HIDDEN + 1, HIDDEN),
             output: lin(&p / "output", HIDDEN, 1),
             opt: nn::Adam::default().build(&vs, 1e-3).expect("Adam over a CPU VarStore"),
             encode,
@@ -68,7 +69,8 @@ impl Surrogate {
             h = self.gru.step(&m, &h);
         }
         let sums = Tensor::zeros([b.graphs, HIDDEN], (Kind::Float, Device::Cpu)).index_add(0, &b.graph_of, &h);
-        self.readout.forward(&(sums / &b.sizes)).tanh()
+        let pooled = Tensor::cat(&[sums / &b.sizes, b.sizes.log()], 1);
+        self.readout.forward(&pooled).tanh()
     }
 
     /// Standardized predictions `[G]`; `mask` is one dropout mask for all graphs, `fresh` draws

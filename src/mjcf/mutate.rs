@@ -104,6 +104,19 @@ fn apply(
     Ok((doc, m))
 }
 
+/// The robot with its root body raised by `dz` (world z; the root's `pos` is in the world
+/// frame): how a longer leg that would dig into the floor instead lifts the robot onto it.
+pub fn raise_root(doc: &Document, dz: f64) -> Result<Document> {
+    let mut out = doc.flattened();
+    let view = View::new(&out)?;
+    let graph = BodyGraph::build(&out, &view)?;
+    let path = graph.nodes[0].path.clone();
+    let pos = view.vec(out.root.at_path(&path).ok_or_else(|| fail("raise", "no root body"))?, None, "pos", [0.0; 3])?;
+    let root = out.root.at_path_mut(&path).ok_or_else(|| fail("raise", "no root body"))?;
+    root.set_attr("pos", fmt_nums(&[pos[0], pos[1], pos[2] + dz]));
+    Ok(out)
+}
+
 /// Applies `count` mutations in a chain.
 pub fn mutate_chain(
     doc: &Document,
@@ -304,6 +317,9 @@ impl Ctx<'_> {
             if let Some(g) = b.gear {
                 act.set_attr("gear", fmt_num(uniform(g, rng)));
             }
+            if let Some(k) = b.kp.filter(|_| act.tag == "position") {
+                act.set_attr("kp", fmt_num(uniform(k, rng)));
+            }
             actuators.push(act);
         }
         body.children.push(Node::Element(self.limb_geom(name, dir, rng)));
@@ -443,7 +459,10 @@ impl Ctx<'_> {
             move_children_at(body, &old_tip, &new_tip);
         }
         if let Some(g) = b.gear {
-            perturb_gears(doc, &joint_names, g, sigma, rng);
+            perturb_strength(doc, &joint_names, "gear", g, sigma, rng);
+        }
+        if let Some(k) = b.kp {
+            perturb_strength(doc, &joint_names, "kp", k, sigma, rng);
         }
         Ok(())
     }
@@ -730,19 +749,31 @@ fn move_children_at(body: &mut Element, old: &Vector3<f64>, new: &Vector3<f64>) 
     }
 }
 
-fn perturb_gears(doc: &mut Document, joints: &[String], bounds: [f64; 2], sigma: f64, rng: &mut impl Rng) {
+/// Multiplicative noise on an actuator strength attribute (`gear`, or `kp` of position servos)
+/// of the actuators driving `joints`, clipped to the bounds; the sign is kept.
+fn perturb_strength(
+    doc: &mut Document,
+    joints: &[String],
+    attr: &str,
+    bounds: [f64; 2],
+    sigma: f64,
+    rng: &mut impl Rng,
+) {
     for s in doc.root.elements_mut().filter(|e| e.tag == "actuator") {
         for a in s.elements_mut() {
-            if !a.attr("joint").is_some_and(|j| joints.iter().any(|n| n == j)) {
+            if !a.attr("joint").is_some_and(|j| joints.iter().any(|n| n == j)) || (attr == "kp" && a.tag != "position")
+            {
                 continue;
             }
-            let gear = a
-                .attr("gear")
-                .and_then(|g| super::view::parse_nums(g).ok())
-                .and_then(|g| g.first().copied())
-                .unwrap_or(1.0);
-            let sign = if gear < 0.0 { -1.0 } else { 1.0 };
-            a.set_attr("gear", fmt_num(sign * noisy(gear.abs(), sigma, bounds, rng)));
+            let Some(v) = a.attr(attr).and_then(|g| super::view::parse_nums(g).ok()).and_then(|g| g.first().copied())
+            else {
+                if attr == "gear" {
+                    a.set_attr("gear", fmt_num(noisy(1.0, sigma, bounds, rng)));
+                }
+                continue;
+            };
+            let sign = if v < 0.0 { -1.0 } else { 1.0 };
+            a.set_attr(attr, fmt_num(sign * noisy(v.abs(), sigma, bounds, rng)));
         }
     }
 }

@@ -77,6 +77,9 @@ pub struct Bounds {
     /// Actuator gear; `None` leaves the actuator's gear alone.
     #[serde(default)]
     pub gear: Option<[f64; 2]>,
+    /// Position-servo gain `kp` (the strength of `<position>` actuators); `None` leaves it alone.
+    #[serde(default)]
+    pub kp: Option<[f64; 2]>,
 }
 
 /// Probabilities of the four operators (normalized when sampled).
@@ -146,6 +149,9 @@ impl DesignSpace {
         if let Some(g) = self.bounds.gear {
             ordered("gear", g)?;
         }
+        if let Some(k) = self.bounds.kp {
+            ordered("kp", k)?;
+        }
         if self.min_bodies < 1 || self.min_bodies > self.max_bodies {
             return Err(format!("min_bodies {} / max_bodies {} are not ordered", self.min_bodies, self.max_bodies));
         }
@@ -175,7 +181,7 @@ impl DesignSpace {
         let radius = span(limbs.iter().flat_map(GeomInfo::limb_radii).collect(), [0.02, 0.08]);
         let length = span(limbs.iter().map(GeomInfo::limb_length).collect(), [0.05, 0.3]);
         let planar = graph.root_kind == RootKind::Planar;
-        let (joint_axes, actuator, range, gear) = joint_prototype(doc, view, graph, planar)?;
+        let (joint_axes, actuator, range, gear, kp) = joint_prototype(doc, view, graph, planar)?;
         let n = graph.body_count();
         Ok(DesignSpace {
             limb: Limb {
@@ -187,7 +193,7 @@ impl DesignSpace {
                 joint_attrs: BTreeMap::new(),
                 actuator,
             },
-            bounds: Bounds { radius, length, joint_range_deg: range, gear },
+            bounds: Bounds { radius, length, joint_range_deg: range, gear, kp },
             min_bodies: 1.max(n / 2),
             max_bodies: (2 * n).max(n + 4),
             symmetry_normal: symmetry_normal(doc, view, graph, planar)?,
@@ -241,16 +247,17 @@ impl DesignSpace {
                     out.push(format!("{}: range width {w:.1} deg outside {b:?}", n.name));
                 }
             }
-            let gear = graph.actuators.iter().find(|a| a.node == n.id).map(|a| acts[a.index]);
-            match (gear, self.bounds.gear) {
-                (None, _) => out.push(format!("{}: no actuator", n.name)),
-                (Some(a), Some(b)) => {
-                    let g = view.nums(a, cc.as_deref(), "gear")?.and_then(|g| g.first().copied()).unwrap_or(1.0).abs();
-                    if g < b[0] - 1e-9 || g > b[1] + 1e-9 {
-                        out.push(format!("{}: gear {g} outside {b:?}", n.name));
-                    }
+            let Some(a) = graph.actuators.iter().find(|a| a.node == n.id).map(|a| acts[a.index]) else {
+                out.push(format!("{}: no actuator", n.name));
+                continue;
+            };
+            for (attr, bounds) in [("gear", self.bounds.gear), ("kp", self.bounds.kp)] {
+                let Some(b) = bounds.filter(|_| attr == "gear" || a.tag == "position") else { continue };
+                // MuJoCo's default of both is 1.
+                let v = view.nums(a, cc.as_deref(), attr)?.and_then(|g| g.first().copied()).unwrap_or(1.0).abs();
+                if v < b[0] * (1.0 - 1e-9) || v > b[1] * (1.0 + 1e-9) {
+                    out.push(format!("{}: {attr} {v} outside {b:?}", n.name));
                 }
-                _ => {}
             }
         }
         Ok(out)
@@ -281,7 +288,7 @@ fn most_common_shape(geoms: &[GeomInfo]) -> Option<Shape> {
     counts.into_iter().max_by_key(|&(_, c)| c).map(|(s, _)| s)
 }
 
-type JointPrototype = (Vec<[f64; 3]>, ActuatorSpec, [f64; 2], Option<[f64; 2]>);
+type JointPrototype = (Vec<[f64; 3]>, ActuatorSpec, [f64; 2], Option<[f64; 2]>, Option<[f64; 2]>);
 
 /// Joint axes, actuator, range width and gear bounds copied from the robot's actuated joints.
 fn joint_prototype(doc: &Document, view: &View, graph: &BodyGraph, planar: bool) -> Result<JointPrototype> {
@@ -289,6 +296,7 @@ fn joint_prototype(doc: &Document, view: &View, graph: &BodyGraph, planar: bool)
         doc.root.elements().into_iter().filter(|e| e.tag == "actuator").flat_map(|s| s.elements()).collect();
     let mut widths = Vec::new();
     let mut gears = Vec::new();
+    let mut kps = Vec::new();
     let mut axes: Option<Vec<[f64; 3]>> = None;
     let mut spec = None;
     for n in graph.nodes.iter().filter(|n| n.kind == NodeKind::Joint) {
@@ -311,6 +319,11 @@ fn joint_prototype(doc: &Document, view: &View, graph: &BodyGraph, planar: bool)
             if let Some(g) = view.nums(a, cc.as_deref(), "gear")?.and_then(|g| g.first().copied()) {
                 gears.push(g.abs());
             }
+            if let Some(k) =
+                view.nums(a, cc.as_deref(), "kp")?.and_then(|k| k.first().copied()).filter(|_| a.tag == "position")
+            {
+                kps.push(k.abs());
+            }
             spec.get_or_insert_with(|| prototype_of(a));
         }
     }
@@ -324,11 +337,13 @@ fn joint_prototype(doc: &Document, view: &View, graph: &BodyGraph, planar: bool)
         (Some(lo), Some(hi)) => [(lo * 0.5).max(1.0), (hi * 2.0).min(360.0).max(lo * 0.5 + 1.0)],
         _ => [30.0, 120.0],
     };
-    let gear = match (gears.iter().copied().reduce(f64::min), gears.iter().copied().reduce(f64::max)) {
-        (Some(lo), Some(hi)) if lo > 0.0 => Some([lo * 0.5, hi * 2.0]),
+    // Strength stays within what the robot's own actuators have (up to 1x their strongest):
+    // a design must not win by strength its author did not give it.
+    let span = |xs: &[f64]| match (xs.iter().copied().reduce(f64::min), xs.iter().copied().reduce(f64::max)) {
+        (Some(lo), Some(hi)) if lo > 0.0 => Some([lo * 0.5, hi]),
         _ => None,
     };
-    Ok((axes, spec, range, gear))
+    Ok((axes, spec, range, span(&gears), span(&kps)))
 }
 
 fn prototype_of(a: &Element) -> ActuatorSpec {

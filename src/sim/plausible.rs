@@ -197,20 +197,39 @@ impl Posed {
                 None => format!("a geom of '{body}'"),
             }
         };
-        let other = if self.geoms[v.b].body == 0 { "the world's".to_string() } else { String::new() };
         match v.kind {
-            Kind::Penetrates => format!("{} is {:.3} m inside {other}{}", name(v.a), v.depth, name(v.b)),
+            Kind::Penetrates => format!("{} is {:.3} m inside {}", name(v.a), v.depth, name(v.b)),
             Kind::LandsOn => format!("{} lands on {} (that place is taken)", name(v.a), name(v.b)),
             Kind::Overlaps => format!("{} overlaps {} by {:.3} m", name(v.a), name(v.b), v.depth),
         }
     }
 }
 
+/// Which of the child's geoms the edit made or changed: those without a parent geom of the same
+/// name key (when both bodies are named), shape and pose. Each parent geom stands for one child
+/// geom only, so a copy placed exactly on its original still counts as new.
+fn changed_geoms(parent: &[Geom], child: &[Geom]) -> Vec<bool> {
+    let mut used = vec![false; parent.len()];
+    child
+        .iter()
+        .map(|g| {
+            let same_key = |p: &Geom| p.key.is_none() || g.key.is_none() || p.key == g.key;
+            match (0..parent.len()).find(|&i| !used[i] && same_key(&parent[i]) && parent[i].same_shape_as(g)) {
+                Some(i) => {
+                    used[i] = true;
+                    false
+                }
+                None => true,
+            }
+        })
+        .collect()
+}
+
 /// Why a child is implausible (empty: plausible). `parent` is the robot it was mutated from.
 pub fn judge(parent: &Document, child: &Document, task: &TaskConfig) -> Result<Vec<String>, SimError> {
     let mut before = pose(parent, task)?;
     let mut after = pose(child, task)?;
-    let changed: Vec<bool> = after.geoms.iter().map(|g| !before.geoms.iter().any(|p| p.same_shape_as(g))).collect();
+    let changed = changed_geoms(&before.geoms, &after.geoms);
     let old = before.violations(None);
     let style_overlaps = old.iter().any(|v| v.kind == Kind::Overlaps);
     let key = |p: &Posed, v: &Violation| (v.kind, p.geoms[v.a].key.clone(), p.geoms[v.b].key.clone());
@@ -230,6 +249,7 @@ pub fn judge(parent: &Document, child: &Document, task: &TaskConfig) -> Result<V
         .filter(|v| !(had(&after, v) || (v.kind == Kind::Overlaps && style_overlaps)))
         .map(|v| after.describe(v))
         .collect();
+    reasons.dedup();
     if reasons.is_empty() {
         let species = super::Species::new(child, task)?;
         if let Err(why) = species.check_idle(task) {
@@ -238,6 +258,39 @@ pub fn judge(parent: &Document, child: &Document, task: &TaskConfig) -> Result<V
     }
     Ok(reasons)
 }
+
+/// The robot raised so that it stands on the floor instead of in it, when its limbs dig into a
+/// floor plane by less than [`MAX_LIFT`] of its root's height (a leg grown longer lifts the robot);
+/// deeper than that, it is returned as it is, for the judge to refuse.
+pub fn lift_onto_floor(doc: &Document, task: &TaskConfig) -> Result<Document, SimError> {
+    let p = match pose(doc, task) {
+        Ok(p) => p,
+        Err(SimError::Compile { .. }) => return Ok(doc.clone()),
+        Err(e) => return Err(e),
+    };
+    let depth = p
+        .data
+        .contact()
+        .iter()
+        .filter(|c| c.exclude == 0)
+        .filter(|c| {
+            let (a, b) = (&p.geoms[c.geom[0] as usize], &p.geoms[c.geom[1] as usize]);
+            let plane = |g: &Geom| g.body == 0 && g.kind == MjtGeomBase::mjGEOM_PLANE;
+            (plane(a) && b.body != 0) || (plane(b) && a.body != 0)
+        })
+        .map(|c| -c.dist)
+        .fold(0.0f64, f64::max);
+    let root = super::Species::new(doc, task)?.layout.root_body;
+    let floor = super::health::floor_height(&p.model, &p.data).unwrap_or(0.0);
+    let height = p.data.xpos()[root][2] - floor;
+    if depth <= 5e-4 || depth > MAX_LIFT * height {
+        return Ok(doc.clone());
+    }
+    Ok(crate::mjcf::mutate::raise_root(doc, depth)?)
+}
+
+/// The largest lift [`lift_onto_floor`] makes, as a fraction of the root's height above the floor.
+pub const MAX_LIFT: f64 = 0.25;
 
 /// Why a robot as it stands is implausible: every violation among all its geoms (the checks of
 /// [`judge`] with everything counted as changed), and the idle check.
@@ -262,7 +315,13 @@ pub fn mutate_plausibly(
     let mut last = Vec::new();
     for _ in 0..REDRAWS {
         let (child, m) = mutate(doc, space, req, rng)?;
-        let reasons = judge(doc, &child, task)?;
+        let child = lift_onto_floor(&child, task)?;
+        let reasons = match judge(doc, &child, task) {
+            Ok(r) => r,
+            // A proposal MuJoCo refuses is a bug of the operator; it is redrawn like any other.
+            Err(SimError::Compile { message, .. }) => vec![format!("does not compile: {message}")],
+            Err(e) => return Err(e),
+        };
         if reasons.is_empty() {
             return Ok((child, m));
         }
@@ -270,4 +329,23 @@ pub fn mutate_plausibly(
         last.insert(0, format!("{:?} on {}", m.op, m.target));
     }
     Err(SimError::Implausible { tries: REDRAWS, last: last.join("; ") })
+}
+
+/// A chain of `count` plausible mutations (each judged against the robot it was made from).
+pub fn mutate_chain_plausibly(
+    doc: &Document,
+    space: &DesignSpace,
+    req: Request,
+    count: usize,
+    task: &TaskConfig,
+    rng: &mut impl Rng,
+) -> Result<(Document, Vec<Mutation>), SimError> {
+    let mut cur = doc.flattened();
+    let mut log = Vec::new();
+    for _ in 0..count {
+        let (next, m) = mutate_plausibly(&cur, space, req, task, rng)?;
+        cur = next;
+        log.push(m);
+    }
+    Ok((cur, log))
 }

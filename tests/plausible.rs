@@ -1,0 +1,161 @@
+//! Plausibility at birth, judged by MuJoCo: robots built by hand with a limb inside the floor, a
+//! limb on top of another, or colliding limbs are caught; the author's own overlaps (2D legs in
+//! one plane) are not held against a child; every mutation chain of every template and asset
+//! yields robots whose new geoms penetrate nothing they collide with.
+
+mod common;
+use common::*;
+use nge::mjcf::{Document, Op, Request};
+use nge::sim::TaskConfig;
+use nge::sim::plausible::{judge, mutate_plausibly};
+use proptest::prelude::*;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+/// A planar biped on a floor; `extra` goes into its torso.
+fn biped(extra: &str) -> Document {
+    biped_legs(0.7, extra)
+}
+
+/// The biped with a left leg `left` metres long.
+fn biped_legs(left: f64, extra: &str) -> Document {
+    let xml = format!(
+        r#"<mujoco><compiler angle="degree"/>
+  <default><joint type="hinge" axis="0 1 0" range="-60 60" damping="1" armature="0.1"/>
+    <geom type="capsule" size="0.05" contype="1" conaffinity="0" density="300"/>
+    <motor ctrlrange="-1 1" ctrllimited="true" gear="30"/></default>
+  <worldbody><geom name="floor" type="plane" size="10 10 0.1" contype="1" conaffinity="1"/>
+    <body name="torso" pos="0 0 1.0">
+      <joint name="rootz" type="slide" axis="0 0 1" limited="false"/>
+      <joint name="rootx" type="slide" axis="1 0 0" limited="false"/>
+      <joint name="rooty" type="hinge" axis="0 1 0" limited="false"/>
+      <geom name="torso" fromto="0 0 0.2 0 0 -0.2"/>
+      <body name="left" pos="0 0 -0.2"><joint name="left"/><geom name="left" fromto="0 0 0 0 0 -{left}"/></body>
+      <body name="right" pos="0 0 -0.2"><joint name="right"/><geom name="right" fromto="0 0 0 0 0 -0.7"/></body>
+      {extra}
+    </body>
+  </worldbody>
+  <actuator><motor joint="left"/><motor joint="right"/></actuator></mujoco>"#
+    );
+    Document::parse_str(&xml, "biped").unwrap()
+}
+
+fn forward() -> TaskConfig {
+    TaskConfig::named("forward", None).unwrap()
+}
+
+#[test]
+fn a_limb_born_inside_the_floor_is_caught() {
+    let parent = biped("");
+    let child = biped(
+        r#"<body name="new" pos="0 0 0.2"><joint name="new"/><geom name="new" fromto="0 0 0 0.3 0 -1.3"/></body>"#,
+    );
+    let reasons = judge(&parent, &child, &forward()).unwrap();
+    assert!(reasons.iter().any(|r| r.contains("'new'") && r.contains("inside") && r.contains("floor")), "{reasons:?}");
+}
+
+#[test]
+fn a_copy_landing_on_an_existing_limb_is_caught() {
+    let parent =
+        biped(r#"<body name="arm" pos="0 0 0.2"><joint name="arm"/><geom name="arm" fromto="0 0 0 0.3 0 0"/></body>"#);
+    let child = biped(
+        r#"<body name="arm" pos="0 0 0.2"><joint name="arm"/><geom name="arm" fromto="0 0 0 0.3 0 0"/></body>
+           <body name="arm_1" pos="0 0 0.2"><joint name="arm_1"/><geom name="arm_1" fromto="0 0 0 0.3 0 0"/></body>"#,
+    );
+    let reasons = judge(&parent, &child, &forward()).unwrap();
+    assert!(reasons.iter().any(|r| r.contains("'arm_1'") && r.contains("lands on")), "{reasons:?}");
+}
+
+#[test]
+fn limbs_that_collide_and_overlap_are_caught_and_the_authors_own_overlaps_are_not() {
+    // A new limb through the torso's other limb, both colliding (contype/conaffinity 1).
+    let colliding = r#"<body name="arm" pos="0.3 0 0"><joint name="arm"/>
+        <geom name="arm" fromto="0 0 0 0.3 0 0" contype="1" conaffinity="1"/></body>"#;
+    let parent = biped(colliding);
+    let child = biped(&format!(
+        r#"{colliding}<body name="spike" pos="0 0 0.2"><joint name="spike"/>
+        <geom name="spike" fromto="0 0 0 0.45 0 -0.2" contype="1" conaffinity="1"/></body>"#
+    ));
+    let reasons = judge(&parent, &child, &forward()).unwrap();
+    assert!(reasons.iter().any(|r| r.contains("'spike'") && r.contains("inside")), "{reasons:?}");
+    // The biped's legs coincide (a 2D robot's legs in one plane): a child that changes one leg
+    // is not blamed for the overlap its parent already had.
+    let reasons = judge(&biped(""), &biped_legs(0.72, ""), &forward()).unwrap();
+    assert!(reasons.is_empty(), "{reasons:?}");
+}
+
+#[test]
+fn a_plausible_child_passes() {
+    let parent = biped("");
+    let arm = r#"<body name="arm" pos="0 0 0.2"><joint name="arm"/><geom name="arm" fromto="0 0 0 0.3 0 0"/></body>"#;
+    assert_eq!(judge(&parent, &biped(arm), &forward()).unwrap(), Vec::<String>::new());
+}
+
+#[test]
+fn mirroring_onto_an_occupied_place_is_redrawn_or_refused() {
+    // The bundled fish is symmetric: a mirrored copy of a fin lands on the other fin, of the tail
+    // on the tail. Every proposal is occupied, so the mutation is refused with the reason.
+    let fish = load(&assets()[0]);
+    let space = nge::templates::get("fish").unwrap().space().unwrap();
+    let task = TaskConfig::named("fish", None).unwrap();
+    let req = Request { op: Some(Op::AddGraph), mirror: Some(true), keep_topology: false };
+    let err =
+        mutate_plausibly(&fish, &space, req, &task, &mut ChaCha8Rng::seed_from_u64(0)).map(|(_, m)| m).unwrap_err();
+    assert!(err.to_string().contains("lands on"), "{err}");
+    // The command says so and exits non-zero; without the check it writes the copy.
+    let dir = tempdir();
+    let out = dir.path().join("out.xml");
+    let fish_file = assets()[0].clone();
+    let args = ["mutate", fish_file.to_str().unwrap(), "--task", "fish", "--op", "add-graph", "--mirror", "-o"];
+    let o = nge().args(args).arg(&out).output().unwrap();
+    assert_eq!(o.status.code(), Some(1));
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("no plausible mutation"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let o = nge().args(args).arg(&out).arg("--no-check").output().unwrap();
+    assert!(o.status.success() && out.is_file());
+}
+
+/// Contacts at the initial pose deeper than a tolerance, as (geom name or id, geom name or id).
+fn deep_contacts(doc: &Document, task: &TaskConfig) -> Vec<(String, String)> {
+    use mujoco_rs::prelude::*;
+    let model = nge::sim::compile_doc(&nge::sim::task::compose(doc, task).unwrap()).unwrap();
+    let mut data = MjData::new(&model);
+    data.forward();
+    let name = |g: i32| model.id_to_name(MjtObjBase::mjOBJ_GEOM, g as usize).map_or(format!("#{g}"), str::to_string);
+    let thin = |g: i32| model.geom_size()[g as usize][0];
+    data.contact()
+        .iter()
+        .filter(|c| c.exclude == 0 && c.dist < -(0.25 * thin(c.geom[0]).min(thin(c.geom[1]))).max(5e-4))
+        .map(|c| (name(c.geom[0]), name(c.geom[1])))
+        .collect()
+}
+
+fn chain_strategy() -> impl Strategy<Value = (usize, u64, usize)> {
+    (0..all_models().len(), any::<u64>(), 3usize..12)
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 16, ..ProptestConfig::default() })]
+
+    /// Plausible mutation chains on every template and asset: each step is found within the
+    /// redraws, and no step leaves a colliding geom deeper inside something than the start did.
+    #[test]
+    fn every_mutation_of_every_template_and_asset_is_plausible((model, seed, len) in chain_strategy()) {
+        let path = &all_models()[model];
+        let task = TaskConfig::named(task_of(path), None).unwrap();
+        let space = nge::templates::get(task_of(path)).unwrap().space().unwrap();
+        let mut doc = load(path);
+        let start = deep_contacts(&doc, &task);
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        for step in 0..len {
+            let (next, m) = mutate_plausibly(&doc, &space, Request::default(), &task, &mut rng)
+                .unwrap_or_else(|e| panic!("{} step {step}: {e}", path.display()));
+            let deep: Vec<_> = deep_contacts(&next, &task).into_iter().filter(|c| !start.contains(c)).collect();
+            prop_assert!(deep.is_empty(), "{} step {step} ({:?} on {}): {deep:?}", path.display(), m.op, m.target);
+            doc = next;
+        }
+    }
+}
