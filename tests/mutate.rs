@@ -258,3 +258,59 @@ fn robots_with_mesh_geoms_mutate_and_compile() {
     assert!(model.nmesh() >= 1);
     assert!(out.to_xml().contains(r#"<mesh name="tet" file="tet.obj"/>"#), "assets are written back as they were");
 }
+
+#[test]
+fn a_copied_tendon_driven_limb_keeps_all_its_actuators() {
+    let xml = r#"<mujoco><worldbody><geom type="plane" size="5 5 0.1"/>
+      <body name="torso" pos="0 0 0.5"><freejoint/><geom name="torso" type="sphere" size="0.1"/>
+        <body name="thigh" pos="0.1 0 0"><joint name="hip" axis="0 1 0" range="-30 30"/>
+          <geom type="capsule" fromto="0 0 0 0.2 0 0" size="0.03"/><site name="thigh_site" pos="0.1 0 0.03"/>
+          <body name="shin" pos="0.2 0 0"><joint name="knee" axis="0 1 0" range="-30 30"/>
+            <geom type="capsule" fromto="0 0 0 0 0 -0.2" size="0.03"/><site name="shin_site" pos="0 0 -0.1"/></body></body>
+      </body></worldbody>
+      <tendon>
+        <fixed name="leg"><joint joint="hip" coef="1"/><joint joint="knee" coef="0.5"/></fixed>
+        <spatial name="cable"><site site="thigh_site"/><site site="shin_site"/></spatial>
+        <fixed name="torso_to_leg"><joint joint="hip" coef="1"/></fixed>
+      </tendon>
+      <actuator><motor name="leg_drive" tendon="leg" gear="5"/><motor name="cable_drive" tendon="cable" gear="5"/>
+        <motor name="hip_motor" joint="hip"/></actuator></mujoco>"#;
+    let doc = Document::parse_str(xml, "tendons").unwrap();
+    let view = View::new(&doc).unwrap();
+    let space = DesignSpace::infer(&doc, &view, &BodyGraph::build(&doc, &view).unwrap()).unwrap();
+    let req = Request { op: Some(Op::AddGraph), mirror: Some(false), keep_topology: false };
+    let mut rng = ChaCha8Rng::seed_from_u64(2);
+    let (copy, m) = (0..20)
+        .map(|_| mutate(&doc, &space, req, &mut rng).unwrap())
+        .find(|(_, m)| m.copied_from.first().is_some_and(|s| s == "thigh"))
+        .expect("a copy of the thigh within 20 draws");
+    let before = sim::stats(&compiles(&doc, "original"));
+    let after = sim::stats(&compiles(&copy, "copy"));
+    // The copied leg has its hip motor, its tendon drive and its cable drive; the third tendon
+    // spans only the hip, so it lies within the copy and is copied too (it has no actuator).
+    assert_eq!(m.added.len(), 2);
+    assert_eq!(after.nu, before.nu + 3, "{}", copy.to_xml());
+    let xml = copy.to_xml();
+    for t in ["leg_1", "cable_1", "torso_to_leg_1"] {
+        assert!(xml.contains(&format!("name=\"{t}\"")), "tendon {t} copied: {xml}");
+    }
+    let graph = BodyGraph::build(&copy, &View::new(&copy).unwrap()).unwrap();
+    assert_eq!(graph.actuators.len(), 6, "every actuator has its driving node");
+}
+
+#[test]
+fn limbs_grown_on_a_robot_without_limbs_fit_its_size() {
+    let xml = r#"<mujoco><worldbody><body name="head"><freejoint/><geom type="sphere" size="0.04"/></body>
+      </worldbody></mujoco>"#;
+    let doc = Document::parse_str(xml, "head").unwrap();
+    let view = View::new(&doc).unwrap();
+    let space = DesignSpace::infer(&doc, &view, &BodyGraph::build(&doc, &view).unwrap()).unwrap();
+    assert!(space.bounds.radius[1] <= 0.04 && space.bounds.length[1] <= 0.04, "{:?}", space.bounds);
+    let (grown, _) = mutate(&doc, &space, with_op(Op::AddNode), &mut ChaCha8Rng::seed_from_u64(0)).unwrap();
+    let model = compiles(&grown, "grown head");
+    let masses = model.body_mass();
+    assert!(masses[2] < 2.0 * masses[1], "the new limb weighs {} against the head's {}", masses[2], masses[1]);
+    let gear = space.bounds.gear.expect("a gear sized by the robot's weight");
+    // A 0.27 kg head's weight times 4 cm is 0.1 N m: gears around that, not 1 or 100.
+    assert!(gear[0] > 0.02 && gear[1] < 0.25, "{gear:?}");
+}

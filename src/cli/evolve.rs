@@ -11,9 +11,70 @@ use clap::Args;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
+/// Starting points for every setting a search has; a flag still overrides each.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Preset {
+    /// The settings that measured best on this machine (docs/BENCHMARKS.md): the graph
+    /// hypernetwork, 16 species of 4 environments, 250-step episodes, one PPO update of 2000
+    /// steps (minibatch 512, 4 epochs) per species and generation.
+    Fast,
+    /// The reference implementation's: NerveNet++, 64 species of 8 environments, 1000-step
+    /// episodes, 16000 steps per species and generation in updates of 2000 (minibatch 64, 10
+    /// epochs).
+    Reference,
+}
+
+/// The values a preset gives.
+struct PresetValues {
+    population: usize,
+    envs: usize,
+    episode_steps: usize,
+    steps_per_generation: Option<usize>,
+    ppo: PpoConfig,
+    net: Option<crate::policy::net::NetKind>,
+}
+
+impl Preset {
+    fn values(self) -> PresetValues {
+        match self {
+            Preset::Fast => PresetValues {
+                population: 16,
+                envs: 4,
+                episode_steps: 250,
+                steps_per_generation: Some(2000),
+                ppo: PpoConfig { minibatch: 512, epochs: 4, ..PpoConfig::default() },
+                net: None,
+            },
+            Preset::Reference => PresetValues {
+                population: 64,
+                envs: 8,
+                episode_steps: 1000,
+                steps_per_generation: None,
+                ppo: PpoConfig::default(),
+                net: Some(crate::policy::net::NetKind::Nervenet),
+            },
+        }
+    }
+}
+
 /// Settings shared by `evolve` and `finetune`.
 #[derive(Debug, Args)]
 pub struct SearchArgs {
+    /// Where the other settings start from: fast (what measured best here) or reference (the
+    /// reference implementation's). Each flag below overrides its part.
+    #[arg(long, value_enum, default_value_t = Preset::Fast)]
+    pub preset: Preset,
+    /// The graph network of nge / ess-bodyshare: hyper, transformer or nervenet [default: the
+    /// preset's].
+    #[arg(long, value_enum)]
+    pub net: Option<crate::policy::net::NetKind>,
+    /// Direction of progress (default: y for fish, x otherwise).
+    #[arg(long, value_enum)]
+    pub axis: Option<crate::sim::Axis>,
+    /// Episodes of the deterministic evaluation (mean action, fixed seeds) of each generation's
+    /// best species; 0 turns it off.
+    #[arg(long, default_value_t = 2)]
+    pub eval_episodes: usize,
     /// The method: nge, or a baseline of the paper (rgs, ess-sims, ess-sims-af, ess-gm-uc,
     /// ess-bodyshare).
     #[arg(long, value_enum, default_value_t = Method::Nge)]
@@ -22,9 +83,9 @@ pub struct SearchArgs {
     /// none].
     #[arg(long, value_enum)]
     pub pruning: Option<Pruning>,
-    /// Species per generation (N).
-    #[arg(long, default_value_t = 16)]
-    pub population: usize,
+    /// Species per generation (N) [default: the preset's, 16 / 64].
+    #[arg(long)]
+    pub population: Option<usize>,
     /// Fraction of the population removed each generation.
     #[arg(long, default_value_t = 0.3)]
     pub eliminate: f64,
@@ -37,7 +98,8 @@ pub struct SearchArgs {
     /// Stop once this many environment steps are used (every species, every generation).
     #[arg(long)]
     pub budget_steps: Option<u64>,
-    /// PPO environment steps per species per generation [default: 2 × envs × episode steps].
+    /// PPO environment steps per species per generation [default: the preset's, 2000 / 2 × envs
+    /// × episode steps].
     #[arg(long)]
     pub steps_per_generation: Option<usize>,
     /// Reset every controller every F generations (the paper's appendix D).
@@ -46,13 +108,14 @@ pub struct SearchArgs {
     /// Species trained at once [default: the cores].
     #[arg(long)]
     pub workers: Option<usize>,
-    /// Environments per species, stepped in lockstep.
-    #[arg(long, default_value_t = 8)]
-    pub envs: usize,
+    /// Environments per species, stepped in lockstep [default: the preset's, 4 / 8].
+    #[arg(long)]
+    pub envs: Option<usize>,
     /// Seed of everything.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// A TOML file overriding the task's settings (episode_steps, frame_skip, ...).
+    /// A TOML file overriding the task's settings (episode_steps, frame_skip, fall_fraction,
+    /// max_tilt_deg, ...). The preset sets episode_steps (250 / 1000) unless the file does.
     #[arg(long)]
     pub task_config: Option<PathBuf>,
     /// The run directory [default: runs/<task>-<method>-s<seed>].
@@ -109,38 +172,51 @@ pub struct FinetuneArgs {
     pub search: SearchArgs,
 }
 
-fn task_config(name: &str, file: Option<&Path>) -> Result<TaskConfig> {
-    let mut task = TaskConfig::named(name, None)?;
-    if let Some(p) = file {
-        let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
-        task = task.with_overrides(&text, &p.display().to_string())?;
-    }
-    Ok(task)
-}
-
 impl SearchArgs {
+    /// The task with the preset's episode length, then the --task-config file's keys.
+    fn task_config(&self, name: &str) -> Result<TaskConfig> {
+        let named = TaskConfig::named(name, self.axis)?;
+        let mut task = TaskConfig { episode_steps: self.preset.values().episode_steps, ..named };
+        if let Some(p) = &self.task_config {
+            let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
+            task = task.with_overrides(&text, &p.display().to_string())?;
+        }
+        Ok(task)
+    }
+
     fn config(&self, task: TaskConfig, initial_mutations: usize, keep_topology: bool) -> Result<RunConfig> {
-        anyhow::ensure!((1..=4096).contains(&self.envs), "--envs must be in 1..=4096");
-        let ppo = self.ppo.apply(PpoConfig { envs: self.envs, ..PpoConfig::default() })?;
+        let preset = self.preset.values();
+        let envs = self.envs.unwrap_or(preset.envs);
+        anyhow::ensure!((1..=4096).contains(&envs), "--envs must be in 1..=4096");
+        let ppo = self.ppo.apply(PpoConfig { envs, ..preset.ppo })?;
         let (generations, budget_steps) = match (self.generations, self.budget_steps) {
             (None, None) => (Some(10), None),
             other => other,
         };
+        // The preset's steps per generation grow to a whole round of episodes when episodes are
+        // longer than the preset's; a value given on the command line is checked, not changed.
+        let round = envs * task.episode_steps;
+        let steps_per_generation = self
+            .steps_per_generation
+            .unwrap_or_else(|| preset.steps_per_generation.unwrap_or(2 * round).max(round));
+        let graph_method = self.method.children_inherit();
         let mut cfg = RunConfig {
             nge_version: env!("CARGO_PKG_VERSION").into(),
             method: self.method,
             pruning: self.pruning.unwrap_or(self.method.default_pruning()),
-            population: self.population,
+            population: self.population.unwrap_or(preset.population),
             eliminate: self.eliminate,
             candidates: 0,
             generations,
             budget_steps,
-            steps_per_generation: self.steps_per_generation.unwrap_or(2 * self.envs * task.episode_steps),
+            steps_per_generation,
             reset_every: self.reset_every,
             initial_mutations,
             keep_topology,
             workers: self.workers.unwrap_or_else(default_workers),
             seed: self.seed,
+            eval_episodes: self.eval_episodes,
+            net: self.net.or(preset.net.filter(|_| graph_method)),
             task,
             ppo,
         };
@@ -169,7 +245,7 @@ pub fn run_evolve(a: EvolveArgs) -> Result<i32> {
     }
     let tpl = crate::templates::get(&a.task)
         .with_context(|| format!("unknown task '{}': evolve grows creatures of fish, walker or cheetah", a.task))?;
-    let task = task_config(&a.task, a.search.task_config.as_deref())?;
+    let task = a.search.task_config(&a.task)?;
     let cfg = a.search.config(task, a.initial_mutations, false)?;
     let evo = Evolution::create(dir, cfg, tpl.space()?, tpl.document()?, false).map_err(|e| anyhow!(e))?;
     drive(evo, &a.search)
@@ -181,7 +257,7 @@ pub fn run_finetune(a: FinetuneArgs) -> Result<i32> {
     if a.search.resume {
         return resume(dir, &a.search);
     }
-    let task = task_config(&a.task, a.search.task_config.as_deref())?;
+    let task = a.search.task_config(&a.task)?;
     let doc = Document::load(&a.file)?;
     let base = a.file.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
     let doc = doc.flattened().with_absolute_asset_dirs(base);
@@ -251,7 +327,12 @@ fn drive(mut evo: Evolution, a: &SearchArgs) -> Result<i32> {
             }
             Event::GenerationDone(r) => {
                 b.finish_and_clear();
-                b.println(summary_line(r, budget, gens));
+                // A bar drawn nowhere (output is not a terminal) prints nothing: plain lines then.
+                if b.is_hidden() {
+                    eprintln!("{}", summary_line(r, budget, gens));
+                } else {
+                    b.println(summary_line(r, budget, gens));
+                }
                 if let Err(e) = record(r) {
                     b.println(format!("warning: the recording missed generation {}: {e:#}", r.generation));
                 }
@@ -266,8 +347,10 @@ fn drive(mut evo: Evolution, a: &SearchArgs) -> Result<i32> {
     let steps = history.last().map_or(0, |r| r.steps_total);
     rec.flush_blocking().map_err(|e| anyhow!("{e}"))?;
     if a.json {
+        let eval = history.last().and_then(|r| r.best_eval.clone());
         let v = serde_json::json!({"run": evo.dir.root, "generations": history.len(), "steps": steps,
-            "best": best.map(|(g, s)| serde_json::json!({"generation": g, "id": s.id, "fitness": s.fitness}))});
+            "best": best.map(|(g, s)| serde_json::json!({"generation": g, "id": s.id, "fitness": s.fitness})),
+            "last_best_eval": eval});
         println!("{v}");
     } else {
         match best {
@@ -289,8 +372,9 @@ fn summary_line(rec: &GenerationRecord, budget: Option<u64>, gens: Option<usize>
     let (best, mean, _) = rec.summary().unwrap_or((f64::NAN, f64::NAN, f64::NAN));
     let of = budget.map_or(String::new(), |b| format!("/{b}"));
     let g_of = gens.map_or(String::new(), |g| format!("/{g}"));
+    let eval = rec.best_eval.as_ref().map_or(String::new(), |e| format!(" (its mean action {:.2})", e.mean_return));
     format!(
-        "gen {}{g_of}: best {best:.2} mean {mean:.2} ({} valid of {}), steps {}{of}, {:.1} s",
+        "gen {}{g_of}: best {best:.2}{eval} mean {mean:.2} ({} valid of {}), steps {}{of}, {:.1} s",
         rec.generation,
         valid,
         rec.species.len(),

@@ -31,6 +31,10 @@ pub struct TrainArgs {
     /// Continue from the checkpoint in --out (weights, Adam's moments, normalizer, learning rate).
     #[arg(long)]
     pub resume: bool,
+    /// Start from the policy in this folder (trained on this or another robot: a graph network's
+    /// weights fit any topology), as a child inherits its parent's policy in evolution.
+    #[arg(long, conflicts_with = "resume")]
+    pub init: Option<PathBuf>,
     /// The policy network: hyper (an MLP whose per-node weights a transformer over the body
     /// graph generates; the default), transformer (attention over the nodes' observations),
     /// nervenet (the paper's NerveNet++; alias gnn), bodyshare (the transformer without attention
@@ -111,6 +115,12 @@ pub fn run(a: TrainArgs) -> Result<i32> {
     let (mut trainer, mut steps, mut updates) = if a.resume {
         let (t, s) = checkpoint::load(&a.out).context("--resume needs a checkpoint in --out")?;
         (t, s.steps, s.updates)
+    } else if let Some(dir) = &a.init {
+        let (mut t, _) = checkpoint::load(dir).with_context(|| format!("--init {}", dir.display()))?;
+        let lr = t.lr;
+        t.cfg = ppo;
+        t.set_lr(lr);
+        (t, 0, 0)
     } else {
         let g = GraphTensors::new(&species.graph, crate::policy::gnn::Aggregation::Mean);
         (Trainer::new(net_config(a.net, &g, a.net_config.as_deref())?, ppo), 0, 0)
@@ -119,7 +129,7 @@ pub fn run(a: TrainArgs) -> Result<i32> {
     let envs = trainer.cfg.envs;
     let mut env = VecEnv::new(&species, &task, envs, a.seed.wrapping_add(updates as u64));
     let g = GraphTensors::new(&species.graph, trainer.net.aggregation());
-    anyhow::ensure!(trainer.net.fits(&g), "the MLP in {} was trained on a robot of another shape", a.out.display());
+    anyhow::ensure!(trainer.net.fits(&g), "the MLP policy was trained on a robot of another shape");
     let mut hidden = trainer.net.zero_state(&g, envs as i64);
     let bar = indicatif::ProgressBar::new(a.steps as u64);
     bar.set_style(

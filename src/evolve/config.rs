@@ -6,6 +6,10 @@ use crate::policy::train::PpoConfig;
 use crate::sim::TaskConfig;
 use serde::{Deserialize, Serialize};
 
+fn eval_episodes() -> usize {
+    2
+}
+
 /// A search method: NGE or one of the paper's baselines (section 4), all in the same loop.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
@@ -101,6 +105,12 @@ pub struct RunConfig {
     pub workers: usize,
     /// The seed of everything.
     pub seed: u64,
+    /// Episodes of the deterministic evaluation of each generation's best species (0: none).
+    #[serde(default = "eval_episodes")]
+    pub eval_episodes: usize,
+    /// The network of a graph method (nge, ess-bodyshare) when not the method's own default.
+    #[serde(default)]
+    pub net: Option<NetKind>,
     /// The task.
     pub task: TaskConfig,
     /// PPO settings (environments per species in `ppo.envs`).
@@ -108,6 +118,11 @@ pub struct RunConfig {
 }
 
 impl RunConfig {
+    /// The network every species of the run trains.
+    pub fn net(&self) -> NetKind {
+        self.net.unwrap_or(self.method.net())
+    }
+
     /// K: species removed and children added per generation.
     pub fn eliminated(&self) -> usize {
         ((self.eliminate * self.population as f64).round() as usize).clamp(1, self.population.saturating_sub(1).max(1))
@@ -148,6 +163,12 @@ impl RunConfig {
         }
         if self.reset_every == Some(0) {
             return fail("--reset-every must be positive");
+        }
+        if self.net.is_some_and(|n| n == NetKind::Mlp || !self.method.children_inherit()) {
+            return fail("--net picks the graph network of nge or ess-bodyshare (a graph network, not mlp)");
+        }
+        if self.eval_episodes > 1000 {
+            return fail("--eval-episodes must be at most 1000");
         }
         Ok(())
     }

@@ -6,7 +6,8 @@
 
 use super::config::{Pruning, RunConfig};
 use super::job::{Executor, Job, JobResult};
-use super::rundir::{GenerationRecord, RunDir, SpeciesRecord, write_atomic};
+use super::rundir::{BestEval, GenerationRecord, RunDir, SpeciesRecord, write_atomic};
+use crate::policy::train::Acting;
 use super::surrogate::Surrogate;
 use crate::mjcf::mutate::Mutation;
 use crate::mjcf::{BodyGraph, DesignSpace, Document, Op, Request, View};
@@ -229,7 +230,7 @@ impl Evolution {
                 id: m.id.clone(),
                 dir: d,
                 init_policy: m.policy.as_ref().map(|p| p.1.clone()),
-                net: self.cfg.method.net(),
+                net: self.cfg.net(),
                 task: self.cfg.task.clone(),
                 ppo: self.cfg.ppo.clone(),
                 steps: self.cfg.steps_per_generation,
@@ -255,7 +256,9 @@ impl Evolution {
                 secs: r.secs,
             })
             .collect();
-        let steps: u64 = results.iter().map(|r| r.steps as u64).sum();
+        let best_eval = self.evaluate_best(g, &tmp, &species);
+        let eval_steps = best_eval.as_ref().map_or(0, |(_, n)| *n as u64);
+        let steps: u64 = results.iter().map(|r| r.steps as u64).sum::<u64>() + eval_steps;
         let before = history.last().map_or(0, |r| r.steps_total);
         let surrogate_loss = self.surrogate_loss;
         Ok(GenerationRecord {
@@ -265,7 +268,27 @@ impl Evolution {
             steps_total: before + steps,
             secs: t0.elapsed().as_secs_f64(),
             surrogate_loss,
+            best_eval: best_eval.map(|(e, _)| e),
         })
+    }
+
+    /// The deterministic evaluation of the generation's best species and the environment steps it
+    /// took (`None` when off, or when nothing is valid or the policy cannot be read).
+    fn evaluate_best(&self, g: usize, dir: &std::path::Path, species: &[SpeciesRecord]) -> Option<(BestEval, usize)> {
+        let episodes = self.cfg.eval_episodes;
+        let best = species.iter().filter(|s| s.fitness.is_some()).max_by(|a, b| a.fitness.partial_cmp(&b.fitness).unwrap())?;
+        if episodes == 0 {
+            return None;
+        }
+        let d = dir.join(&best.id);
+        let (mut trainer, _) = crate::policy::checkpoint::load(&d).ok()?;
+        let doc = Document::load(&d.join("species.xml")).ok()?;
+        let sim = crate::sim::Species::new(&doc, &self.cfg.task).ok()?;
+        let seed = seeded(self.cfg.seed, g as u64 + 1, u64::MAX - 1);
+        let r = crate::policy::train::evaluate(&mut trainer, &sim, &self.cfg.task, episodes, seed, Acting::Mean);
+        let mean_return = r.returns.iter().sum::<f64>() / r.returns.len().max(1) as f64;
+        let used = r.lengths.iter().sum();
+        Some((BestEval { id: best.id.clone(), mean_return, returns: r.returns, seed }, used))
     }
 
     fn species_xml(&self, g: usize, id: &str) -> Result<String, String> {

@@ -59,6 +59,24 @@ pub struct GenerationRecord {
     pub secs: f64,
     /// The surrogate's training loss before this generation's children were chosen.
     pub surrogate_loss: Option<f64>,
+    /// The deterministic evaluation of the generation's best species (mean action, fixed seeds).
+    #[serde(default)]
+    pub best_eval: Option<BestEval>,
+}
+
+/// A deterministic evaluation of one species' trained policy: its mean action, episodes from
+/// fixed seeds. Training fitness is the amortized return of a stochastic policy; this is the
+/// number a user who exports the species and runs its mean action sees.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BestEval {
+    /// The species evaluated (the generation's best by training fitness).
+    pub id: String,
+    /// Mean return of the episodes.
+    pub mean_return: f64,
+    /// Return of each episode.
+    pub returns: Vec<f64>,
+    /// Seed of the episodes' reset noise.
+    pub seed: u64,
 }
 
 impl GenerationRecord {
@@ -88,9 +106,11 @@ impl GenerationRecord {
         let f = self.fitnesses();
         let sum = self.summary();
         let (best, mean, worst) = (sum.map(|s| s.0), sum.map(|s| s.1), sum.map(|s| s.2));
+        let best_eval = self.best_eval.as_ref().map(|e| e.mean_return);
         serde_json::json!({"type": "generation", "generation": self.generation, "best": best, "mean": mean,
             "worst": worst, "valid": f.len(), "invalid": self.species.len() - f.len(), "steps": self.steps,
-            "steps_total": self.steps_total, "secs": self.secs, "surrogate_loss": self.surrogate_loss})
+            "steps_total": self.steps_total, "secs": self.secs, "surrogate_loss": self.surrogate_loss,
+            "best_eval": best_eval})
     }
 }
 

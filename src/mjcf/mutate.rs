@@ -403,6 +403,8 @@ impl Ctx<'_> {
             self.graph.nodes[t].path.clone()
         };
         let (added, copied_from) = (body_names(&copy), body_names(&original));
+        let mut renames = renames;
+        renames.extend(duplicate_tendons(doc, &renames, &mut self.names));
         duplicate_actuators(doc, &renames, &mut self.names);
         doc.root
             .at_path_mut(&target_path)
@@ -554,7 +556,48 @@ fn rename_walk(e: &mut Element, names: &mut Names, map: &mut Renames) {
     }
 }
 
-/// Each actuator of a copied joint (or site) gets a twin driving the copy.
+/// Each fixed or spatial tendon that spans only copied joints and sites gets a twin spanning the
+/// copies (so a tendon-driven limb keeps its drive); returns the tendons' renames.
+fn duplicate_tendons(doc: &mut Document, renames: &Renames, names: &mut Names) -> Renames {
+    let lookup =
+        |kind: refs::Kind, v: &str| renames.iter().find(|(k, o, _)| *k == kind && o == v).map(|(_, _, n)| n.clone());
+    let mut out = Vec::new();
+    for s in doc.root.elements_mut().filter(|e| e.tag == "tendon") {
+        let mut twins = Vec::new();
+        for t in s.elements().into_iter().filter(|t| matches!(t.tag.as_str(), "fixed" | "spatial")) {
+            let mut twin = t.clone();
+            twin.pos = None;
+            let mut parts = 0;
+            let all_copied = twin.elements_mut().all(|part| {
+                let refs = [("joint", refs::Kind::Joint), ("site", refs::Kind::Site), ("geom", refs::Kind::Geom)];
+                let mut ok = true;
+                for (attr, kind) in refs.into_iter().chain([("sidesite", refs::Kind::Site)]) {
+                    let Some(v) = part.attr(attr).map(str::to_string) else { continue };
+                    match lookup(kind, &v) {
+                        Some(new) => {
+                            part.set_attr(attr, new);
+                            parts += 1;
+                        }
+                        // A wrapping geom (and its side site) outside the copy may stay shared.
+                        None => ok &= part.tag == "geom",
+                    }
+                }
+                ok
+            });
+            let Some(old) = t.attr("name").map(str::to_string) else { continue };
+            if all_copied && parts > 0 {
+                let new = names.fresh(&old);
+                twin.set_attr("name", new.clone());
+                out.push((refs::Kind::Tendon, old, new));
+                twins.push(Node::Element(twin));
+            }
+        }
+        s.children.extend(twins);
+    }
+    out
+}
+
+/// Each actuator of a copied joint, site, body or tendon gets a twin driving the copy.
 fn duplicate_actuators(doc: &mut Document, renames: &Renames, names: &mut Names) {
     let lookup =
         |kind: refs::Kind, v: &str| renames.iter().find(|(k, o, _)| *k == kind && o == v).map(|(_, _, n)| n.clone());
@@ -563,6 +606,7 @@ fn duplicate_actuators(doc: &mut Document, renames: &Renames, names: &mut Names)
         ("jointinparent", refs::Kind::Joint),
         ("site", refs::Kind::Site),
         ("body", refs::Kind::Body),
+        ("tendon", refs::Kind::Tendon),
     ];
     for s in doc.root.elements_mut().filter(|e| e.tag == "actuator") {
         let mut twins = Vec::new();

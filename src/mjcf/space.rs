@@ -170,7 +170,14 @@ impl DesignSpace {
     /// joints and actuator of its first actuated limb, its planarity and its best symmetry plane.
     pub fn infer(doc: &Document, view: &View, graph: &BodyGraph) -> Result<DesignSpace> {
         let limbs: Vec<GeomInfo> = limb_geoms(doc, view, graph)?.into_iter().map(|(_, g)| g).collect();
+        let root = root_geom(doc, view, graph)?;
         let shape = most_common_shape(&limbs).unwrap_or(Shape::Capsule);
+        // Without limbs to learn from, new limbs are sized by the root: at most as thick and as
+        // long as it is (never a 0.3 m limb on a 4 cm head).
+        let (thick, long) = root.as_ref().map_or((0.05, 0.15), |g| {
+            let e = g.extents;
+            (e.iter().copied().fold(f64::MAX, f64::min).max(1e-3), e.iter().copied().fold(0.0, f64::max).max(1e-3))
+        });
         let span = |xs: Vec<f64>, default: [f64; 2]| match (
             xs.iter().copied().reduce(f64::min),
             xs.iter().copied().reduce(f64::max),
@@ -178,10 +185,18 @@ impl DesignSpace {
             (Some(lo), Some(hi)) if lo > 0.0 => [lo * 0.5, hi * 2.0],
             _ => default,
         };
-        let radius = span(limbs.iter().flat_map(GeomInfo::limb_radii).collect(), [0.02, 0.08]);
-        let length = span(limbs.iter().map(GeomInfo::limb_length).collect(), [0.05, 0.3]);
+        let radius = span(limbs.iter().flat_map(GeomInfo::limb_radii).collect(), [0.25 * thick, thick]);
+        let length = span(limbs.iter().map(GeomInfo::limb_length).collect(), [0.25 * long, long]);
         let planar = graph.root_kind == RootKind::Planar;
         let (joint_axes, actuator, range, gear, kp) = joint_prototype(doc, view, graph, planar)?;
+        // Without actuators to learn from, a motor's gear lifts about a limb's own weight.
+        let gear = gear.or_else(|| {
+            (actuator.tag == "motor").then(|| {
+                let m = limbs.iter().chain(root.iter()).map(|g| g.mass).sum::<f64>().max(1e-6);
+                let torque = m * 9.81 * long;
+                [0.5 * torque, 2.0 * torque]
+            })
+        });
         let n = graph.body_count();
         Ok(DesignSpace {
             limb: Limb {
@@ -262,6 +277,20 @@ impl DesignSpace {
         }
         Ok(out)
     }
+}
+
+/// The root body's primary geom (the first with a shape the graph understands), if any.
+fn root_geom(doc: &Document, view: &View, graph: &BodyGraph) -> Result<Option<GeomInfo>> {
+    let n = &graph.nodes[0];
+    let Some(body) = doc.root.at_path(&n.path) else { return Ok(None) };
+    let cc = super::mutate::childclass_at(doc, &n.path);
+    let geoms: Vec<GeomInfo> = body
+        .elements()
+        .into_iter()
+        .filter(|e| e.tag == "geom")
+        .map(|g| GeomInfo::read(view, g, cc.as_deref()))
+        .collect::<Result<_>>()?;
+    Ok(geoms.iter().find(|g| g.shape != Shape::Other).or(geoms.first()).cloned())
 }
 
 /// The primary geom of every non-root body that has one, with the body's node id.

@@ -1,6 +1,7 @@
 //! Fitness against environment steps as a PNG (plotters, bitmap backend): one line per run (the
-//! best fitness reached so far), runs that differ only by their `-s<seed>` suffix share a color
-//! and a legend entry. Evolution runs and `nge train` folders can be mixed. Text uses the DejaVu
+//! best fitness reached so far) and, for evolution runs, a dashed line of the deterministic
+//! evaluation of each generation's best species (its mean action); runs that differ only by their
+//! `-s<seed>` suffix share a color and a legend entry. Evolution runs and `nge train` folders can be mixed. Text uses the DejaVu
 //! Sans font of Debian's `fonts-dejavu-core` (installed by scripts/setup.sh).
 
 use crate::evolve::RunDir;
@@ -14,6 +15,8 @@ pub struct Curve {
     pub group: String,
     /// (environment steps, best fitness so far).
     pub points: Vec<(f64, f64)>,
+    /// (environment steps, mean-action return of the generation's best species), when recorded.
+    pub eval: Vec<(f64, f64)>,
 }
 
 /// Fonts tried, in order.
@@ -43,9 +46,15 @@ fn running_max(raw: impl Iterator<Item = (f64, f64)>) -> Vec<(f64, f64)> {
 /// The curve of a run directory or a `nge train` folder.
 pub fn curve(dir: &Path) -> Result<Curve, String> {
     let run = RunDir::new(dir);
+    let mut eval = Vec::new();
     let points = if run.config_path().is_file() {
         let gens = run.complete_generations();
         let recs: Vec<_> = gens.iter().map(|&g| run.read_generation(g)).collect::<Result<_, _>>()?;
+        eval = recs
+            .iter()
+            .filter_map(|r| r.best_eval.as_ref().map(|e| (r.steps_total as f64, e.mean_return)))
+            .filter(|p| p.1.is_finite())
+            .collect();
         running_max(
             recs.iter().map(|r| (r.steps_total as f64, r.fitnesses().into_iter().fold(f64::NEG_INFINITY, f64::max))),
         )
@@ -62,7 +71,7 @@ pub fn curve(dir: &Path) -> Result<Curve, String> {
     if points.is_empty() {
         return Err(format!("{} has no fitness yet", dir.display()));
     }
-    Ok(Curve { group: group_of(dir), points })
+    Ok(Curve { group: group_of(dir), points, eval })
 }
 
 fn load_font() -> Result<(), String> {
@@ -81,7 +90,7 @@ pub fn plot(curves: &[Curve], title: &str, output: &PathBuf) -> Result<(), Strin
     load_font()?;
     let e = |x: &dyn std::fmt::Display| x.to_string();
     let xmax = curves.iter().flat_map(|c| c.points.iter().map(|p| p.0)).fold(1.0, f64::max);
-    let ys: Vec<f64> = curves.iter().flat_map(|c| c.points.iter().map(|p| p.1)).collect();
+    let ys: Vec<f64> = curves.iter().flat_map(|c| c.points.iter().chain(&c.eval).map(|p| p.1)).collect();
     let (lo, hi) =
         (ys.iter().cloned().fold(f64::INFINITY, f64::min), ys.iter().cloned().fold(f64::NEG_INFINITY, f64::max));
     let pad = ((hi - lo) * 0.08).max(1e-3);
@@ -97,7 +106,7 @@ pub fn plot(curves: &[Curve], title: &str, output: &PathBuf) -> Result<(), Strin
     chart
         .configure_mesh()
         .x_desc("environment steps")
-        .y_desc("best fitness so far")
+        .y_desc("best fitness so far (dashed: best's mean action)")
         .x_label_formatter(&|x| format!("{:.0}k", x / 1000.0))
         .draw()
         .map_err(|x| e(&x))?;
@@ -108,6 +117,10 @@ pub fn plot(curves: &[Curve], title: &str, output: &PathBuf) -> Result<(), Strin
     for (gi, g) in groups.iter().enumerate() {
         let color = Palette99::pick(gi).to_rgba();
         for (k, c) in curves.iter().filter(|c| c.group == *g).enumerate() {
+            if !c.eval.is_empty() {
+                let dashed = DashedLineSeries::new(c.eval.clone(), 6, 4, color.stroke_width(1));
+                chart.draw_series(dashed).map_err(|x| e(&x))?;
+            }
             let s = chart.draw_series(LineSeries::new(c.points.clone(), color.stroke_width(2))).map_err(|x| e(&x))?;
             if k == 0 {
                 s.label(g.to_string())
