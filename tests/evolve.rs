@@ -325,3 +325,37 @@ fn an_ordinary_mjcf_quadruped_trains_and_evolves_in_its_own_world() {
     );
     assert!(gens.iter().flat_map(|r| &r.species).any(|s| s.fitness.is_some()));
 }
+
+#[test]
+fn presets_set_every_default_and_flags_override_them() {
+    let dir = tempdir();
+    let run = |out: &str, extra: &[&str]| -> toml::Table {
+        let mut c = nge();
+        c.args(["evolve", "--task", "fish", "--generations", "1", "--workers", "2", "--out"]);
+        c.arg(dir.path().join(out)).args(extra);
+        ok(&mut c);
+        toml::from_str(&std::fs::read_to_string(dir.path().join(out).join("run.toml")).unwrap()).unwrap()
+    };
+    // The default preset (fast), made small by flags; the axis flag reaches the task.
+    let fast = run("fast", &["--population", "3", "--axis", "x"]);
+    assert_eq!(fast["population"].as_integer(), Some(3));
+    assert_eq!(fast["task"]["episode_steps"].as_integer(), Some(250));
+    assert_eq!(fast["task"]["axis"].as_str(), Some("x"));
+    assert_eq!(fast["ppo"]["minibatch"].as_integer(), Some(512));
+    assert_eq!(fast["ppo"]["envs"].as_integer(), Some(4));
+    assert_eq!(fast["steps_per_generation"].as_integer(), Some(2000));
+    assert!(fast.get("net").is_none(), "nge's own network: the hypernetwork");
+    let gens = generations(&dir.path().join("fast"));
+    let eval = gens[0].best_eval.as_ref().expect("the best species is evaluated with its mean action");
+    assert_eq!(eval.returns.len(), 2);
+    assert_eq!(Some(eval.id.as_str()), gens[0].best().map(|b| b.id.as_str()));
+    // The reference preset: NerveNet++, the reference's PPO and episodes.
+    let short = write(dir.path(), "short.toml", "episode_steps = 50\n");
+    let short = short.to_str().unwrap();
+    let small = ["--population", "3", "--envs", "2", "--steps-per-generation", "100", "--task-config", short];
+    let reference = run("reference", &[&["--preset", "reference"][..], &small].concat());
+    assert_eq!(reference["net"].as_str(), Some("nervenet"));
+    assert_eq!(reference["ppo"]["minibatch"].as_integer(), Some(64));
+    assert_eq!(reference["ppo"]["epochs"].as_integer(), Some(10));
+    assert_eq!(reference["task"]["episode_steps"].as_integer(), Some(50), "the file overrides the preset");
+}

@@ -196,9 +196,8 @@ impl SearchArgs {
         // The preset's steps per generation grow to a whole round of episodes when episodes are
         // longer than the preset's; a value given on the command line is checked, not changed.
         let round = envs * task.episode_steps;
-        let steps_per_generation = self
-            .steps_per_generation
-            .unwrap_or_else(|| preset.steps_per_generation.unwrap_or(2 * round).max(round));
+        let steps_per_generation =
+            self.steps_per_generation.unwrap_or_else(|| preset.steps_per_generation.unwrap_or(2 * round).max(round));
         let graph_method = self.method.children_inherit();
         let mut cfg = RunConfig {
             nge_version: env!("CARGO_PKG_VERSION").into(),

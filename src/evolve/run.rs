@@ -7,12 +7,12 @@
 use super::config::{Pruning, RunConfig};
 use super::job::{Executor, Job, JobResult};
 use super::rundir::{BestEval, GenerationRecord, RunDir, SpeciesRecord, write_atomic};
-use crate::policy::train::Acting;
 use super::surrogate::Surrogate;
 use crate::mjcf::mutate::Mutation;
 use crate::mjcf::{BodyGraph, DesignSpace, Document, Op, Request, View};
 use crate::policy::GraphTensors;
 use crate::policy::gnn::Aggregation;
+use crate::policy::train::Acting;
 use crate::sim::plausible::{mutate_chain_plausibly, mutate_plausibly};
 use crate::sim::task::compose;
 use rand::seq::IndexedRandom;
@@ -276,7 +276,8 @@ impl Evolution {
     /// took (`None` when off, or when nothing is valid or the policy cannot be read).
     fn evaluate_best(&self, g: usize, dir: &std::path::Path, species: &[SpeciesRecord]) -> Option<(BestEval, usize)> {
         let episodes = self.cfg.eval_episodes;
-        let best = species.iter().filter(|s| s.fitness.is_some()).max_by(|a, b| a.fitness.partial_cmp(&b.fitness).unwrap())?;
+        let best =
+            species.iter().filter(|s| s.fitness.is_some()).max_by(|a, b| a.fitness.partial_cmp(&b.fitness).unwrap())?;
         if episodes == 0 {
             return None;
         }

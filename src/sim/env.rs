@@ -48,7 +48,7 @@ impl Species {
         let v = super::stability::idle_speed(&self.model, self.layout.root_body)?;
         if v > task.max_idle_speed {
             return Err(format!(
-                "it moves on its own: after {} s under zero control its root still moves at {v:.3} m/s \
+                "it moves on its own: after {} s under zero control its root still moves at {v:.3} m/s horizontally \
                  (the task allows {} m/s)",
                 super::stability::SETTLE_SECONDS,
                 task.max_idle_speed

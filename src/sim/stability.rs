@@ -25,8 +25,8 @@ pub const SETTLE_SECONDS: f64 = 3.0;
 /// Seconds over which the idle speed is measured after settling.
 pub const IDLE_SECONDS: f64 = 1.0;
 
-/// The mean speed of body `root` over [`IDLE_SECONDS`] after [`SETTLE_SECONDS`] of zero control
-/// from the initial pose (`Err` when the physics blows up first).
+/// The mean horizontal speed of body `root` over [`IDLE_SECONDS`] after [`SETTLE_SECONDS`] of zero
+/// control from the initial pose (`Err` when the physics blows up first).
 pub fn idle_speed(model: &MjModel, root: usize) -> Result<f64, String> {
     let mut data = MjData::new(model);
     let dt = model.opt().timestep;
@@ -44,7 +44,8 @@ pub fn idle_speed(model: &MjModel, root: usize) -> Result<f64, String> {
     let a = data.xpos()[root];
     run(steps(IDLE_SECONDS), &mut data)?;
     let b = data.xpos()[root];
-    let d = ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2) + (b[2] - a[2]).powi(2)).sqrt();
+    // Horizontal only: progress is horizontal, and a robot in a world without a floor falls.
+    let d = ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt();
     Ok(d / (steps(IDLE_SECONDS) as f64 * dt))
 }
 
