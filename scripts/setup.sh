@@ -43,11 +43,14 @@ python_venv() {
     python3 -m venv "$VENV" || fail "python3 -m venv failed (install python3-venv)"
   fi
   "$VENV/bin/pip" install -q --upgrade pip || fail "pip upgrade failed"
-  # torch's CUDA dependencies are left out on purpose: libtorch_cpu needs only cudart and cupti.
-  # shellcheck disable=SC2086
-  "$VENV/bin/pip" install -q --no-deps $PY_PKGS_NODEPS || fail "pip install torch failed"
   # shellcheck disable=SC2086
   "$VENV/bin/pip" install -q $PY_PKGS || fail "pip install mujoco rerun-sdk failed"
+  # torch's CUDA dependencies are left out on purpose: libtorch_cpu needs only cudart and cupti.
+  # Installed last, so pip's check of the other packages never sees torch's missing (unneeded)
+  # dependencies.
+  # shellcheck disable=SC2086
+  "$VENV/bin/pip" install -q --no-deps $PY_PKGS_NODEPS || fail "pip install torch failed"
+  step "installed: $PY_PKGS; torch $TORCH_VERSION without its CUDA dependencies (nge uses only libtorch_cpu)"
   "$VENV/bin/rerun" analytics disable >/dev/null 2>&1 || true
   printf '%s' "$STAMP_TEXT" > "$STAMP"
 }

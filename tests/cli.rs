@@ -122,6 +122,37 @@ fn mutate_writes_a_compiling_robot_for_templates_assets_and_imported_robots() {
         assert_eq!(code, 0, "{err}");
     }
     let (code, _, err) = run(&["mutate", "x.xml", "--op", "grow", "-o", "y.xml"]);
-    assert_eq!(code, 1);
+    assert_eq!(code, 2, "a usage error");
     assert!(err.contains("unknown --op"), "{err}");
+}
+
+#[test]
+fn usage_errors_exit_2_and_messages_say_things_once() {
+    let dir = tempdir();
+    let (code, _, err) = run(&["check", "/no/such/file.xml"]);
+    assert_eq!(code, 1);
+    assert_eq!(err.matches("No such file or directory").count(), 1, "the OS error once: {err}");
+    let fish = root().join("assets/fish.xml");
+    let fish = fish.to_str().unwrap();
+    let out = dir.path().join("o.xml");
+    let out = out.to_str().unwrap();
+    for (args, says) in [
+        (vec!["rollout", fish, "--task", "swim"], "unknown --task 'swim'"),
+        (vec!["mutate", fish, "--op", "add-node", "--mirror", "-o", out], "--mirror applies to --op add-graph"),
+        (vec!["train", fish, "--task", "fish", "--steps", "0"], "--steps must be positive"),
+        (vec!["rollout", fish, "--task", "fish", "--stochastic"], "--stochastic needs a trained policy"),
+        (vec!["train", fish, "--task", "fish", "--epochs", "0"], "--epochs must be in"),
+    ] {
+        let (code, _, err) = run(&args);
+        assert_eq!(code, 2, "{args:?}: {err}");
+        assert!(err.contains(says), "{args:?}: {err}");
+    }
+    let passive = write(
+        dir.path(),
+        "passive.xml",
+        r#"<mujoco><worldbody><body><freejoint/><geom size="0.1"/></body></worldbody></mujoco>"#,
+    );
+    let (code, _, err) = run(&["train", passive.to_str().unwrap(), "--task", "forward", "--steps", "100"]);
+    assert_eq!(code, 1);
+    assert!(err.contains("no actuator"), "{err}");
 }

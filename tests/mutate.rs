@@ -314,3 +314,24 @@ fn limbs_grown_on_a_robot_without_limbs_fit_its_size() {
     // A 0.27 kg head's weight times 4 cm is 0.1 N m: gears around that, not 1 or 100.
     assert!(gear[0] > 0.02 && gear[1] < 0.25, "{gear:?}");
 }
+
+#[test]
+fn a_copy_of_unnamed_bodies_names_them_and_reports_each() {
+    let xml = r#"<mujoco><worldbody><body name="t"><freejoint/><geom size="0.1"/>
+      <body pos="0.1 0 0"><joint name="j" axis="0 1 0" range="-30 30"/><geom type="capsule" fromto="0 0 0 0.2 0 0" size="0.03"/>
+        <body pos="0.2 0 0"><joint name="k" axis="0 1 0" range="-30 30"/><geom type="capsule" fromto="0 0 0 0.2 0 0" size="0.03"/></body>
+      </body></body></worldbody><actuator><motor joint="j"/><motor joint="k"/></actuator></mujoco>"#;
+    let doc = Document::parse_str(xml, "unnamed").unwrap();
+    let view = View::new(&doc).unwrap();
+    let space = DesignSpace::infer(&doc, &view, &BodyGraph::build(&doc, &view).unwrap()).unwrap();
+    let req = Request { op: Some(Op::AddGraph), mirror: Some(false), keep_topology: false };
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    let (copy, m) = (0..30)
+        .map(|_| mutate(&doc, &space, req, &mut rng).unwrap())
+        .find(|(_, m)| m.added.len() == 2)
+        .expect("a copy of the two-body limb within 30 draws");
+    let graph = BodyGraph::build(&copy, &View::new(&copy).unwrap()).unwrap();
+    for name in &m.added {
+        assert!(graph.nodes.iter().any(|n| &n.name == name), "{name} is a body of the result");
+    }
+}

@@ -1,23 +1,34 @@
 #!/usr/bin/env bash
 # Shared settings of the experiments: a budget that fits 2 cores. Every run writes its own run
-# directory under $OUT (default runs/experiments); run them again with --resume to continue.
+# directory under $OUT (default runs/experiments); run them again to continue (--resume).
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
 NGE="${NGE:-$ROOT/target/release/nge}"
 [ -x "$NGE" ] || NGE="${CARGO_TARGET_DIR:-${NGE_HOME:-/opt/nge}/target}/release/nge"
 OUT="${OUT:-runs/experiments}"
 SEEDS="${SEEDS:-0 1 2}"
-BUDGET="${BUDGET:-300000}"          # environment steps per run
+BUDGET="${BUDGET:-1000000}"         # environment steps per run
 WORKERS="${WORKERS:-2}"
 mkdir -p "$OUT"
-# Short episodes (250 actions) so that a small budget still spans many generations.
+# Searches use nge's default preset (fast: 16 species of 4 environments, 250-step episodes, one
+# PPO update of 2000 steps per species and generation, minibatch 512, 4 epochs); a fixed design
+# is trained with the same per-species settings for the whole budget.
 printf 'episode_steps = 250\n' > "$OUT/short.toml"
-# Population 8, 4 environments per species, one PPO update of 2000 steps per species and
-# generation (minibatch 512, 4 epochs: the fast settings of docs/BENCHMARKS.md).
-COMMON=(--population 8 --envs 4 --steps-per-generation 2000 --budget-steps "$BUDGET" --workers "$WORKERS"
-        --minibatch 512 --epochs 4 --task-config "$OUT/short.toml")
-run() { # run NAME ARGS...: starts or resumes one run
+FIXED=(--envs 4 --minibatch 512 --epochs 4 --task-config "$OUT/short.toml")
+run() { # run NAME ARGS...: starts or resumes one search
   local name="$1"; shift
   if [ -f "$OUT/$name/run.toml" ]; then "$NGE" "$@" --out "$OUT/$name" --resume --budget-steps "$BUDGET" --workers "$WORKERS"
-  else "$NGE" "$@" "${COMMON[@]}" --out "$OUT/$name"; fi
+  else "$NGE" "$@" --budget-steps "$BUDGET" --workers "$WORKERS" --out "$OUT/$name"; fi
+}
+fixed() { # fixed NAME ROBOT TASK SEED: the hand design trained alone with the budget, then evaluated
+  local dir="$OUT/$1"
+  local resume=(); [ -f "$dir/stats.json" ] && resume=(--resume)
+  "$NGE" train "$2" --task "$3" "${FIXED[@]}" --steps "$BUDGET" --seed "$4" --out "$dir" "${resume[@]}"
+  evaluate "$dir" "$2" "$3"
+}
+evaluate() { # evaluate POLICY_DIR ROBOT TASK: eval.json with mean-action and sampled returns
+  local greedy stoch
+  greedy=$("$NGE" rollout "$2" --task "$3" --task-config "$OUT/short.toml" --policy "$1" --episodes 4 --seed 100 --json)
+  stoch=$("$NGE" rollout "$2" --task "$3" --task-config "$OUT/short.toml" --policy "$1" --episodes 4 --seed 100 --json --stochastic)
+  printf '{"greedy": %s, "stochastic": %s}\n' "$greedy" "$stoch" > "$1/eval.json"
 }

@@ -35,27 +35,58 @@ def train_curve(run):
     return curve
 
 
+def evolution_eval(run):
+    """The mean-action return of the last generation's best species, if recorded."""
+    g, last = 0, None
+    while os.path.isfile(os.path.join(run, "generations", str(g), "generation.json")):
+        with open(os.path.join(run, "generations", str(g), "generation.json")) as f:
+            e = json.load(f).get("best_eval")
+        if e is not None:
+            last = e["mean_return"]
+        g += 1
+    return last
+
+
+def fixed_eval(run):
+    """The trained policy's mean-action return (eval.json), if evaluated."""
+    p = os.path.join(run, "eval.json")
+    if not os.path.isfile(p):
+        return None
+    with open(p) as f:
+        r = json.load(f)["greedy"]["returns"]
+    return statistics.mean(r) if r else None
+
+
+def fmt(xs):
+    xs = [x for x in xs if x is not None]
+    if not xs:
+        return "–"
+    std = statistics.stdev(xs) if len(xs) > 1 else 0.0
+    return f"{statistics.mean(xs):.2f} ± {std:.2f}"
+
+
 def main(runs):
     groups = defaultdict(list)
     for run in runs:
         if not os.path.isdir(run):
             continue
         name = os.path.basename(os.path.normpath(run))
-        curve = evolution_curve(run) if os.path.isfile(os.path.join(run, "run.toml")) else train_curve(run)
+        evo = os.path.isfile(os.path.join(run, "run.toml"))
+        curve = evolution_curve(run) if evo else train_curve(run)
         if not curve:
             continue
         with open(os.path.join(run, "curve.csv"), "w", newline="") as f:
             w = csv.writer(f)
             w.writerow(["env_steps", "fitness"])
             w.writerows(curve)
-        groups[re.sub(r"-s\d+$", "", name)].append(curve)
-    print("| experiment | seeds | env steps (mean) | best fitness, mean ± std |")
-    print("|---|---|---|---|")
-    for name, curves in sorted(groups.items()):
-        finals = [c[-1][1] for c in curves]
-        steps = statistics.mean(c[-1][0] for c in curves)
-        std = statistics.stdev(finals) if len(finals) > 1 else 0.0
-        print(f"| {name} | {len(curves)} | {steps:,.0f} | {statistics.mean(finals):.2f} ± {std:.2f} |")
+        groups[re.sub(r"-s\d+$", "", name)].append((curve, evolution_eval(run) if evo else fixed_eval(run)))
+    print("| experiment | seeds | env steps (mean) | best fitness, mean ± std | per seed | mean action at the end |")
+    print("|---|---|---|---|---|---|")
+    for name, rows in sorted(groups.items()):
+        finals = [c[-1][1] for c, _ in rows]
+        steps = statistics.mean(c[-1][0] for c, _ in rows)
+        per = ", ".join(f"{x:.2f}" for x in finals)
+        print(f"| {name} | {len(rows)} | {steps:,.0f} | {fmt(finals)} | {per} | {fmt([e for _, e in rows])} |")
 
 
 if __name__ == "__main__":

@@ -175,7 +175,7 @@ pub struct FinetuneArgs {
 impl SearchArgs {
     /// The task with the preset's episode length, then the --task-config file's keys.
     fn task_config(&self, name: &str) -> Result<TaskConfig> {
-        let named = TaskConfig::named(name, self.axis)?;
+        let named = super::named_task(name, self.axis)?;
         let mut task = TaskConfig { episode_steps: self.preset.values().episode_steps, ..named };
         if let Some(p) = &self.task_config {
             let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
@@ -187,7 +187,7 @@ impl SearchArgs {
     fn config(&self, task: TaskConfig, initial_mutations: usize, keep_topology: bool) -> Result<RunConfig> {
         let preset = self.preset.values();
         let envs = self.envs.unwrap_or(preset.envs);
-        anyhow::ensure!((1..=4096).contains(&envs), "--envs must be in 1..=4096");
+        super::ensure_usage((1..=4096).contains(&envs), "--envs must be in 1..=4096")?;
         let ppo = self.ppo.apply(PpoConfig { envs, ..preset.ppo })?;
         let (generations, budget_steps) = match (self.generations, self.budget_steps) {
             (None, None) => (Some(10), None),
@@ -240,7 +240,7 @@ fn default_workers() -> usize {
 pub fn run_evolve(a: EvolveArgs) -> Result<i32> {
     let dir = RunDir::new(&a.search.out(&a.task));
     if a.search.resume {
-        return resume(dir, &a.search);
+        return resume(dir, &a.search, &a.task);
     }
     let tpl = crate::templates::get(&a.task)
         .with_context(|| format!("unknown task '{}': evolve grows creatures of fish, walker or cheetah", a.task))?;
@@ -254,7 +254,7 @@ pub fn run_evolve(a: EvolveArgs) -> Result<i32> {
 pub fn run_finetune(a: FinetuneArgs) -> Result<i32> {
     let dir = RunDir::new(&a.search.out(&format!("{}-finetune", a.task)));
     if a.search.resume {
-        return resume(dir, &a.search);
+        return resume(dir, &a.search, &a.task);
     }
     let task = a.search.task_config(&a.task)?;
     let doc = Document::load(&a.file)?;
@@ -274,10 +274,14 @@ pub fn run_finetune(a: FinetuneArgs) -> Result<i32> {
     drive(evo, &a.search)
 }
 
-fn resume(dir: RunDir, a: &SearchArgs) -> Result<i32> {
+fn resume(dir: RunDir, a: &SearchArgs, task: &str) -> Result<i32> {
     let mut evo = Evolution::open(dir.clone())
         .map_err(|e| anyhow!(e))
         .with_context(|| format!("--resume needs a run in {}", dir.root.display()))?;
+    super::ensure_usage(
+        evo.cfg.task.name == task,
+        format!("{} is a {} run: --resume it with --task {}", dir.root.display(), evo.cfg.task.name, evo.cfg.task.name),
+    )?;
     if a.generations.is_some() || a.budget_steps.is_some() {
         evo.cfg.generations = a.generations;
         evo.cfg.budget_steps = a.budget_steps;

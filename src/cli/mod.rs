@@ -114,9 +114,32 @@ pub fn main() -> i32 {
         Ok(code) => code,
         Err(e) => {
             eprintln!("error: {e:#}");
-            1
+            if e.downcast_ref::<Usage>().is_some() { 2 } else { 1 }
         }
     }
+}
+
+/// A usage error (a bad flag value or combination): exit code 2, as clap's own.
+#[derive(Debug)]
+pub struct Usage(pub String);
+
+impl std::fmt::Display for Usage {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for Usage {}
+
+/// Fails with a usage error unless `ok`.
+pub fn ensure_usage(ok: bool, message: impl Into<String>) -> anyhow::Result<()> {
+    if ok { Ok(()) } else { Err(Usage(message.into()).into()) }
+}
+
+/// A named task (fish, walker, cheetah, forward); another name is a usage error.
+pub fn named_task(name: &str, axis: Option<crate::sim::Axis>) -> anyhow::Result<crate::sim::TaskConfig> {
+    crate::sim::TaskConfig::named(name, axis)
+        .map_err(|_| Usage(format!("unknown --task '{name}': expected fish, walker, cheetah or forward")).into())
 }
 
 /// Writes a file atomically (a temporary file beside it, then a rename; nothing is left behind

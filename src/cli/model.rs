@@ -3,7 +3,7 @@
 use super::write_atomic;
 use crate::mjcf::{BodyGraph, DesignSpace, Document, Op, Request, View, mutate::mutate_chain};
 use crate::sim;
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use clap::Args;
 use rand::SeedableRng;
 use std::path::{Path, PathBuf};
@@ -158,7 +158,12 @@ fn parse_op(s: &str) -> Result<Option<Op>> {
         "add-graph" => Op::AddGraph,
         "del-graph" => Op::DelGraph,
         "pert-graph" => Op::PertGraph,
-        other => bail!("unknown --op '{other}': expected add-node, add-graph, del-graph, pert-graph or random"),
+        other => {
+            return Err(super::Usage(format!(
+                "unknown --op '{other}': expected add-node, add-graph, del-graph, pert-graph or random"
+            ))
+            .into());
+        }
     }))
 }
 
@@ -185,6 +190,8 @@ fn design_space(doc: &Document, file: &Path, space: Option<&Path>, task: Option<
 /// `nge mutate FILE --op OP -o OUT`.
 pub fn mutate(a: MutateArgs) -> Result<i32> {
     let op = parse_op(&a.op)?;
+    super::ensure_usage(!a.mirror || a.op == "add-graph", "--mirror applies to --op add-graph only")?;
+    super::ensure_usage((1..=1000).contains(&a.count), "--count must be in 1..=1000")?;
     let doc = load(&a.file)?;
     let space = design_space(&doc, &a.file, a.space.as_deref(), a.task.as_deref())?;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(a.seed);
@@ -192,7 +199,7 @@ pub fn mutate(a: MutateArgs) -> Result<i32> {
     let (out, log) = if a.no_check {
         mutate_chain(&doc, &space, req, a.count, &mut rng)?
     } else {
-        let task = crate::sim::TaskConfig::named(a.task.as_deref().unwrap_or("forward"), None)?;
+        let task = super::named_task(a.task.as_deref().unwrap_or("forward"), None)?;
         crate::sim::plausible::mutate_chain_plausibly(&doc, &space, req, a.count, &task, &mut rng)?
     };
     sim::compile_doc(&out).context("the mutated robot does not compile (a bug in nge: please report it)")?;

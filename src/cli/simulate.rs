@@ -4,7 +4,7 @@ use crate::mjcf::Document;
 use crate::policy::train::Acting;
 use crate::sim::rollout::{FixedPolicy, bench, rollout};
 use crate::sim::{Axis, Species, TaskConfig};
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
 use std::path::PathBuf;
 
@@ -29,7 +29,7 @@ pub struct RobotTask {
 impl RobotTask {
     /// The task's configuration and the robot composed into it, compiled.
     pub fn load(&self) -> Result<(Species, TaskConfig)> {
-        let mut task = TaskConfig::named(&self.task, self.axis)?;
+        let mut task = super::named_task(&self.task, self.axis)?;
         if let Some(p) = &self.task_config {
             let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
             task = task.with_overrides(&text, &p.display().to_string())?;
@@ -122,7 +122,7 @@ pub struct BenchTrainArgs {
 /// `nge bench policy FILE --task T`.
 pub fn run_bench_policy(a: BenchPolicyArgs) -> Result<i32> {
     if !a.seconds.is_finite() || a.seconds <= 0.0 {
-        bail!("--seconds must be positive");
+        return Err(super::Usage("--seconds must be positive".into()).into());
     }
     let (s, task) = a.robot.load()?;
     let g = crate::policy::GraphTensors::new(&s.graph, crate::policy::gnn::Aggregation::Mean);
@@ -149,7 +149,7 @@ pub fn run_bench_policy(a: BenchPolicyArgs) -> Result<i32> {
 /// `nge bench train FILE --task T`.
 pub fn run_bench_train(a: BenchTrainArgs) -> Result<i32> {
     if a.envs == 0 || a.envs > 4096 {
-        bail!("--envs must be in 1..=4096");
+        return Err(super::Usage("--envs must be in 1..=4096".into()).into());
     }
     let (s, task) = a.robot.load()?;
     let cfg = a.ppo.apply(crate::policy::train::PpoConfig { envs: a.envs, ..Default::default() })?;
@@ -192,11 +192,12 @@ pub struct BenchSimArgs {
 /// `nge rollout FILE --task T`.
 pub fn run_rollout(a: RolloutArgs) -> Result<i32> {
     if a.episodes == 0 || a.episodes > 100_000 {
-        bail!("--episodes must be in 1..=100000");
+        return Err(super::Usage("--episodes must be in 1..=100000".into()).into());
     }
-    if a.stochastic && matches!(a.policy.as_str(), "zero" | "random") {
-        bail!("--stochastic needs a trained policy folder as --policy");
-    }
+    super::ensure_usage(
+        !(a.stochastic && matches!(a.policy.as_str(), "zero" | "random")),
+        "--stochastic needs a trained policy folder as --policy",
+    )?;
     let (s, task) = a.robot.load()?;
     let r = match a.policy.as_str() {
         "zero" => rollout(&s, &task, FixedPolicy::Zero, a.episodes, a.seed),
@@ -224,7 +225,7 @@ pub fn run_rollout(a: RolloutArgs) -> Result<i32> {
 /// `nge bench sim FILE --task T`.
 pub fn run_bench_sim(a: BenchSimArgs) -> Result<i32> {
     if a.envs == 0 || a.envs > 4096 || !a.seconds.is_finite() || a.seconds <= 0.0 {
-        bail!("--envs must be in 1..=4096 and --seconds positive");
+        return Err(super::Usage("--envs must be in 1..=4096 and --seconds positive".into()).into());
     }
     let (s, task) = a.robot.load()?;
     let b = bench(&s, &task, a.envs, a.seconds);

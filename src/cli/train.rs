@@ -81,19 +81,21 @@ impl PpoArgs {
     pub fn apply(&self, mut cfg: PpoConfig) -> Result<PpoConfig> {
         let within = |v: Option<usize>, lo: usize, hi: usize, name: &str| -> Result<Option<usize>> {
             match v {
-                Some(x) if !(lo..=hi).contains(&x) => anyhow::bail!("--{name} must be in {lo}..={hi}"),
+                Some(x) if !(lo..=hi).contains(&x) => {
+                    return Err(super::Usage(format!("--{name} must be in {lo}..={hi}")).into());
+                }
                 v => Ok(v),
             }
         };
         let real = |v: Option<f64>, lo: f64, hi: f64, name: &str| -> Result<Option<f64>> {
             match v {
                 Some(x) if !(x.is_finite() && (lo..=hi).contains(&x)) => {
-                    anyhow::bail!("--{name} must be in {lo}..={hi}")
+                    return Err(super::Usage(format!("--{name} must be in {lo}..={hi}")).into());
                 }
                 v => Ok(v),
             }
         };
-        anyhow::ensure!((1..=64).contains(&self.threads), "--threads must be in 1..=64");
+        super::ensure_usage((1..=64).contains(&self.threads), "--threads must be in 1..=64")?;
         cfg.epochs = within(self.epochs, 1, 100, "epochs")?.unwrap_or(cfg.epochs);
         cfg.minibatch = within(self.minibatch, 1, 1_000_000, "minibatch")?.unwrap_or(cfg.minibatch);
         cfg.steps_per_update =
@@ -107,11 +109,17 @@ impl PpoArgs {
 
 /// `nge train FILE --task T`.
 pub fn run(a: TrainArgs) -> Result<i32> {
+    super::ensure_usage(a.steps > 0, "--steps must be positive")?;
     tch::manual_seed(a.seed as i64);
     let ppo = a.ppo.apply(PpoConfig { envs: a.envs.max(1), ..PpoConfig::default() })?;
     tch::set_num_threads(a.ppo.threads as i32);
-    anyhow::ensure!((1..=4096).contains(&a.envs), "--envs must be in 1..=4096");
+    super::ensure_usage((1..=4096).contains(&a.envs), "--envs must be in 1..=4096")?;
     let (species, task) = a.robot.load()?;
+    anyhow::ensure!(
+        species.model.nu() > 0,
+        "{}: the robot has no actuator: there is nothing to train",
+        a.robot.file.display()
+    );
     let (mut trainer, mut steps, mut updates) = if a.resume {
         let (t, s) = checkpoint::load(&a.out).context("--resume needs a checkpoint in --out")?;
         (t, s.steps, s.updates)

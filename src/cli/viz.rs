@@ -355,7 +355,7 @@ pub fn run_render(a: RenderArgs) -> Result<i32> {
         (16..=4096).contains(&a.width) && (16..=4096).contains(&a.height),
         "--width and --height must be in 16..=4096"
     );
-    anyhow::ensure!(a.zoom.is_finite() && a.zoom > 0.0, "--zoom must be positive");
+    super::ensure_usage(a.zoom.is_finite() && a.zoom > 0.0, "--zoom must be positive")?;
     let (species, task) = a.robot.load()?;
     let mut act = actor(&a.policy, &species, a.seed)?;
     let mut env = VecEnv::new(&species, &task, 1, a.seed);

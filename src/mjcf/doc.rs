@@ -304,7 +304,7 @@ impl<'a> Reader<'a> {
     }
 
     fn read_text(&mut self, path: &Path) -> Result<String> {
-        let io = |source| MjcfError::Io { path: path.to_path_buf(), source };
+        let io = |cause| MjcfError::Io { path: path.to_path_buf(), cause };
         let size = std::fs::metadata(path).map_err(io)?.len();
         self.total += size;
         if size > self.limits.max_bytes || self.total > self.limits.max_bytes {
@@ -355,7 +355,7 @@ impl<'a> Reader<'a> {
 }
 
 fn canonical(path: &Path) -> Result<PathBuf> {
-    std::fs::canonicalize(path).map_err(|source| MjcfError::Io { path: path.to_path_buf(), source })
+    std::fs::canonicalize(path).map_err(|cause| MjcfError::Io { path: path.to_path_buf(), cause })
 }
 
 /// Parses one XML text into an owned tree (no include resolution).

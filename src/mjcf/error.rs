@@ -33,12 +33,12 @@ pub fn at(pos: &Option<SrcPos>) -> String {
 #[derive(Debug, thiserror::Error)]
 pub enum MjcfError {
     /// The file could not be read.
-    #[error("{path}: cannot read: {source}")]
+    #[error("{path}: cannot read: {cause}")]
     Io {
         /// The file.
         path: PathBuf,
-        /// The OS error.
-        source: std::io::Error,
+        /// The OS error (in the message, not a `source`: a chain would print it twice).
+        cause: std::io::Error,
     },
     /// The file is larger than the size limit.
     #[error("{path}:1:1: file is {size} bytes, over the limit of {limit} bytes")]

@@ -544,7 +544,10 @@ fn rename_subtree(e: &mut Element, names: &mut Names) -> Renames {
 }
 
 fn rename_walk(e: &mut Element, names: &mut Names, map: &mut Renames) {
-    if let Some(old) = e.attr("name").map(str::to_string) {
+    // A copied body the author left unnamed gets a name, so that what was added can be reported.
+    if e.tag == "body" && e.attr("name").is_none() {
+        e.set_attr("name", names.fresh("body"));
+    } else if let Some(old) = e.attr("name").map(str::to_string) {
         let new = names.fresh(&old);
         e.set_attr("name", new.clone());
         if let Some(kind) = refs::Kind::of_tag(&e.tag) {

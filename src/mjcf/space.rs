@@ -126,8 +126,7 @@ pub struct DesignSpace {
 impl DesignSpace {
     /// Reads a `design.toml`.
     pub fn load(path: &Path) -> Result<DesignSpace> {
-        let text =
-            std::fs::read_to_string(path).map_err(|source| MjcfError::Io { path: path.to_path_buf(), source })?;
+        let text = std::fs::read_to_string(path).map_err(|cause| MjcfError::Io { path: path.to_path_buf(), cause })?;
         let space: DesignSpace = toml::from_str(&text)
             .map_err(|e| MjcfError::DesignSpace { path: path.to_path_buf(), message: e.to_string() })?;
         space.check().map_err(|message| MjcfError::DesignSpace { path: path.to_path_buf(), message })?;

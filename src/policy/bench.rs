@@ -122,6 +122,17 @@ pub struct TrainBench {
     pub ppo: PpoConfig,
     /// libtorch threads.
     pub threads: i32,
+    /// Forward and backward FLOPs per sample, counted from the layer shapes (see `flops`).
+    pub flops_per_sample: f64,
+    /// The update's achieved rate: `flops_per_sample × samples × epochs / optimize_secs`, GFLOP/s.
+    pub update_gflops: f64,
+    /// libtorch's fp32 matrix-product rate in this process on a shape of a graph network's
+    /// update (6656 × 128 by 128 × 192: 512 samples × 13 nodes), GFLOP/s.
+    pub peak_gflops_fp32: f64,
+    /// The same in bf16 (AMX / AVX-512-BF16 where the CPU has them), GFLOP/s.
+    pub peak_gflops_bf16: f64,
+    /// The fp32 rate on this network's own largest per-sample product at its minibatch, GFLOP/s.
+    pub own_shape_gflops_fp32: f64,
 }
 
 /// PPO iterations with `cfg` (libtorch threads as set by the caller), end to end: one to warm up,
@@ -132,7 +143,16 @@ pub fn train_bench(species: &Species, task: &TaskConfig, net: NetConfig, cfg: Pp
     let total = u.rollout_secs + u.optimize_secs;
     let sim = sim_bench(species, task, envs, 2.0).env_steps_per_s;
     let rate = u.steps as f64 / total;
+    let g = GraphTensors::new(&species.graph, super::gnn::Aggregation::Mean);
+    let flops_per_sample = super::flops::per_sample(&net, &g, cfg.minibatch);
+    let update_gflops = flops_per_sample * u.steps as f64 * cfg.epochs as f64 / u.optimize_secs / 1e9;
+    let (m, k, n) = largest_product(&net, &g, cfg.minibatch as i64);
     TrainBench {
+        flops_per_sample,
+        update_gflops,
+        peak_gflops_fp32: super::flops::matmul_gflops(6656, 128, 192, tch::Kind::Float, 1.0),
+        peak_gflops_bf16: super::flops::matmul_gflops(6656, 128, 192, tch::Kind::BFloat16, 1.0),
+        own_shape_gflops_fp32: super::flops::matmul_gflops(m, k, n, tch::Kind::Float, 1.0),
         steps: u.steps,
         env_steps_per_s: rate,
         rollout_secs: u.rollout_secs,
@@ -142,5 +162,20 @@ pub fn train_bench(species: &Species, task: &TaskConfig, net: NetConfig, cfg: Pp
         net,
         ppo: cfg,
         threads: tch::get_num_threads(),
+    }
+}
+
+/// The shape `[m, k] × [k, n]` of a network's largest per-sample matrix product in an update.
+fn largest_product(net: &NetConfig, g: &GraphTensors, mb: i64) -> (i64, i64, i64) {
+    let nodes = g.nodes();
+    match net {
+        NetConfig::Hyper(c) => {
+            let inputs: i64 =
+                (0..4).map(|k| g.counts[k] * (crate::sim::obs::features(super::gnn::KINDS[k]) as i64 + 1)).sum();
+            (mb, inputs, c.hidden)
+        }
+        NetConfig::Transformer(c) => (mb * nodes, c.width, c.ff.max(3 * c.width)),
+        NetConfig::Gnn(c) => (mb * nodes, c.obs_embed + c.attr_embed + c.hidden, 3 * c.hidden),
+        NetConfig::Mlp(c) => (mb, c.inputs, c.hidden),
     }
 }

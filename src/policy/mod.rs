@@ -5,6 +5,7 @@
 pub mod adam;
 pub mod bench;
 pub mod checkpoint;
+pub mod flops;
 pub mod gnn;
 pub mod hyper;
 pub mod mlp;
