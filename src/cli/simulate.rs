@@ -6,7 +6,7 @@ use crate::sim::rollout::{FixedPolicy, bench, rollout};
 use crate::sim::{Axis, Species, TaskConfig};
 use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// A robot in a task: the arguments every simulating command takes.
 #[derive(Debug, Args)]
@@ -14,9 +14,10 @@ pub struct RobotTask {
     /// The robot (MJCF).
     pub file: PathBuf,
     /// The task: fish, walker, cheetah (the robot in that template's world) or forward (the
-    /// robot's own world, rewarded for root velocity along --axis).
+    /// robot's own world, rewarded for root velocity along --axis). `rollout` of a file written by
+    /// `nge export` may leave it out: the task comes from the policy's manifest.json.
     #[arg(long)]
-    pub task: String,
+    pub task: Option<String>,
     /// Direction of progress (default: y for fish, x otherwise).
     #[arg(long, value_enum)]
     pub axis: Option<Axis>,
@@ -29,7 +30,24 @@ pub struct RobotTask {
 impl RobotTask {
     /// The task's configuration and the robot composed into it, compiled.
     pub fn load(&self) -> Result<(Species, TaskConfig)> {
-        let mut task = super::named_task(&self.task, self.axis)?;
+        self.load_with(None)
+    }
+
+    /// As [`RobotTask::load`]; without --task, the task of an exported policy's manifest (the
+    /// file is then simulated as the world it already is).
+    pub fn load_with(&self, policy: Option<&Path>) -> Result<(Species, TaskConfig)> {
+        let manifest = policy.map(|p| p.join("manifest.json")).filter(|m| m.is_file());
+        let mut task = match (&self.task, manifest) {
+            (Some(t), _) => super::named_task(t, self.axis)?,
+            (None, Some(m)) => {
+                let text = std::fs::read_to_string(&m).with_context(|| format!("cannot read {}", m.display()))?;
+                let v: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("{}", m.display()))?;
+                let task: TaskConfig = serde_json::from_value(v["task"].clone())
+                    .with_context(|| format!("{}: no task in the manifest", m.display()))?;
+                TaskConfig { own_world: true, axis: self.axis.unwrap_or(task.axis), ..task }
+            }
+            (None, None) => return Err(super::Usage("--task is required".into()).into()),
+        };
         if let Some(p) = &self.task_config {
             let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
             task = task.with_overrides(&text, &p.display().to_string())?;
@@ -198,7 +216,8 @@ pub fn run_rollout(a: RolloutArgs) -> Result<i32> {
         !(a.stochastic && matches!(a.policy.as_str(), "zero" | "random")),
         "--stochastic needs a trained policy folder as --policy",
     )?;
-    let (s, task) = a.robot.load()?;
+    let policy_dir = Some(Path::new(&a.policy)).filter(|p| p.is_dir());
+    let (s, task) = a.robot.load_with(policy_dir)?;
     let r = match a.policy.as_str() {
         "zero" => rollout(&s, &task, FixedPolicy::Zero, a.episodes, a.seed),
         "random" => rollout(&s, &task, FixedPolicy::Random, a.episodes, a.seed),

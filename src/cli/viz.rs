@@ -116,7 +116,7 @@ pub fn run_view(a: ViewArgs) -> Result<i32> {
         a.target.clone()
     } else {
         let out = std::env::temp_dir().join(format!("nge-view-{}.rrd", std::process::id()));
-        let robot = RobotTask { file: a.target.clone(), task: a.task.clone(), axis: None, task_config: None };
+        let robot = RobotTask { file: a.target.clone(), task: Some(a.task.clone()), axis: None, task_config: None };
         run_replay(ReplayArgs {
             robot,
             policy: a.policy.clone(),
@@ -230,48 +230,128 @@ fn copy_assets(mut doc: Document, output: &Path) -> Result<Document> {
     Ok(doc)
 }
 
-/// Writes the policy files and `manifest.json` (node order, observation layout, actuator
-/// order, normalizer statistics) so that the policy can be run outside nge.
+/// Writes the policy files and `manifest.json` (schema `nge-policy-2`, in the README): the graph
+/// (nodes with their MuJoCo ids and attributes, edges, which node's output slot drives which
+/// actuator), how each node's observation is read from MuJoCo, the normalizer, the task (reward,
+/// fall rule, steps), and, for the networks that are a plain MLP on a fixed graph (hyper, mlp),
+/// that MLP's weights in `policy_mlp.safetensors`, which `python/nge_policy.py` runs.
 fn export_policy(sdir: &Path, out: &Path, doc: &Document, task: &TaskConfig) -> Result<()> {
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     for f in ["policy.safetensors", "stats.json"] {
         std::fs::copy(sdir.join(f), out.join(f)).with_context(|| format!("cannot copy {f}"))?;
     }
     let species = Species::new(doc, task)?;
-    let (_, stats) = checkpoint::load(sdir).map_err(|e| anyhow!("{e}"))?;
-    let kinds = crate::policy::gnn::KINDS;
-    let mut nodes = Vec::new();
-    for k in kinds {
-        for n in species.graph.nodes.iter().filter(|n| n.kind == k) {
-            nodes.push(serde_json::json!({"index": nodes.len(), "kind": k, "name": n.name, "mujoco_id": n.mj_id}));
+    let (trainer, stats) = checkpoint::load(sdir).map_err(|e| anyhow!("{e}"))?;
+    let g = crate::policy::GraphTensors::new(&species.graph, trainer.net.aggregation());
+    let mlp = trainer.net.as_mlp(&trainer.vs, &g);
+    if let Some((layers, log_std, _)) = &mlp {
+        let mut named: Vec<(String, tch::Tensor)> = Vec::new();
+        for (i, (w, b)) in layers.iter().enumerate() {
+            named.push((format!("policy.{i}.weight"), w.contiguous()));
+            named.push((format!("policy.{i}.bias"), b.contiguous()));
         }
+        named.push(("log_std".into(), log_std.contiguous()));
+        let path = out.join("policy_mlp.safetensors");
+        tch::Tensor::write_safetensors(&named, &path).with_context(|| format!("cannot write {}", path.display()))?;
     }
-    let actuators: Vec<_> = species
-        .graph
-        .actuators
-        .iter()
-        .map(|a| serde_json::json!({"index": a.index, "name": a.name, "tag": a.tag, "node": species.graph.nodes[a.node].name}))
-        .collect();
-    let manifest = serde_json::json!({
-        "format": "nge-policy-1",
-        "nge_version": env!("CARGO_PKG_VERSION"),
-        "network": stats.net,
-        "node_order": nodes,
-        "actuators": actuators,
-        "observation": {
-            "order": "nodes grouped by kind in node_order; per kind a [nodes, features] block",
-            "root": {"features": crate::sim::obs::ROOT_OBS, "layout": "height, orientation quaternion (w x y z), linear velocity (3, world), angular velocity (3, world)"},
-            "body": {"features": crate::sim::obs::BODY_OBS, "layout": "position relative to the root (3, world axes), linear velocity (3), angular velocity (3), contact flag"},
-            "joint": {"features": crate::sim::obs::JOINT_OBS, "layout": "hinge: sin, cos, velocity, position in range [-1, 1]; slide: position, 1, velocity, position in range; ball: quaternion"},
-            "tendon": {"features": crate::sim::obs::TENDON_OBS, "layout": "length, velocity"},
-            "normalizer": stats.norms,
-            "normalize": "x' = clip((x - mean) / sqrt(max(var, 1e-2)), -5, 5), per kind",
-        },
-        "action": "Gaussian mean per actuator in document order; clipped to ctrlrange by MuJoCo",
-        "task": task,
-    });
+    let manifest = manifest(&species, &stats, task, mlp.as_ref().map(|m| (m.0.len(), m.2)));
     std::fs::write(out.join("manifest.json"), serde_json::to_string_pretty(&manifest)?)?;
     Ok(())
+}
+
+/// `manifest.json` of an exported policy; `mlp` is (layers, whether each node's features are
+/// followed by a 1) when `policy_mlp.safetensors` is written.
+fn manifest(
+    species: &Species,
+    stats: &checkpoint::Stats,
+    task: &TaskConfig,
+    mlp: Option<(usize, bool)>,
+) -> serde_json::Value {
+    use crate::mjcf::graph::NodeKind;
+    let graph = &species.graph;
+    let layout = &species.layout;
+    let order: Vec<usize> = crate::policy::gnn::KINDS
+        .iter()
+        .flat_map(|&k| graph.nodes.iter().filter(move |n| n.kind == k).map(|n| n.id))
+        .collect();
+    let index_of = |id: usize| order.iter().position(|&x| x == id);
+    let mut joint_k = 0;
+    let nodes: Vec<serde_json::Value> = order
+        .iter()
+        .enumerate()
+        .map(|(i, &id)| {
+            let n = &graph.nodes[id];
+            let mut v = serde_json::json!({"index": i, "kind": n.kind, "name": n.name, "mujoco_id": n.mj_id,
+                "attributes": n.attributes});
+            if n.kind == NodeKind::Joint {
+                let j = &layout.joints[joint_k];
+                joint_k += 1;
+                v["qpos_address"] = j.qpos.into();
+                v["dof_address"] = j.dof.into();
+                v["joint_type"] = format!("{:?}", j.kind).to_lowercase().into();
+                v["range_center"] = j.range.0.into();
+                v["range_half_width"] = j.range.1.into();
+            }
+            v
+        })
+        .collect();
+    let edges: Vec<[usize; 2]> =
+        graph.edges.iter().filter_map(|&(a, b, _)| Some([index_of(a)?, index_of(b)?])).collect();
+    let mut used = vec![0usize; graph.nodes.len()];
+    let actuators: Vec<serde_json::Value> = graph
+        .actuators
+        .iter()
+        .map(|a| {
+            let slot = used[a.node];
+            used[a.node] += 1;
+            serde_json::json!({"index": a.index, "name": a.name, "tag": a.tag, "node": index_of(a.node), "slot": slot})
+        })
+        .collect();
+    let health = crate::sim::health::Health::new(&species.model, task, layout.root_body);
+    let (min_z, upright) = health.thresholds();
+    let geom_body_node: Vec<Option<usize>> =
+        layout.geom_node.iter().map(|b| b.and_then(|bi| index_of(graph.of_kind(NodeKind::Body)[bi]))).collect();
+    serde_json::json!({
+        "format": "nge-policy-2",
+        "nge_version": env!("CARGO_PKG_VERSION"),
+        "network": stats.net,
+        "mlp": mlp.map(|(layers, ones)| serde_json::json!({
+            "file": "policy_mlp.safetensors",
+            "layers": layers,
+            "tensors": "policy.<i>.weight [in, out], policy.<i>.bias [out], log_std [actuators]",
+            "activation": "tanh after every layer but the last",
+            "input": if ones {
+                "for each node in node order: its normalized features, then 1.0"
+            } else {
+                "for each node in node order: its normalized features"
+            },
+            "output": "the Gaussian mean of each actuator, in actuator (document) order",
+        })),
+        "node_order": nodes,
+        "edges": edges,
+        "actuators": actuators,
+        "observation": {
+            "when": "after the action's mj_step calls (and after mj_forward at reset)",
+            "root_body": layout.root_body,
+            "root": {"features": crate::sim::obs::ROOT_OBS, "layout": "xpos[root].z; xquat[root] (w x y z); linear velocity (3) and angular velocity (3) of the root body from mj_objectVelocity(mjOBJ_BODY, root, local = 0): world axes, at the body's frame origin"},
+            "body": {"features": crate::sim::obs::BODY_OBS, "layout": "xpos[body] - xpos[root] (world axes); linear velocity (3), angular velocity (3) from mj_objectVelocity as for the root; contact: 1.0 when any active contact (d.contact[i] for i < d.ncon) involves a geom of this body, else 0.0"},
+            "joint": {"features": crate::sim::obs::JOINT_OBS, "layout": "hinge: sin q, cos q, qvel, (q - range_center) / range_half_width (0 when unlimited); slide: q, 1, qvel, as hinge; ball: the 4 quaternion entries of qpos; q = qpos[qpos_address], qvel = qvel[dof_address]"},
+            "tendon": {"features": crate::sim::obs::TENDON_OBS, "layout": "ten_length[id], ten_velocity[id]"},
+            "geom_body_node": geom_body_node,
+            "normalizer": stats.norms,
+            "normalize": "per kind and feature j: x' = clip((x - mean[j]) / sqrt(max(var[j], var_floor)), -clip, clip) in float64, then float32",
+        },
+        "action": "ctrl = the mean, clipped to ctrlrange where ctrllimited (non-finite: 0); held for frame_skip mj_step calls",
+        "task": task,
+        "task_derived": {
+            "action_dt": task.action_dt(species.model.opt().timestep),
+            "progress": "per action: (p_after - p_before) / action_dt of xpos[root] (root-velocity) or subtree_com[root] (subtree-velocity, clipped to ±clip) along the axis; reward = progress - ctrl_cost · Σ ctrl²",
+            "fallen_below_z": min_z,
+            "upright": upright.map(|(up, cos)| serde_json::json!({"up_in_root_frame": up, "cos_limit": cos,
+                "rule": "fallen when (xmat[root] · up).z < cos_limit"})),
+            "termination": "fallen (either rule), or unstable physics; truncated after episode_steps actions",
+        },
+    })
 }
 
 /// Logs the best species of the last generation as a replay under `best` (the previous one

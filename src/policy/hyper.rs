@@ -244,6 +244,26 @@ impl GraphHyperNet {
         }
     }
 
+    /// The policy this network is for one graph, as a plain MLP: `(weight [in, out], bias [out])`
+    /// per layer (tanh after all but the last) and the log-std per actuator. Its input is, per
+    /// node in network order, the node's normalized features followed by a 1.
+    pub fn as_mlp(&self, g: &GraphTensors) -> (Vec<(Tensor, Tensor)>, Tensor) {
+        tch::no_grad(|| {
+            let w = self.generate(g);
+            let h = self.config.hidden;
+            let hidden = (
+                self.policy.hidden.ws.transpose(0, 1).copy(),
+                self.policy
+                    .hidden
+                    .bs
+                    .as_ref()
+                    .map_or_else(|| Tensor::zeros([h], (Kind::Float, Device::Cpu)), Tensor::copy),
+            );
+            let zero = Tensor::zeros([h], (Kind::Float, Device::Cpu));
+            (vec![(w.policy_first, zero), hidden, (w.out_w.contiguous(), w.out_b)], w.log_std)
+        })
+    }
+
     /// A placeholder state `[B, 1, 1]` (nothing is carried between steps).
     pub fn zero_state(&self, batch: i64) -> Tensor {
         Tensor::zeros([batch, 1, 1], (Kind::Float, Device::Cpu))

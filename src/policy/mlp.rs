@@ -63,6 +63,20 @@ impl MlpNet {
         own.inputs == self.config.inputs && own.actuators == self.config.actuators
     }
 
+    /// The policy as `(weight [in, out], bias [out])` per layer (tanh after all but the last) and
+    /// the log-std per actuator; its input is the flat normalized observation.
+    pub fn as_mlp(&self, vs: &nn::VarStore) -> (Vec<(Tensor, Tensor)>, Tensor) {
+        let vars = vs.variables();
+        let layers = (0..3)
+            .filter_map(|i| {
+                let w = vars.get(&format!("policy.l{i}.weight"))?;
+                let b = vars.get(&format!("policy.l{i}.bias"))?;
+                Some((w.transpose(0, 1).copy(), b.copy()))
+            })
+            .collect();
+        (layers, self.log_std.copy())
+    }
+
     /// A placeholder state `[B, 1, 1]` (the MLP has none).
     pub fn zero_state(&self, batch: i64) -> Tensor {
         Tensor::zeros([batch, 1, 1], (Kind::Float, Device::Cpu))

@@ -110,6 +110,24 @@ impl Net {
         }
     }
 
+    /// The policy for one graph as a plain MLP, for running it outside nge: layers of
+    /// `(weight [in, out], bias [out])` with tanh between them, the log-std per actuator, and
+    /// whether each node's features are followed by a 1 in the input. `None` for the networks
+    /// that are no MLP for a fixed graph (transformer, nervenet).
+    pub fn as_mlp(&self, vs: &tch::nn::VarStore, g: &GraphTensors) -> Option<(Vec<(Tensor, Tensor)>, Tensor, bool)> {
+        match self {
+            Net::Hyper(n) => {
+                let (layers, log_std) = n.as_mlp(g);
+                Some((layers, log_std, true))
+            }
+            Net::Mlp(n) => {
+                let (layers, log_std) = n.as_mlp(vs);
+                Some((layers, log_std, false))
+            }
+            _ => None,
+        }
+    }
+
     /// One step for a batch.
     pub fn step(&self, g: &GraphTensors, obs: &[Tensor], hidden: &Tensor) -> Step {
         match self {

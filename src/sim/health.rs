@@ -50,6 +50,12 @@ impl Health {
         low || tilted
     }
 
+    /// The concrete rule: the root's lowest healthy height (world z), and the root's up direction
+    /// in its own frame with the cosine of the tilt limit (tilted when `(R · up).z < cos`).
+    pub fn thresholds(&self) -> (Option<f64>, Option<([f64; 3], f64)>) {
+        (self.min_z, self.upright.map(|(up, c)| ([up.x, up.y, up.z], c)))
+    }
+
     /// Whether any rule applies.
     pub fn active(&self) -> bool {
         self.min_z.is_some() || self.upright.is_some()

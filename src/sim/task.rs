@@ -73,6 +73,10 @@ pub struct TaskConfig {
     pub max_idle_speed: f64,
     /// Half-width of the uniform noise added to qpos and qvel at reset.
     pub reset_noise: f64,
+    /// The robot file already is the task's world (an exported species): it is simulated as it
+    /// is, not put into the template's world again.
+    #[serde(default)]
+    pub own_world: bool,
 }
 
 fn never_tilts() -> f64 {
@@ -101,6 +105,7 @@ impl TaskConfig {
             max_tilt_deg: 60.0,
             max_idle_speed: idle_speed(),
             reset_noise: 0.01,
+            own_world: false,
         };
         Ok(match name {
             "fish" => TaskConfig {
@@ -116,6 +121,7 @@ impl TaskConfig {
                 max_tilt_deg: never_tilts(),
                 max_idle_speed: 0.005,
                 reset_noise: 0.01,
+                own_world: false,
             },
             "walker" => walk(name),
             // A cheetah's torso is low and level: it has failed when it flips over.
@@ -151,9 +157,10 @@ impl TaskConfig {
         base.try_into().map_err(|e: toml::de::Error| bad(format!("task config: {e}")))
     }
 
-    /// Whether the task brings its own world (a bundled template).
+    /// The bundled template whose world the robot goes into (none for `forward` and for a file
+    /// that already is the world).
     pub fn template(&self) -> Option<&'static crate::templates::Template> {
-        crate::templates::get(&self.name)
+        if self.own_world { None } else { crate::templates::get(&self.name) }
     }
 
     /// Simulated seconds per action, given the model's timestep.
