@@ -82,7 +82,7 @@ impl PpoArgs {
         let within = |v: Option<usize>, lo: usize, hi: usize, name: &str| -> Result<Option<usize>> {
             match v {
                 Some(x) if !(lo..=hi).contains(&x) => {
-                    return Err(super::Usage(format!("--{name} must be in {lo}..={hi}")).into());
+                    Err(super::Usage(format!("--{name} must be in {lo}..={hi}")).into())
                 }
                 v => Ok(v),
             }
@@ -90,7 +90,7 @@ impl PpoArgs {
         let real = |v: Option<f64>, lo: f64, hi: f64, name: &str| -> Result<Option<f64>> {
             match v {
                 Some(x) if !(x.is_finite() && (lo..=hi).contains(&x)) => {
-                    return Err(super::Usage(format!("--{name} must be in {lo}..={hi}")).into());
+                    Err(super::Usage(format!("--{name} must be in {lo}..={hi}")).into())
                 }
                 v => Ok(v),
             }
