@@ -244,7 +244,8 @@ fn export_policy(sdir: &Path, out: &Path, doc: &Document, task: &TaskConfig) -> 
     let (trainer, stats) = checkpoint::load(sdir).map_err(|e| anyhow!("{e}"))?;
     let g = crate::policy::GraphTensors::new(&species.graph, trainer.net.aggregation());
     let mlp = trainer.net.as_mlp(&trainer.vs, &g);
-    if let Some((layers, log_std, _)) = &mlp {
+    if let Some(m) = &mlp {
+        let (layers, log_std) = (&m.layers, &m.log_std);
         let mut named: Vec<(String, tch::Tensor)> = Vec::new();
         for (i, (w, b)) in layers.iter().enumerate() {
             named.push((format!("policy.{i}.weight"), w.contiguous()));
@@ -254,7 +255,7 @@ fn export_policy(sdir: &Path, out: &Path, doc: &Document, task: &TaskConfig) -> 
         let path = out.join("policy_mlp.safetensors");
         tch::Tensor::write_safetensors(&named, &path).with_context(|| format!("cannot write {}", path.display()))?;
     }
-    let manifest = manifest(&species, &stats, task, mlp.as_ref().map(|m| (m.0.len(), m.2)));
+    let manifest = manifest(&species, &stats, task, mlp.as_ref().map(|m| (m.layers.len(), m.node_ones)));
     std::fs::write(out.join("manifest.json"), serde_json::to_string_pretty(&manifest)?)?;
     Ok(())
 }

@@ -114,15 +114,15 @@ impl Net {
     /// `(weight [in, out], bias [out])` with tanh between them, the log-std per actuator, and
     /// whether each node's features are followed by a 1 in the input. `None` for the networks
     /// that are no MLP for a fixed graph (transformer, nervenet).
-    pub fn as_mlp(&self, vs: &tch::nn::VarStore, g: &GraphTensors) -> Option<(Vec<(Tensor, Tensor)>, Tensor, bool)> {
+    pub fn as_mlp(&self, vs: &tch::nn::VarStore, g: &GraphTensors) -> Option<PlainMlp> {
         match self {
             Net::Hyper(n) => {
                 let (layers, log_std) = n.as_mlp(g);
-                Some((layers, log_std, true))
+                Some(PlainMlp { layers, log_std, node_ones: true })
             }
             Net::Mlp(n) => {
                 let (layers, log_std) = n.as_mlp(vs);
-                Some((layers, log_std, false))
+                Some(PlainMlp { layers, log_std, node_ones: false })
             }
             _ => None,
         }
@@ -137,6 +137,17 @@ impl Net {
             Net::Mlp(n) => n.step(obs, hidden),
         }
     }
+}
+
+/// A policy for one fixed graph as a plain MLP (see [`Net::as_mlp`]).
+#[derive(Debug)]
+pub struct PlainMlp {
+    /// `(weight [in, out], bias [out])` per layer, tanh between them.
+    pub layers: Vec<(Tensor, Tensor)>,
+    /// Log standard deviation per actuator.
+    pub log_std: Tensor,
+    /// Whether each node's features are followed by a 1 in the input.
+    pub node_ones: bool,
 }
 
 /// Work a network does once per graph and weights rather than once per step.
