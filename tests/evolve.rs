@@ -134,7 +134,7 @@ fn snapshot(run: &Path, gens: usize) -> Vec<(PathBuf, Vec<u8>)> {
 }
 
 #[test]
-fn a_run_killed_mid_generation_resumes_and_loses_nothing() {
+fn a_run_killed_mid_generation_resumes_and_loses_nothing_and_a_second_process_is_refused() {
     let dir = tempdir();
     let run = dir.path().join("run");
     let mut child = evolve(dir.path(), "run", &["--generations", "6"])
@@ -153,7 +153,13 @@ fn a_run_killed_mid_generation_resumes_and_loses_nothing() {
         assert!(child.try_wait().unwrap().is_none(), "the run ended before it could be killed");
         std::thread::sleep(std::time::Duration::from_millis(20));
     }
+    // A second process on the same run is refused while the first runs, naming its pid.
+    let second = evolve(dir.path(), "run", &["--resume"]).output().unwrap();
+    let said = String::from_utf8_lossy(&second.stderr);
+    assert_eq!(second.status.code(), Some(1), "{said}");
+    assert!(said.contains(&format!("in use by process {}", child.id())), "{said}");
     std::thread::sleep(std::time::Duration::from_millis(300));
+    // kill -9: the OS releases the lock with the process.
     child.kill().unwrap();
     child.wait().unwrap();
     let done = generations(&run).len();

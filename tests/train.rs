@@ -200,3 +200,31 @@ fn bench_policy_and_bench_train_print_json() {
     let t = run(&["bench", "train", f.to_str().unwrap(), "--task", "forward", "--net", "nervenet", "--json"]);
     assert_eq!(t["steps"], 4032, "nervenet rounds updates to whole Γ = 4 chunks of 8 envs: {t}");
 }
+
+#[test]
+fn a_second_training_process_on_the_same_folder_is_refused() {
+    let dir = tempdir();
+    let f = write(dir.path(), "cart.xml", CART);
+    let out = dir.path().join("run");
+    let args = |steps: &str| {
+        let mut c = nge();
+        c.args(["train", f.to_str().unwrap(), "--task", "forward", "--steps", steps, "--net", "mlp", "--out"]);
+        c.arg(&out);
+        c
+    };
+    let mut first =
+        args("10000000").stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).spawn().unwrap();
+    let t0 = std::time::Instant::now();
+    while !out.join("stats.json").is_file() {
+        assert!(t0.elapsed().as_secs() < 120 && first.try_wait().unwrap().is_none(), "the first run did not start");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let second = args("4000").arg("--resume").output().unwrap();
+    let said = String::from_utf8_lossy(&second.stderr);
+    assert_eq!(second.status.code(), Some(1), "{said}");
+    assert!(said.contains(&format!("process {}", first.id())), "{said}");
+    first.kill().unwrap();
+    first.wait().unwrap();
+    let third = args("4000").arg("--resume").output().unwrap();
+    assert!(third.status.success(), "after the first is killed: {}", String::from_utf8_lossy(&third.stderr));
+}

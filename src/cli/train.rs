@@ -120,6 +120,8 @@ pub fn run(a: TrainArgs) -> Result<i32> {
         "{}: the robot has no actuator: there is nothing to train",
         a.robot.file.display()
     );
+    // One process per output folder: a second one would interleave checkpoints and metrics.
+    let _lock = crate::evolve::rundir::lock_folder(&a.out, "train").map_err(|e| anyhow::anyhow!(e))?;
     let (mut trainer, mut steps, mut updates) = if a.resume {
         let (t, s) = checkpoint::load(&a.out).context("--resume needs a checkpoint in --out")?;
         (t, s.steps, s.updates)

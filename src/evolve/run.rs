@@ -71,6 +71,7 @@ pub struct Evolution {
     pub dir: RunDir,
     graphs: HashMap<String, GraphTensors>,
     surrogate_loss: Option<f64>,
+    _lock: super::rundir::FolderLock,
 }
 
 fn seeded(seed: u64, a: u64, b: u64) -> u64 {
@@ -94,6 +95,7 @@ impl Evolution {
         finetune: bool,
     ) -> Result<Evolution, String> {
         cfg.check()?;
+        let lock = super::rundir::lock_folder(&dir.root, "run")?;
         if dir.config_path().exists() {
             return Err(format!("{} already holds a run: use --resume, or another --out", dir.root.display()));
         }
@@ -104,12 +106,13 @@ impl Evolution {
         let marker = if finetune { "finetune" } else { "random" };
         write_atomic(&dir.root.join("start.kind"), marker.as_bytes()).map_err(|e| e.to_string())?;
         dir.write_config(&cfg)?;
-        Ok(Evolution { cfg, space, start, finetune, dir, graphs: HashMap::new(), surrogate_loss: None })
+        Ok(Evolution { cfg, space, start, finetune, dir, graphs: HashMap::new(), surrogate_loss: None, _lock: lock })
     }
 
     /// An existing run, as written by [`Evolution::create`].
     pub fn open(dir: RunDir) -> Result<Evolution, String> {
         let cfg = dir.read_config()?;
+        let lock = super::rundir::lock_folder(&dir.root, "run")?;
         let space = DesignSpace::load(&dir.root.join("design.toml")).map_err(|e| e.to_string())?;
         let start = Document::load(&dir.root.join("start.xml")).map_err(|e| e.to_string())?;
         let kind = std::fs::read_to_string(dir.root.join("start.kind")).unwrap_or_default();
@@ -121,6 +124,7 @@ impl Evolution {
             dir,
             graphs: HashMap::new(),
             surrogate_loss: None,
+            _lock: lock,
         })
     }
 

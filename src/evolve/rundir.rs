@@ -114,6 +114,45 @@ impl GenerationRecord {
     }
 }
 
+/// An exclusive hold on a folder (`<folder>/<name>.lock`, locked with the OS's file lock and
+/// holding the owner's pid): released when dropped or when the process dies, so a `kill -9`
+/// never leaves a stale lock behind.
+#[derive(Debug)]
+pub struct FolderLock {
+    _file: std::fs::File,
+}
+
+/// Takes the lock `name` on `folder` (created if missing); refused, naming the holder's pid, while
+/// another process holds it.
+pub fn lock_folder(folder: &Path, name: &str) -> Result<FolderLock, String> {
+    std::fs::create_dir_all(folder).map_err(|e| err(folder, e))?;
+    let path = folder.join(format!("{name}.lock"));
+    let mut file = std::fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .read(true)
+        .write(true)
+        .open(&path)
+        .map_err(|e| err(&path, e))?;
+    match file.try_lock() {
+        Ok(()) => {}
+        Err(std::fs::TryLockError::WouldBlock) => {
+            let holder = std::fs::read_to_string(&path).unwrap_or_default();
+            let holder = holder.trim();
+            let who = if holder.is_empty() { "another process".to_string() } else { format!("process {holder}") };
+            return Err(format!(
+                "{} is in use by {who} (another nge on the same folder): wait for it or stop it",
+                folder.display()
+            ));
+        }
+        Err(std::fs::TryLockError::Error(e)) => return Err(err(&path, e)),
+    }
+    use std::io::Seek;
+    file.set_len(0).and_then(|_| file.seek(std::io::SeekFrom::Start(0))).map_err(|e| err(&path, e))?;
+    write!(file, "{}", std::process::id()).and_then(|_| file.sync_data()).map_err(|e| err(&path, e))?;
+    Ok(FolderLock { _file: file })
+}
+
 /// Paths and atomic writes of one run.
 #[derive(Debug, Clone)]
 pub struct RunDir {
