@@ -24,6 +24,9 @@ fn evolve(dir: &Path, out: &str, extra: &[&str]) -> Command {
     c.args(["evolve", "--task", "fish", "--population", "4", "--envs", "2", "--steps-per-generation", "200"]);
     c.args(["--task-config", short.to_str().unwrap(), "--out", dir.join(out).to_str().unwrap()]);
     c.args(["--minibatch", "100", "--epochs", "2", "--workers", "2"]);
+    if !extra.contains(&"--final-fraction") && !extra.contains(&"--resume") {
+        c.args(["--final-fraction", "0"]);
+    }
     c.args(extra);
     c
 }
@@ -351,6 +354,7 @@ fn presets_set_every_default_and_flags_override_them() {
     assert_eq!(fast["ppo"]["envs"].as_integer(), Some(4));
     assert_eq!(fast["steps_per_generation"].as_integer(), Some(2000));
     assert!(fast.get("net").is_none(), "nge's own network: the hypernetwork");
+    assert_eq!(fast["final_fraction"].as_float(), Some(0.5), "half the budget trains the best design");
     let gens = generations(&dir.path().join("fast"));
     let eval = gens[0].best_eval.as_ref().expect("the best species is evaluated with its mean action");
     assert_eq!(eval.returns.len(), 2);
@@ -364,4 +368,46 @@ fn presets_set_every_default_and_flags_override_them() {
     assert_eq!(reference["ppo"]["minibatch"].as_integer(), Some(64));
     assert_eq!(reference["ppo"]["epochs"].as_integer(), Some(10));
     assert_eq!(reference["task"]["episode_steps"].as_integer(), Some(50), "the file overrides the preset");
+    assert_eq!(reference["final_fraction"].as_float(), Some(0.0));
+}
+
+#[test]
+fn the_best_design_is_trained_with_the_rest_of_the_budget_and_exported() {
+    let dir = tempdir();
+    let run = dir.path().join("run");
+    let args = ["--budget-steps", "4000", "--final-fraction", "0.5", "--json"];
+    let v: serde_json::Value = serde_json::from_str(&ok(&mut evolve(dir.path(), "run", &args))).unwrap();
+    let gens = generations(&run);
+    let last = gens.last().unwrap();
+    assert!(last.steps_total >= 2000 && gens.len() >= 2, "the search used its half of the budget");
+    let f: nge::evolve::FinalRecord =
+        serde_json::from_str(&std::fs::read_to_string(run.join("final/final.json")).unwrap()).unwrap();
+    assert!(f.complete() && f.stopped.is_none(), "{f:?}");
+    assert_eq!(f.target_steps as u64, 4000 - last.steps_total, "the final training gets the rest of the budget");
+    assert_eq!(f.steps, f.target_steps);
+    assert_eq!((f.id.as_str(), f.generation), (last.best().unwrap().id.as_str(), last.generation));
+    assert!(f.base_steps > 0, "it continues from the species' own trained policy");
+    let eval = f.eval.as_ref().expect("the final design's mean action is evaluated");
+    assert!(eval.returns.len() >= 2 && eval.mean_return.is_finite());
+    assert_eq!(v["final"]["steps"].as_u64(), Some(f.steps as u64));
+    assert_eq!(v["steps"].as_u64(), Some(last.steps_total + f.steps as u64));
+    // The policy in final/ carries the steps of both phases.
+    let stats: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("final/stats.json")).unwrap()).unwrap();
+    assert_eq!(stats["steps"].as_u64(), Some((f.base_steps + f.steps) as u64));
+    // A resumed finished run changes nothing.
+    let before = std::fs::read(run.join("final/final.json")).unwrap();
+    ok(&mut evolve(dir.path(), "run", &["--resume"]));
+    assert_eq!(std::fs::read(run.join("final/final.json")).unwrap(), before);
+    // Export takes the design of the final training, with its policy.
+    let out = dir.path().join("robot.xml");
+    let pol = dir.path().join("policy");
+    let said = ok(nge()
+        .args(["export", run.to_str().unwrap(), "-o", out.to_str().unwrap()])
+        .args(["--policy-out", pol.to_str().unwrap()]));
+    assert!(said.contains("final training"), "{said}");
+    assert_eq!(
+        std::fs::read(pol.join("policy.safetensors")).unwrap(),
+        std::fs::read(run.join("final/policy.safetensors")).unwrap()
+    );
 }

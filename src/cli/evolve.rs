@@ -16,11 +16,12 @@ use std::sync::Mutex;
 pub enum Preset {
     /// The settings that measured best on this machine (docs/BENCHMARKS.md): the graph
     /// hypernetwork, 16 species of 4 environments, 250-step episodes, one PPO update of 2000
-    /// steps (minibatch 512, 4 epochs) per species and generation.
+    /// steps (minibatch 512, 4 epochs) per species and generation, and half the budget kept for
+    /// training the best design at the end.
     Fast,
     /// The reference implementation's: NerveNet++, 64 species of 8 environments, 1000-step
     /// episodes, 16000 steps per species and generation in updates of 2000 (minibatch 64, 10
-    /// epochs).
+    /// epochs), no final training.
     Reference,
 }
 
@@ -32,6 +33,7 @@ struct PresetValues {
     steps_per_generation: Option<usize>,
     ppo: PpoConfig,
     net: Option<crate::policy::net::NetKind>,
+    final_fraction: f64,
 }
 
 impl Preset {
@@ -44,6 +46,7 @@ impl Preset {
                 steps_per_generation: Some(2000),
                 ppo: PpoConfig { minibatch: 512, epochs: 4, ..PpoConfig::default() },
                 net: None,
+                final_fraction: 0.5,
             },
             Preset::Reference => PresetValues {
                 population: 64,
@@ -52,6 +55,7 @@ impl Preset {
                 steps_per_generation: None,
                 ppo: PpoConfig::default(),
                 net: Some(crate::policy::net::NetKind::Nervenet),
+                final_fraction: 0.0,
             },
         }
     }
@@ -95,9 +99,15 @@ pub struct SearchArgs {
     /// Stop after this many generations.
     #[arg(long)]
     pub generations: Option<usize>,
-    /// Stop once this many environment steps are used (every species, every generation).
+    /// Stop once this many environment steps are used (every species, every generation, and the
+    /// final training).
     #[arg(long)]
     pub budget_steps: Option<u64>,
+    /// Fraction of the budget kept for training the search's best design at the end, from its own
+    /// policy, in final/ (0: none) [default: the preset's, 0.5 / 0]. Without --budget-steps, the
+    /// final training gets fraction / (1 − fraction) of the steps the search used.
+    #[arg(long)]
+    pub final_fraction: Option<f64>,
     /// PPO environment steps per species per generation [default: the preset's, 2000 / 2 × envs
     /// × episode steps].
     #[arg(long)]
@@ -216,6 +226,7 @@ impl SearchArgs {
             seed: self.seed,
             eval_episodes: self.eval_episodes,
             net: self.net.or(preset.net.filter(|_| graph_method)),
+            final_fraction: self.final_fraction.unwrap_or(preset.final_fraction),
             task,
             ppo,
         };
@@ -328,6 +339,10 @@ fn drive(mut evo: Evolution, a: &SearchArgs) -> Result<i32> {
                 let f = if r.fitness.is_finite() { format!("{:.1}", r.fitness) } else { "invalid".into() };
                 b.set_message(format!("last {} {f}", r.id));
             }
+            Event::FinalProgress(f) => {
+                let line = final_line(f);
+                if b.is_hidden() { eprintln!("{line}") } else { b.println(line) }
+            }
             Event::GenerationDone(r) => {
                 b.finish_and_clear();
                 // A bar drawn nowhere (output is not a terminal) prints nothing: plain lines then.
@@ -347,13 +362,14 @@ fn drive(mut evo: Evolution, a: &SearchArgs) -> Result<i32> {
         .iter()
         .filter_map(|r| r.best().map(|b| (r.generation, b)))
         .max_by(|x, y| x.1.fitness.partial_cmp(&y.1.fitness).unwrap_or(std::cmp::Ordering::Equal));
-    let steps = history.last().map_or(0, |r| r.steps_total);
+    let fin = crate::evolve::finish::read_final(&evo.dir);
+    let steps = history.last().map_or(0, |r| r.steps_total) + fin.as_ref().map_or(0, |f| f.steps as u64);
     rec.flush_blocking().map_err(|e| anyhow!("{e}"))?;
     if a.json {
         let eval = history.last().and_then(|r| r.best_eval.clone());
         let v = serde_json::json!({"run": evo.dir.root, "generations": history.len(), "steps": steps,
             "best": best.map(|(g, s)| serde_json::json!({"generation": g, "id": s.id, "fitness": s.fitness})),
-            "last_best_eval": eval});
+            "last_best_eval": eval, "final": fin});
         println!("{v}");
     } else {
         match best {
@@ -366,8 +382,21 @@ fn drive(mut evo: Evolution, a: &SearchArgs) -> Result<i32> {
             ),
             None => bail!("no valid species in {} generations", history.len()),
         }
+        if let Some(f) = &fin {
+            println!("{}; `nge export {} -o robot.xml` takes it", final_line(f), evo.dir.root.display());
+        }
     }
     Ok(0)
+}
+
+fn final_line(f: &crate::evolve::FinalRecord) -> String {
+    let ret = f.fitness.map_or("-".to_string(), |x| format!("{x:.2}"));
+    let eval = f.eval.as_ref().map_or(String::new(), |e| format!(", its mean action {:.2}", e.mean_return));
+    let stop = f.stopped.as_ref().map_or(String::new(), |w| format!(" (stopped: {w})"));
+    format!(
+        "final training of {} (generation {}): {}/{} steps, return {ret}{eval}{stop}",
+        f.id, f.generation, f.steps, f.target_steps
+    )
 }
 
 fn summary_line(rec: &GenerationRecord, budget: Option<u64>, gens: Option<usize>) -> String {

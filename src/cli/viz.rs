@@ -137,7 +137,8 @@ pub fn run_view(a: ViewArgs) -> Result<i32> {
 pub struct ExportArgs {
     /// The run directory.
     pub run: PathBuf,
-    /// Export the best species of the run (the default).
+    /// Export the best species of the run (the default): the design of the final training when
+    /// the run has finished one, else the species with the best training fitness.
     #[arg(long, conflicts_with = "species")]
     pub best: bool,
     /// Export this species (its latest evaluation).
@@ -177,17 +178,25 @@ pub fn run_export(a: ExportArgs) -> Result<i32> {
     let dir = RunDir::new(&a.run);
     let cfg = dir.read_config().map_err(|e| anyhow!(e)).context("not a run directory")?;
     let s = choose(&history(&dir)?, a.species.as_deref())?;
-    let sdir = dir.generation(s.generation).join(&s.id);
+    let mut sdir = dir.generation(s.generation).join(&s.id);
+    let mut what = format!("{} of generation {}", s.id, s.generation);
+    let mut fitness = s.fitness;
+    // The best design after its final training, unless a species was asked for.
+    if let Some(f) = crate::evolve::finish::read_final(&dir).filter(|f| a.species.is_none() && f.complete()) {
+        sdir = crate::evolve::finish::final_dir(&dir);
+        what = format!("{} of generation {} after {} steps of final training", f.id, f.generation, f.steps);
+        fitness = f.fitness;
+    }
     let doc = Document::load(&sdir.join("species.xml"))?;
     let composed = crate::sim::task::compose(&doc, &cfg.task)?;
     let composed = copy_assets(composed, &a.output)?;
     crate::sim::compile_doc(&composed)
         .context("the exported robot does not compile (a bug in nge: please report it)")?;
     super::write_atomic(&a.output, composed.to_xml().as_bytes())?;
-    let fitness = s.fitness.map_or("invalid".to_string(), |f| format!("{f:.3}"));
-    println!("wrote {} ({} of generation {}, fitness {fitness})", a.output.display(), s.id, s.generation);
+    let fitness = fitness.map_or("invalid".to_string(), |f| format!("{f:.3}"));
+    println!("wrote {} ({what}, fitness {fitness})", a.output.display());
     if let Some(out) = &a.policy_out {
-        anyhow::ensure!(sdir.join("policy.safetensors").is_file(), "{} has no trained policy", s.id);
+        anyhow::ensure!(sdir.join("policy.safetensors").is_file(), "{what} has no trained policy");
         export_policy(&sdir, out, &doc, &cfg.task)?;
         println!("wrote the policy and its manifest to {}", out.display());
     }

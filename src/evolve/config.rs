@@ -111,6 +111,10 @@ pub struct RunConfig {
     /// The network of a graph method (nge, ess-bodyshare) when not the method's own default.
     #[serde(default)]
     pub net: Option<NetKind>,
+    /// Fraction of the step budget kept for training the search's best design at the end, from
+    /// its own policy (0: none; the search then uses the whole budget).
+    #[serde(default)]
+    pub final_fraction: f64,
     /// The task.
     pub task: TaskConfig,
     /// PPO settings (environments per species in `ppo.envs`).
@@ -126,6 +130,11 @@ impl RunConfig {
     /// K: species removed and children added per generation.
     pub fn eliminated(&self) -> usize {
         ((self.eliminate * self.population as f64).round() as usize).clamp(1, self.population.saturating_sub(1).max(1))
+    }
+
+    /// The steps the search itself may use: the budget less the final training's share.
+    pub fn search_budget(&self) -> Option<u64> {
+        self.budget_steps.map(|b| ((b as f64) * (1.0 - self.final_fraction)).round().max(1.0) as u64)
     }
 
     /// The pruning that applies (none when the method has no surrogate... unless asked).
@@ -166,6 +175,9 @@ impl RunConfig {
         }
         if self.net.is_some_and(|n| n == NetKind::Mlp || !self.method.children_inherit()) {
             return fail("--net picks the graph network of nge or ess-bodyshare (a graph network, not mlp)");
+        }
+        if !(self.final_fraction.is_finite() && (0.0..=0.95).contains(&self.final_fraction)) {
+            return fail("--final-fraction must be in 0..=0.95");
         }
         if self.eval_episodes > 1000 {
             return fail("--eval-episodes must be at most 1000");

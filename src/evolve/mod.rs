@@ -3,12 +3,14 @@
 //! ESS-BodyShare), budget accounting, the run directory and resume.
 
 pub mod config;
+pub mod finish;
 pub mod job;
 pub mod run;
 pub mod rundir;
 pub mod surrogate;
 
 pub use config::{Method, Pruning, RunConfig};
+pub use finish::FinalRecord;
 pub use job::{Executor, Job, JobResult, LocalExecutor, run_job};
 pub use run::{Event, Evolution};
 pub use rundir::{GenerationRecord, RunDir, SpeciesRecord};

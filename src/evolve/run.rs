@@ -54,6 +54,8 @@ pub enum Event<'a> {
     SpeciesDone(&'a JobResult),
     /// A generation was committed.
     GenerationDone(&'a GenerationRecord),
+    /// A chunk of the final training of the best design was checkpointed.
+    FinalProgress(&'a super::finish::FinalRecord),
 }
 
 /// An evolution run bound to its directory.
@@ -128,8 +130,9 @@ impl Evolution {
         })
     }
 
-    /// Runs (or resumes) until the generation count or the budget is reached. Returns the records
-    /// of every complete generation.
+    /// Runs (or resumes) until the generation count or the search's share of the budget is
+    /// reached, then the final training of the best design (see [`super::finish`]). Returns the
+    /// records of every complete generation.
     pub fn run(&mut self, exec: &dyn Executor, on: &(dyn Fn(Event) + Sync)) -> Result<Vec<GenerationRecord>, String> {
         self.dir.remove_unfinished()?;
         let done = self.dir.complete_generations();
@@ -159,13 +162,14 @@ impl Evolution {
             }
             pop = self.next_population(&history, g)?;
         }
+        self.train_final(&history, exec, on)?;
         Ok(history)
     }
 
     fn finished(&self, history: &[GenerationRecord]) -> bool {
         let gens = history.len();
         let steps = history.last().map_or(0, |r| r.steps_total);
-        self.cfg.generations.is_some_and(|g| gens >= g) || self.cfg.budget_steps.is_some_and(|b| steps >= b)
+        self.cfg.generations.is_some_and(|g| gens >= g) || self.cfg.search_budget().is_some_and(|b| steps >= b)
     }
 
     fn random_graph(&self, rng: &mut ChaCha8Rng) -> Result<(Document, String), String> {
@@ -285,15 +289,23 @@ impl Evolution {
         if episodes == 0 {
             return None;
         }
-        let d = dir.join(&best.id);
-        let (mut trainer, _) = crate::policy::checkpoint::load(&d).ok()?;
+        let seed = seeded(self.cfg.seed, g as u64 + 1, u64::MAX - 1);
+        let (mut e, used) = self.evaluate_dir(&dir.join(&best.id), seed, episodes)?;
+        e.id = best.id.clone();
+        Some((e, used))
+    }
+
+    /// The mean-action evaluation of the species in folder `d` (`species.xml` and its policy) over
+    /// `episodes` episodes, and the environment steps it took.
+    pub(super) fn evaluate_dir(&self, d: &std::path::Path, seed: u64, episodes: usize) -> Option<(BestEval, usize)> {
+        let (mut trainer, _) = crate::policy::checkpoint::load(d).ok()?;
         let doc = Document::load(&d.join("species.xml")).ok()?;
         let sim = crate::sim::Species::new(&doc, &self.cfg.task).ok()?;
-        let seed = seeded(self.cfg.seed, g as u64 + 1, u64::MAX - 1);
         let r = crate::policy::train::evaluate(&mut trainer, &sim, &self.cfg.task, episodes, seed, Acting::Mean);
         let mean_return = r.returns.iter().sum::<f64>() / r.returns.len().max(1) as f64;
         let used = r.lengths.iter().sum();
-        Some((BestEval { id: best.id.clone(), mean_return, returns: r.returns, seed }, used))
+        let id = d.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default();
+        Some((BestEval { id, mean_return, returns: r.returns, seed }, used))
     }
 
     fn species_xml(&self, g: usize, id: &str) -> Result<String, String> {
