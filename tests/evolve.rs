@@ -395,6 +395,10 @@ fn the_best_design_is_trained_with_the_rest_of_the_budget_and_exported() {
     let stats: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(run.join("final/stats.json")).unwrap()).unwrap();
     assert_eq!(stats["steps"].as_u64(), Some((f.base_steps + f.steps) as u64));
+    let metrics = std::fs::read_to_string(run.join("final/metrics.jsonl")).unwrap();
+    let last_steps =
+        metrics.lines().last().map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["steps"].clone());
+    assert_eq!(last_steps.and_then(|v| v.as_u64()), Some(f.steps as u64), "{metrics}");
     // A resumed finished run changes nothing.
     let before = std::fs::read(run.join("final/final.json")).unwrap();
     ok(&mut evolve(dir.path(), "run", &["--resume"]));

@@ -7,8 +7,18 @@ import csv, json, os, re, statistics, sys
 from collections import defaultdict
 
 
+def final_record(run):
+    """final/final.json of a run whose best design had its final training, else None."""
+    p = os.path.join(run, "final", "final.json")
+    if not os.path.isfile(p):
+        return None
+    with open(p) as f:
+        return json.load(f)
+
+
 def evolution_curve(run):
-    """(steps_total, best fitness so far) after each generation of an evolution run."""
+    """(steps_total, best fitness so far) after each generation of an evolution run, and after
+    its final training (the final design's last training return)."""
     gens, g = [], 0
     while os.path.isfile(os.path.join(run, "generations", str(g), "generation.json")):
         with open(os.path.join(run, "generations", str(g), "generation.json")) as f:
@@ -20,6 +30,9 @@ def evolution_curve(run):
         if fit:
             best = max(best, max(fit))
         curve.append((rec["steps_total"], best))
+    fin = final_record(run)
+    if curve and fin and fin.get("fitness") is not None:
+        curve.append((curve[-1][0] + fin["steps"], max(best, fin["fitness"])))
     return curve
 
 
@@ -36,7 +49,11 @@ def train_curve(run):
 
 
 def evolution_eval(run):
-    """The mean-action return of the last generation's best species, if recorded."""
+    """The mean-action return of the final design after its final training, else of the last
+    generation's best species, if recorded."""
+    fin = final_record(run)
+    if fin and fin.get("eval"):
+        return fin["eval"]["mean_return"]
     g, last = 0, None
     while os.path.isfile(os.path.join(run, "generations", str(g), "generation.json")):
         with open(os.path.join(run, "generations", str(g), "generation.json")) as f:

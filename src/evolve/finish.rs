@@ -2,7 +2,8 @@
 //! the part of the step budget the search left (`final_fraction`). A search spreads its budget over
 //! the whole population, so each species gets a small share; the design a user takes home should
 //! get the rest. The phase runs in chunks, each a [`Job`] continuing from the last checkpoint in
-//! `final/`, so a killed run resumes it where it stopped.
+//! `final/`, so a killed run resumes it where it stopped. `final/metrics.jsonl` gathers the PPO
+//! updates of every chunk.
 
 use super::job::{Executor, Job};
 use super::run::{Event, Evolution};
@@ -66,6 +67,22 @@ fn trained_steps(dir: &Path) -> usize {
         .unwrap_or(0) as usize
 }
 
+/// Appends the chunk's PPO updates (`train.jsonl`, rewritten by every chunk) to `metrics.jsonl`,
+/// with steps counted from the start of the final training.
+fn append_metrics(dir: &Path, before: usize) -> Result<(), String> {
+    use std::io::Write;
+    let text = std::fs::read_to_string(dir.join("train.jsonl")).unwrap_or_default();
+    let p = dir.join("metrics.jsonl");
+    let mut out =
+        std::fs::OpenOptions::new().create(true).append(true).open(&p).map_err(|e| format!("{}: {e}", p.display()))?;
+    for mut v in text.lines().filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok()) {
+        let steps = v["steps"].as_u64().unwrap_or(0) + before as u64;
+        v["steps"] = steps.into();
+        writeln!(out, "{v}").map_err(|e| format!("{}: {e}", p.display()))?;
+    }
+    Ok(())
+}
+
 impl Evolution {
     /// Environment steps the final training gets after a search that used `search_steps`: the rest
     /// of the budget, or, without a budget, `final_fraction / (1 − final_fraction)` of the search.
@@ -117,6 +134,7 @@ impl Evolution {
                 seed: self.cfg.seed ^ (0xF1A1 + rec.steps as u64),
             };
             let r = exec.run(std::slice::from_ref(&job), &|_| {}).pop().ok_or("the executor returned nothing")?;
+            append_metrics(&dir, rec.steps)?;
             match r.invalid {
                 Some(why) => rec.stopped = Some(why),
                 None => {
