@@ -178,3 +178,17 @@ fn orientations_agree_with_mujoco() {
         assert!(ours.angle_to(&theirs) < 1e-6, "{compiler} {attr}: ours {ours:?} vs MuJoCo {theirs:?}");
     }
 }
+
+#[test]
+fn mirrored_limbs_get_different_attributes() {
+    // The walker's two legs are the same but for their side: a policy that makes weights from
+    // attributes would otherwise drive both legs alike.
+    let g = graph_of(&load(&root().join("assets/walker.xml")));
+    let attrs = |name: &str| g.nodes.iter().find(|n| n.name == name).unwrap().attributes.clone();
+    for part in ["hip", "knee", "ankle", "thigh", "leg", "foot"] {
+        let (l, r) = (attrs(&format!("left_{part}")), attrs(&format!("right_{part}")));
+        assert_ne!(l, r, "{part}");
+        let gap = l.iter().zip(&r).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+        assert!(gap > 0.5, "{part}: the sides differ by {gap} only");
+    }
+}

@@ -12,11 +12,11 @@ use serde::Serialize;
 use std::collections::HashMap;
 
 /// Length of A(u) for body nodes.
-pub const BODY_ATTRS: usize = 16;
+pub const BODY_ATTRS: usize = 19;
 /// Length of A(u) for the root node.
 pub const ROOT_ATTRS: usize = BODY_ATTRS + 2;
 /// Length of A(u) for joint nodes.
-pub const JOINT_ATTRS: usize = 12;
+pub const JOINT_ATTRS: usize = 15;
 /// Length of A(u) for tendon nodes.
 pub const TENDON_ATTRS: usize = 4;
 
@@ -207,8 +207,11 @@ struct Builder<'a> {
     joint_by_name: HashMap<String, usize>,
     body_by_name: HashMap<String, usize>,
     site_body: HashMap<String, usize>,
-    /// Joint info needed for A(u): node -> (joint element, cc, body pose).
-    joint_elems: Vec<(usize, &'a Element, Option<&'a str>, Pose)>,
+    /// Joint info needed for A(u): node -> (joint element, cc, body pose, anchor in the root's
+    /// frame).
+    joint_elems: Vec<(usize, &'a Element, Option<&'a str>, Pose, Vector3<f64>)>,
+    /// Each body node's pose in the root's frame.
+    frames: HashMap<usize, Pose>,
 }
 
 impl BodyGraph {
@@ -301,6 +304,7 @@ impl<'a> Builder<'a> {
             body_by_name: HashMap::new(),
             site_body: HashMap::new(),
             joint_elems: Vec::new(),
+            frames: HashMap::new(),
         }
     }
 
@@ -346,7 +350,8 @@ impl<'a> Builder<'a> {
             self.root_joint(id, j)?;
         }
         self.graph.root_kind = root_kind(&self.graph.root_joints);
-        let mut attrs = body_attrs(self.view, &c, &item.pose)?;
+        self.frames.insert(id, Pose::identity());
+        let mut attrs = body_attrs(self.view, &c, &item.pose, &Vector3::zeros())?;
         let rk = self.graph.root_kind;
         attrs.extend([(rk == RootKind::Free) as u8 as f32, (rk == RootKind::Planar) as u8 as f32]);
         self.graph.nodes[id].attributes = attrs;
@@ -384,7 +389,8 @@ impl<'a> Builder<'a> {
         let c = Contents::collect(self.view, item.elem, &item.path, cc, Pose::identity())?;
         let mj = self.next_body;
         self.next_body += 1;
-        let joint_ids: Vec<usize> = c.joints.iter().map(|j| self.joint(parent, j, item.pose)).collect();
+        let frame = self.frames.get(&parent).copied().unwrap_or_else(Pose::identity).then(&item.pose);
+        let joint_ids: Vec<usize> = c.joints.iter().map(|j| self.joint(parent, j, item.pose, &frame)).collect();
         let graph_parent = joint_ids.last().copied().unwrap_or(parent);
         let id = self.add_node(NodeKind::Body, item.elem.attr("name"), Some(graph_parent), item.path.clone(), mj);
         self.register_body(id, item.elem, &c);
@@ -394,14 +400,15 @@ impl<'a> Builder<'a> {
         for j in joint_ids {
             self.graph.edges.push((j, id, EdgeKind::JointBody));
         }
-        self.graph.nodes[id].attributes = body_attrs(self.view, &c, &item.pose)?;
+        self.frames.insert(id, frame);
+        self.graph.nodes[id].attributes = body_attrs(self.view, &c, &item.pose, &frame.pos)?;
         for child in &c.bodies {
             self.body(id, child)?;
         }
         Ok(())
     }
 
-    fn joint(&mut self, parent: usize, j: &Item<'a>, body_pose: Pose) -> usize {
+    fn joint(&mut self, parent: usize, j: &Item<'a>, body_pose: Pose, frame: &Pose) -> usize {
         let mj = self.next_joint;
         self.next_joint += 1;
         let id = self.add_node(NodeKind::Joint, j.elem.attr("name"), Some(parent), j.path.clone(), mj);
@@ -409,7 +416,7 @@ impl<'a> Builder<'a> {
             self.joint_by_name.insert(n.to_string(), id);
         }
         self.graph.edges.push((parent, id, EdgeKind::BodyJoint));
-        self.joint_elems.push((id, j.elem, j.cc, body_pose.then(&j.pose)));
+        self.joint_elems.push((id, j.elem, j.cc, body_pose.then(&j.pose), frame.then(&j.pose).pos));
         id
     }
 
@@ -470,9 +477,9 @@ impl<'a> Builder<'a> {
     fn finish_joint_attrs(&mut self, doc: &Document) -> Result<()> {
         let acts: Vec<&Element> =
             doc.root.elements().into_iter().filter(|e| e.tag == "actuator").flat_map(|s| s.elements()).collect();
-        for (id, e, cc, pose) in std::mem::take(&mut self.joint_elems) {
+        for (id, e, cc, pose, at) in std::mem::take(&mut self.joint_elems) {
             let act = self.graph.actuators.iter().find(|a| a.node == id).map(|a| acts[a.index]);
-            self.graph.nodes[id].attributes = joint_attrs(self.view, e, cc, &pose, act)?;
+            self.graph.nodes[id].attributes = joint_attrs(self.view, e, cc, &pose, &at, act)?;
         }
         Ok(())
     }
@@ -516,7 +523,16 @@ pub fn norm_log(x: f64) -> f32 {
     if x <= 0.0 { -1.0 } else { ((x.log10() + 1.0) / 3.0).clamp(-1.0, 1.5) as f32 }
 }
 
-fn body_attrs(view: &View, c: &Contents, pose: &Pose) -> Result<Vec<f32>> {
+/// Where a node sits in the root's frame, `tanh(p / 0.1)` per axis: mirrored limbs (a planar
+/// walker's two legs, a fish's left and right fins), whose other attributes are the same, differ
+/// here, so a policy that generates weights from attributes can tell them apart.
+fn place(v: &mut [f32], at: &Vector3<f64>) {
+    for i in 0..3 {
+        v[i] = (at[i] / 0.1).tanh() as f32;
+    }
+}
+
+fn body_attrs(view: &View, c: &Contents, pose: &Pose, at: &Vector3<f64>) -> Result<Vec<f32>> {
     let geoms: Vec<GeomInfo> = c.geoms.iter().map(|g| GeomInfo::read(view, g.elem, g.cc)).collect::<Result<_>>()?;
     let main = geoms.iter().find(|g| g.shape != Shape::Other).or(geoms.first());
     let mut v = vec![0.0f32; BODY_ATTRS];
@@ -532,10 +548,18 @@ fn body_attrs(view: &View, c: &Contents, pose: &Pose) -> Result<Vec<f32>> {
     }
     let mass: f64 = geoms.iter().map(|g| g.mass).sum();
     v[15] = ((mass.max(1e-6)).log10() / 3.0).clamp(-2.0, 2.0) as f32;
+    place(&mut v[16..19], at);
     Ok(v)
 }
 
-fn joint_attrs(view: &View, e: &Element, cc: Option<&str>, pose: &Pose, act: Option<&Element>) -> Result<Vec<f32>> {
+fn joint_attrs(
+    view: &View,
+    e: &Element,
+    cc: Option<&str>,
+    pose: &Pose,
+    at: &Vector3<f64>,
+    act: Option<&Element>,
+) -> Result<Vec<f32>> {
     let mut v = vec![0.0f32; JOINT_ATTRS];
     let t = view.get(e, cc, "type").unwrap_or("hinge");
     v[match t {
@@ -563,6 +587,7 @@ fn joint_attrs(view: &View, e: &Element, cc: Option<&str>, pose: &Pose, act: Opt
     let first = |attr| -> Result<f64> { Ok(view.nums(e, cc, attr)?.and_then(|x| x.first().copied()).unwrap_or(0.0)) };
     v[9] = norm_log(first("damping")?);
     v[10] = norm_log(first("stiffness")?);
+    place(&mut v[12..15], at);
     Ok(v)
 }
 
