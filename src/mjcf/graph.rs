@@ -198,6 +198,9 @@ fn local_pose(view: &View, e: &Element, cc: Option<&str>) -> Result<Pose> {
     Ok(Pose { pos: Vector3::from(pos), rot: view.orientation(e, cc)? })
 }
 
+/// A joint node's element, its childclass, its body's pose and its anchor in the root's frame.
+type JointElem<'a> = (usize, &'a Element, Option<&'a str>, Pose, Vector3<f64>);
+
 /// Builds graphs; holds the running MuJoCo id counters.
 struct Builder<'a> {
     view: &'a View,
@@ -209,7 +212,7 @@ struct Builder<'a> {
     site_body: HashMap<String, usize>,
     /// Joint info needed for A(u): node -> (joint element, cc, body pose, anchor in the root's
     /// frame).
-    joint_elems: Vec<(usize, &'a Element, Option<&'a str>, Pose, Vector3<f64>)>,
+    joint_elems: Vec<JointElem<'a>>,
     /// Each body node's pose in the root's frame.
     frames: HashMap<usize, Pose>,
 }
