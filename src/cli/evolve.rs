@@ -339,20 +339,12 @@ fn drive(mut evo: Evolution, a: &SearchArgs) -> Result<i32> {
                 let f = if r.fitness.is_finite() { format!("{:.1}", r.fitness) } else { "invalid".into() };
                 b.set_message(format!("last {} {f}", r.id));
             }
-            Event::FinalProgress(f) => {
-                let line = final_line(f);
-                if b.is_hidden() { eprintln!("{line}") } else { b.println(line) }
-            }
+            Event::FinalProgress(f) => say(&b, final_line(f)),
             Event::GenerationDone(r) => {
                 b.finish_and_clear();
-                // A bar drawn nowhere (output is not a terminal) prints nothing: plain lines then.
-                if b.is_hidden() {
-                    eprintln!("{}", summary_line(r, budget, gens));
-                } else {
-                    b.println(summary_line(r, budget, gens));
-                }
+                say(&b, summary_line(r, budget, gens));
                 if let Err(e) = record(r) {
-                    b.println(format!("warning: the recording missed generation {}: {e:#}", r.generation));
+                    say(&b, format!("warning: the recording missed generation {}: {e:#}", r.generation));
                 }
             }
         }
@@ -387,6 +379,12 @@ fn drive(mut evo: Evolution, a: &SearchArgs) -> Result<i32> {
         }
     }
     Ok(0)
+}
+
+/// Prints a line above the progress bar, or on stderr when the bar is drawn nowhere (output is
+/// not a terminal: a hidden bar prints nothing).
+fn say(b: &indicatif::ProgressBar, line: String) {
+    if b.is_hidden() { eprintln!("{line}") } else { b.println(line) }
 }
 
 fn final_line(f: &crate::evolve::FinalRecord) -> String {

@@ -35,8 +35,8 @@ pub struct TrainArgs {
     /// weights fit any topology), as a child inherits its parent's policy in evolution.
     #[arg(long, conflicts_with = "resume")]
     pub init: Option<PathBuf>,
-    /// The policy network: hyper (an MLP whose per-node weights a transformer over the body
-    /// graph generates; the default), transformer (attention over the nodes' observations),
+    /// The policy network: hyper (an MLP whose per-node weights are generated from each node's
+    /// attributes; the default), transformer (attention over the nodes' observations),
     /// nervenet (the paper's NerveNet++; alias gnn), bodyshare (the transformer without attention
     /// between nodes) or mlp (a 3-layer MLP on the flat observation). Ignored with --resume.
     #[arg(long, value_enum, default_value_t = NetKind::Hyper)]

@@ -68,8 +68,10 @@ fn trained_actor(mut trainer: Trainer, species: &Species) -> Result<Actor> {
     let g = GraphTensors::new(&species.graph, trainer.net.aggregation());
     anyhow::ensure!(trainer.net.fits(&g), "the policy was trained on a robot of another shape");
     let mut h = trainer.net.zero_state(&g, 1);
+    // The weights do not change during a replay: what the network derives from them, once.
+    let plan = tch::no_grad(|| trainer.net.plan(&g));
     Ok(Box::new(move |env| {
-        let (a, h2) = trainer.act(&g, None, env, &h, false);
+        let (a, h2) = trainer.act(&g, Some(&plan), env, &h, false);
         h = h2;
         a
     }))
@@ -264,18 +266,18 @@ fn export_policy(sdir: &Path, out: &Path, doc: &Document, task: &TaskConfig) -> 
         let path = out.join("policy_mlp.safetensors");
         tch::Tensor::write_safetensors(&named, &path).with_context(|| format!("cannot write {}", path.display()))?;
     }
-    let manifest = manifest(&species, &stats, task, mlp.as_ref().map(|m| (m.layers.len(), m.node_ones)));
+    let manifest = manifest(&species, &stats, task, mlp.as_ref().map(|m| m.layers.len()));
     std::fs::write(out.join("manifest.json"), serde_json::to_string_pretty(&manifest)?)?;
     Ok(())
 }
 
-/// `manifest.json` of an exported policy; `mlp` is (layers, whether each node's features are
-/// followed by a 1) when `policy_mlp.safetensors` is written.
+/// `manifest.json` of an exported policy; `mlp_layers` is the MLP's layer count when
+/// `policy_mlp.safetensors` is written.
 fn manifest(
     species: &Species,
     stats: &checkpoint::Stats,
     task: &TaskConfig,
-    mlp: Option<(usize, bool)>,
+    mlp_layers: Option<usize>,
 ) -> serde_json::Value {
     use crate::mjcf::graph::NodeKind;
     let graph = &species.graph;
@@ -325,16 +327,12 @@ fn manifest(
         "format": "nge-policy-2",
         "nge_version": env!("CARGO_PKG_VERSION"),
         "network": stats.net,
-        "mlp": mlp.map(|(layers, ones)| serde_json::json!({
+        "mlp": mlp_layers.map(|layers| serde_json::json!({
             "file": "policy_mlp.safetensors",
             "layers": layers,
             "tensors": "policy.<i>.weight [in, out], policy.<i>.bias [out], log_std [actuators]",
             "activation": "tanh after every layer but the last",
-            "input": if ones {
-                "for each node in node order: its normalized features, then 1.0"
-            } else {
-                "for each node in node order: its normalized features"
-            },
+            "input": "for each node in node order: its normalized features",
             "output": "the Gaussian mean of each actuator, in actuator (document) order",
         })),
         "node_order": nodes,

@@ -60,11 +60,7 @@ fn write_final(dir: &Path, rec: &FinalRecord) -> Result<(), String> {
 }
 
 fn trained_steps(dir: &Path) -> usize {
-    std::fs::read_to_string(dir.join("stats.json"))
-        .ok()
-        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-        .and_then(|v| v["steps"].as_u64())
-        .unwrap_or(0) as usize
+    crate::policy::checkpoint::read_stats(dir).map_or(0, |s| s.steps)
 }
 
 /// Appends the chunk's PPO updates (`train.jsonl`, rewritten by every chunk) to `metrics.jsonl`,
@@ -121,8 +117,10 @@ impl Evolution {
                 None => return Ok(None),
             },
         };
+        // The checkpoint is the truth about the steps done (a run killed after a chunk's
+        // checkpoint but before its record resumes with the right count).
+        rec.steps = trained_steps(&dir).saturating_sub(rec.base_steps);
         while !rec.complete() {
-            let steps = CHUNK.min(rec.target_steps - rec.steps);
             let job = Job {
                 id: rec.id.clone(),
                 dir: dir.clone(),
@@ -130,24 +128,24 @@ impl Evolution {
                 net: self.cfg.net(),
                 task: self.cfg.task.clone(),
                 ppo: self.cfg.ppo.clone(),
-                steps,
-                seed: self.cfg.seed ^ (0xF1A1 + rec.steps as u64),
+                steps: CHUNK.min(rec.target_steps - rec.steps),
+                seed: super::run::seeded(self.cfg.seed, u64::MAX - 3, rec.steps as u64),
             };
             let r = exec.run(std::slice::from_ref(&job), &|_| {}).pop().ok_or("the executor returned nothing")?;
             append_metrics(&dir, rec.steps)?;
             match r.invalid {
                 Some(why) => rec.stopped = Some(why),
-                None => {
-                    rec.steps = trained_steps(&dir).saturating_sub(rec.base_steps);
-                    rec.fitness = Some(r.fitness);
-                }
+                None => rec.fitness = Some(r.fitness),
             }
-            if rec.complete() {
-                let eval = self.evaluate_dir(&dir, u64::MAX - 2, self.cfg.eval_episodes.max(2));
-                rec.eval = eval.map(|(e, _)| BestEval { id: rec.id.clone(), ..e });
-            }
+            rec.steps = trained_steps(&dir).saturating_sub(rec.base_steps);
+            rec.eval = None;
             write_final(&dir, &rec)?;
             on(Event::FinalProgress(&rec));
+        }
+        if rec.eval.is_none() {
+            let eval = self.evaluate_dir(&dir, u64::MAX - 2, self.cfg.eval_episodes.max(2));
+            rec.eval = eval.map(|(e, _)| BestEval { id: rec.id.clone(), ..e });
+            write_final(&dir, &rec)?;
         }
         Ok(Some(rec))
     }

@@ -76,7 +76,8 @@ pub struct Evolution {
     _lock: super::rundir::FolderLock,
 }
 
-fn seeded(seed: u64, a: u64, b: u64) -> u64 {
+/// A seed derived from the run's seed and two labels (generation, species index, ...).
+pub(super) fn seeded(seed: u64, a: u64, b: u64) -> u64 {
     let mut r =
         ChaCha8Rng::seed_from_u64(seed ^ a.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ b.wrapping_mul(0xBF58_476D_1CE4_E5B9));
     r.random()

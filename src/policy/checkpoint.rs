@@ -43,6 +43,13 @@ pub struct Stats {
     pub task: TaskConfig,
 }
 
+/// The `stats.json` of the checkpoint in `dir`, without loading the weights.
+pub fn read_stats(dir: &Path) -> Result<Stats, CheckpointError> {
+    let path = dir.join("stats.json");
+    let text = std::fs::read_to_string(&path).map_err(|e| io(&path, e))?;
+    serde_json::from_str(&text).map_err(|e| io(&path, e))
+}
+
 fn io(path: &Path, e: impl std::fmt::Display) -> CheckpointError {
     CheckpointError::Io { path: path.display().to_string(), message: e.to_string() }
 }
@@ -83,9 +90,7 @@ pub fn save(
 
 /// Reads a checkpoint into a trainer, with the optimizer's moments when they were saved.
 pub fn load(dir: &Path) -> Result<(Trainer, Stats), CheckpointError> {
-    let path = dir.join("stats.json");
-    let text = std::fs::read_to_string(&path).map_err(|e| io(&path, e))?;
-    let stats: Stats = serde_json::from_str(&text).map_err(|e| io(&path, e))?;
+    let stats = read_stats(dir)?;
     let mut trainer = Trainer::new(stats.net.clone(), stats.ppo.clone());
     let weights = dir.join("policy.safetensors");
     trainer.vs.load(&weights).map_err(|e| io(&weights, e))?;

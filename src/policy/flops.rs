@@ -26,10 +26,12 @@ fn forward_macs(net: &NetConfig, g: &GraphTensors, mb: f64) -> f64 {
     match net {
         NetConfig::Hyper(c) => {
             let (h, d) = (c.hidden as f64, c.context_width as f64);
-            let inputs: f64 = (0..4).map(|k| n(k) * (f(k) + 1.0)).sum();
+            // Per node, a generated row per feature and a bias row (summed once per graph).
+            let inputs: f64 = (0..4).map(|k| n(k) * f(k)).sum();
+            let rows: f64 = (0..4).map(|k| n(k) * (f(k) + 1.0)).sum();
             let per_sample = 2.0 * (inputs * h + h * h) + h * nu + h;
             let contexts = 2.0 * (0..4).map(|k| n(k) * a(k) * d).sum::<f64>();
-            let generators = 2.0 * inputs * d * h + acts * d * SLOTS as f64 * (h + 2.0);
+            let generators = 2.0 * rows * d * h + acts * d * SLOTS as f64 * (h + 2.0);
             per_sample + (contexts + generators) / mb
         }
         NetConfig::Transformer(c) => {

@@ -91,21 +91,28 @@ impl Generated {
         Generated { first, hidden, width: h }
     }
 
-    /// The first layer's weights `[Σ_k n_k (F_k + 1), hidden]` for a graph's contexts.
-    fn first_layer(&self, g: &GraphTensors, ctx: &[Tensor]) -> Tensor {
-        let blocks: Vec<Tensor> = (0..KINDS.len())
+    /// The first layer for a graph's contexts: weights `[Σ_k n_k F_k, hidden]` for the nodes'
+    /// features and a bias `[hidden]`. Each node generates a weight row per feature and one bias
+    /// row; the bias rows multiply a constant 1, so they are summed here once rather than fed a
+    /// column of ones every step.
+    fn first_layer(&self, g: &GraphTensors, ctx: &[Tensor]) -> (Tensor, Tensor) {
+        let blocks: Vec<(Tensor, i64)> = (0..KINDS.len())
             .filter(|&ki| g.counts[ki] > 0)
-            .map(|ki| self.first[ki].forward(&ctx[ki]).view([-1, self.width]))
+            .map(|ki| {
+                let f = obs::features(KINDS[ki]) as i64;
+                (self.first[ki].forward(&ctx[ki]).view([g.counts[ki], f + 1, self.width]), f)
+            })
             .collect();
-        let w = Tensor::cat(&blocks, 0);
-        let fan_in = w.size()[0] as f64;
-        let scale = 1.0 / (ctx[0].size()[1] as f64).sqrt();
-        w * (scale / fan_in.sqrt())
+        let rows: i64 = blocks.iter().map(|(b, f)| b.size()[0] * (f + 1)).sum();
+        let scale = 1.0 / ((ctx[0].size()[1] as f64).sqrt() * (rows as f64).sqrt());
+        let w: Vec<Tensor> = blocks.iter().map(|(b, f)| b.narrow(1, 0, *f).reshape([-1, self.width])).collect();
+        let bias: Vec<Tensor> = blocks.iter().map(|(b, f)| b.select(1, *f)).collect();
+        (Tensor::cat(&w, 0) * scale, Tensor::cat(&bias, 0).sum_dim_intlist(0, false, Kind::Float) * scale)
     }
 
-    /// The last hidden layer's output `[B, hidden]` for flat inputs `[B, D]`.
-    fn forward(&self, x: &Tensor, first: &Tensor) -> Tensor {
-        self.hidden.forward(&x.matmul(first).tanh()).tanh()
+    /// The last hidden layer's output `[B, hidden]` for flat features `[B, D]`.
+    fn forward(&self, x: &Tensor, (w, b): &(Tensor, Tensor)) -> Tensor {
+        self.hidden.forward(&(x.matmul(w) + b).tanh()).tanh()
     }
 }
 
@@ -182,8 +189,10 @@ pub struct GraphHyperNet {
 /// parameter version, then used for any batch.
 #[derive(Debug)]
 pub struct Generation {
-    policy_first: Tensor,
-    value_first: Tensor,
+    /// The policy's first layer: weights `[features, hidden]` and bias `[hidden]`.
+    policy_first: (Tensor, Tensor),
+    /// The value's first layer.
+    value_first: (Tensor, Tensor),
     /// `[hidden, nu]`.
     out_w: Tensor,
     /// `[nu]`.
@@ -246,7 +255,7 @@ impl GraphHyperNet {
 
     /// The policy this network is for one graph, as a plain MLP: `(weight [in, out], bias [out])`
     /// per layer (tanh after all but the last) and the log-std per actuator. Its input is, per
-    /// node in network order, the node's normalized features followed by a 1.
+    /// node in network order, the node's normalized features.
     pub fn as_mlp(&self, g: &GraphTensors) -> (Vec<(Tensor, Tensor)>, Tensor) {
         tch::no_grad(|| {
             let w = self.generate(g);
@@ -259,8 +268,8 @@ impl GraphHyperNet {
                     .as_ref()
                     .map_or_else(|| Tensor::zeros([h], (Kind::Float, Device::Cpu)), Tensor::copy),
             );
-            let zero = Tensor::zeros([h], (Kind::Float, Device::Cpu));
-            (vec![(w.policy_first, zero), hidden, (w.out_w.contiguous(), w.out_b)], w.log_std)
+            let (first_w, first_b) = w.policy_first;
+            (vec![(first_w, first_b), hidden, (w.out_w.contiguous(), w.out_b)], w.log_std)
         })
     }
 
@@ -272,14 +281,7 @@ impl GraphHyperNet {
     /// One step for a batch with generated weights; `hidden` is passed through.
     pub fn step_with(&self, w: &Generation, obs: &[Tensor], hidden: &Tensor) -> Step {
         let b = obs[0].size()[0];
-        let flat: Vec<Tensor> = obs
-            .iter()
-            .filter(|o| o.size()[1] > 0)
-            .map(|o| {
-                let ones = Tensor::ones([b, o.size()[1], 1], (Kind::Float, Device::Cpu));
-                Tensor::cat(&[o, &ones], 2).view([b, -1])
-            })
-            .collect();
+        let flat: Vec<Tensor> = obs.iter().filter(|o| o.numel() > 0).map(|o| o.view([b, -1])).collect();
         let x = Tensor::cat(&flat, 1);
         let hp = self.policy.forward(&x, &w.policy_first);
         let mean = hp.matmul(&w.out_w) + &w.out_b;

@@ -1,5 +1,6 @@
-//! The policy a trainer holds: the graph transformer (the default, NGE and ESS-BodyShare), the
-//! paper's NerveNet++ graph network, or the MLP baseline (ESS-Sims, RGS), behind one `step`.
+//! The policy a trainer holds: the graph hypernetwork (the default, NGE), the graph transformer
+//! (and, without attention, ESS-BodyShare), the paper's NerveNet++, or the MLP baseline
+//! (ESS-Sims, RGS), behind one `step`.
 
 use super::gnn::{Aggregation, GnnConfig, GraphTensors, NerveNet, Step};
 use super::hyper::{GraphHyperNet, HyperConfig};
@@ -111,18 +112,18 @@ impl Net {
     }
 
     /// The policy for one graph as a plain MLP, for running it outside nge: layers of
-    /// `(weight [in, out], bias [out])` with tanh between them, the log-std per actuator, and
-    /// whether each node's features are followed by a 1 in the input. `None` for the networks
+    /// `(weight [in, out], bias [out])` with tanh between them and the log-std per actuator; its
+    /// input is every node's features in node order. `None` for the networks
     /// that are no MLP for a fixed graph (transformer, nervenet).
     pub fn as_mlp(&self, vs: &tch::nn::VarStore, g: &GraphTensors) -> Option<PlainMlp> {
         match self {
             Net::Hyper(n) => {
                 let (layers, log_std) = n.as_mlp(g);
-                Some(PlainMlp { layers, log_std, node_ones: true })
+                Some(PlainMlp { layers, log_std })
             }
             Net::Mlp(n) => {
                 let (layers, log_std) = n.as_mlp(vs);
-                Some(PlainMlp { layers, log_std, node_ones: false })
+                Some(PlainMlp { layers, log_std })
             }
             _ => None,
         }
@@ -146,8 +147,6 @@ pub struct PlainMlp {
     pub layers: Vec<(Tensor, Tensor)>,
     /// Log standard deviation per actuator.
     pub log_std: Tensor,
-    /// Whether each node's features are followed by a 1 in the input.
-    pub node_ones: bool,
 }
 
 /// Work a network does once per graph and weights rather than once per step.
@@ -163,8 +162,8 @@ pub enum Plan {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum NetKind {
-    /// The graph hypernetwork: an MLP whose per-node weights a graph transformer generates
-    /// (shared across topologies; the default).
+    /// The graph hypernetwork: an MLP whose per-node weights are generated from the nodes'
+    /// attributes (shared across topologies; the default).
     Hyper,
     /// The graph transformer (shared across topologies).
     Transformer,

@@ -9,12 +9,17 @@ pub const MAX_SPEED: f64 = 1e3;
 
 /// Steps `seconds` of simulated time with zero control; `Err(reason)` if the physics blew up.
 pub fn zero_control(model: &MjModel, seconds: f64) -> Result<(), String> {
-    let mut data = MjData::new(model);
-    let steps = (seconds / model.opt().timestep).ceil() as usize;
+    run_idle(&mut MjData::new(model), seconds)
+}
+
+/// Steps `data` for `seconds` of simulated time with its controls as they are (zero for a fresh
+/// `MjData`); `Err(reason)` at the first sign of unstable physics.
+fn run_idle(data: &mut MjData<&MjModel>, seconds: f64) -> Result<(), String> {
+    let steps = (seconds / data.model().opt().timestep).ceil() as usize;
     for step in 0..steps {
         data.step();
-        if let Some(reason) = instability(&data) {
-            return Err(format!("after {step} steps ({:.3} s): {reason}", data.time()));
+        if let Some(reason) = instability(data) {
+            return Err(format!("after {step} steps ({:.3} s) under zero control: {reason}", data.time()));
         }
     }
     Ok(())
@@ -29,24 +34,13 @@ pub const IDLE_SECONDS: f64 = 1.0;
 /// control from the initial pose (`Err` when the physics blows up first).
 pub fn idle_speed(model: &MjModel, root: usize) -> Result<f64, String> {
     let mut data = MjData::new(model);
-    let dt = model.opt().timestep;
-    let steps = |secs: f64| (secs / dt).ceil() as usize;
-    let run = |n: usize, data: &mut MjData<&MjModel>| -> Result<(), String> {
-        for _ in 0..n {
-            data.step();
-            if let Some(reason) = instability(data) {
-                return Err(format!("at {:.3} s under zero control: {reason}", data.time()));
-            }
-        }
-        Ok(())
-    };
-    run(steps(SETTLE_SECONDS), &mut data)?;
-    let a = data.xpos()[root];
-    run(steps(IDLE_SECONDS), &mut data)?;
-    let b = data.xpos()[root];
+    run_idle(&mut data, SETTLE_SECONDS)?;
+    let (a, t0) = (data.xpos()[root], data.time());
+    run_idle(&mut data, IDLE_SECONDS)?;
+    let (b, t1) = (data.xpos()[root], data.time());
     // Horizontal only: progress is horizontal, and a robot in a world without a floor falls.
     let d = ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt();
-    Ok(d / (steps(IDLE_SECONDS) as f64 * dt))
+    Ok(d / (t1 - t0))
 }
 
 /// Why a state is unstable, if it is.
