@@ -63,7 +63,7 @@ impl Health {
 }
 
 /// MuJoCo's row-major `xmat` as a matrix (world = R · body).
-fn rotation(m: &[f64; 9]) -> Matrix3<f64> {
+pub(crate) fn rotation(m: &[f64; 9]) -> Matrix3<f64> {
     Matrix3::from_row_slice(m)
 }
 

@@ -100,10 +100,6 @@ struct Violation {
     depth: f64,
 }
 
-fn rotation(m: &[f64; 9]) -> Matrix3<f64> {
-    Matrix3::from_row_slice(m)
-}
-
 fn pose(doc: &Document, task: &TaskConfig) -> Result<Posed, SimError> {
     let model = Arc::new(compile_doc(&compose(doc, task)?)?);
     let mut data = MjData::new(model.clone());
@@ -121,7 +117,7 @@ fn pose(doc: &Document, task: &TaskConfig) -> Result<Posed, SimError> {
                 kind: model.geom_type()[g],
                 size: model.geom_size()[g],
                 pos: Vector3::from(data.geom_xpos()[g]),
-                rot: rotation(&data.geom_xmat()[g]),
+                rot: super::health::rotation(&data.geom_xmat()[g]),
                 rbound: model.geom_rbound()[g],
                 contype: model.geom_contype()[g],
                 conaffinity: model.geom_conaffinity()[g],
