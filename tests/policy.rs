@@ -140,6 +140,38 @@ fn messages_carry_other_nodes_observations_only_with_message_passing() {
 }
 
 #[test]
+fn global_context_and_neighbour_views_reach_a_joint_in_one_step() {
+    tch::manual_seed(1);
+    let task = TaskConfig::named("walker", None).unwrap();
+    let s = Species::new(&Document::load(&assets()[1]).unwrap(), &task).unwrap();
+    let env = VecEnv::new(&s, &task, 1, 0);
+    let knee = 1 + env.layout.bodies.len() as i64 + 4;
+    // Without messages, a joint hears the root (kind 0) only through the global context and the
+    // bodies (kind 1) only through the neighbour view.
+    for (global, neighbour) in [(false, false), (true, false), (false, true)] {
+        let vs = nn::VarStore::new(Device::Cpu);
+        let config = GnnConfig {
+            message_passing: false,
+            global_context: global,
+            neighbour_obs: neighbour,
+            ..GnnConfig::default()
+        };
+        let net = NerveNet::new(&vs.root(), config);
+        let g = GraphTensors::new(&s.graph, net.config.aggregation);
+        let obs = obs_tensors(&env);
+        let hears = |kind: usize| {
+            let mut poked = obs.iter().map(|t| t.copy()).collect::<Vec<_>>();
+            let _ = poked[kind].fill_(2.0);
+            let h = net.zero_state(&g, 1);
+            let after = |o: &[Tensor]| net.step(&g, o, &h).hidden.get(0).get(knee);
+            (after(&obs) - after(&poked)).abs().sum(tch::Kind::Float).double_value(&[]) > 1e-6
+        };
+        assert_eq!(hears(0), global, "global context {global}: the knee hears the root");
+        assert_eq!(hears(1), neighbour, "neighbour view {neighbour}: the knee hears its bodies");
+    }
+}
+
+#[test]
 fn the_hidden_state_carries_across_steps() {
     tch::manual_seed(2);
     let task = TaskConfig::named("cheetah", None).unwrap();

@@ -20,6 +20,13 @@ A=assets/cheetah.xml
   --net-config "$(conf gain1 'output_gain = 1.0\n')"
 "$POL" abl-nervenet-bptt1 "$ROOT/$A" cheetah 100000 --net nervenet "${FAST[@]}" --bptt 1
 "$POL" abl-nervenet-lr1e-3 "$ROOT/$A" cheetah 100000 --net nervenet "${FAST[@]}" --lr 1e-3
+"$POL" abl-nervenet-fixedlr "$ROOT/$A" cheetah 100000 --net nervenet "${FAST[@]}" --target-kl 0
+"$POL" abl-nervenet-global "$ROOT/$A" cheetah 100000 --net nervenet "${FAST[@]}" \
+  --net-config "$(conf global 'global_context = true\n')"
+"$POL" abl-nervenet-neighbour "$ROOT/$A" cheetah 100000 --net nervenet "${FAST[@]}" \
+  --net-config "$(conf neighbour 'neighbour_obs = true\n')"
+"$POL" abl-nervenet-value-global-neighbour "$ROOT/$A" cheetah 100000 --net nervenet "${FAST[@]}" \
+  --net-config "$(conf vgn 'separate_value = true\nglobal_context = true\nneighbour_obs = true\n')"
 # The transformer over observations (attention every step), and the hypernetwork's contexts.
 "$POL" abl-transformer "$ROOT/$A" cheetah 100000 --net transformer "${FAST[@]}"
 "$POL" abl-hyper "$ROOT/$A" cheetah 100000 --net hyper "${FAST[@]}"
@@ -27,6 +34,7 @@ A=assets/cheetah.xml
   --net-config "$(conf nofourier 'fourier = 0.0\n')"
 "$POL" abl-hyper-context2 "$ROOT/$A" cheetah 100000 --net hyper "${FAST[@]}" \
   --net-config "$(conf context2 'context_layers = 2\n')"
+"$POL" abl-hyper-fixedlr "$ROOT/$A" cheetah 100000 --net hyper "${FAST[@]}" --target-kl 0
 "$POL" abl-hyper-sharedvalue "$ROOT/$A" cheetah 100000 --net hyper "${FAST[@]}" \
   --net-config "$(conf sharedvalue 'separate_value = false\n')"
 python3 "$ROOT/scripts/experiments/policy_table.py" "$OUT"/policy/abl-*

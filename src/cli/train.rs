@@ -71,6 +71,10 @@ pub struct PpoArgs {
     /// Entropy bonus weight [default: 0].
     #[arg(long)]
     pub entropy: Option<f64>,
+    /// Target KL of the adaptive learning rate (halved above 2× target, ×1.5 below half of it);
+    /// 0 keeps the learning rate fixed [default: 0.01].
+    #[arg(long)]
+    pub target_kl: Option<f64>,
     /// libtorch threads [default: 1, the fastest at these sizes].
     #[arg(long, default_value_t = 1)]
     pub threads: usize,
@@ -103,6 +107,7 @@ impl PpoArgs {
         cfg.bptt = within(self.bptt, 1, 1000, "bptt")?.unwrap_or(cfg.bptt);
         cfg.lr = real(self.lr, 1e-8, 1.0, "lr")?.unwrap_or(cfg.lr);
         cfg.entropy = real(self.entropy, 0.0, 1.0, "entropy")?.unwrap_or(cfg.entropy);
+        cfg.target_kl = real(self.target_kl, 0.0, 10.0, "target-kl")?.unwrap_or(cfg.target_kl);
         Ok(cfg)
     }
 }

@@ -58,6 +58,15 @@ pub struct GnnConfig {
     /// Orthogonal-init gain of the output MLP.
     #[serde(default = "output_gain")]
     pub output_gain: f64,
+    /// Global context: every node's input also holds the root's encoded observation Φ(o_root),
+    /// so each limb sees the body's motion without waiting for messages (off in the reference).
+    #[serde(default)]
+    pub global_context: bool,
+    /// Per-node view of the neighbours: every node's input also holds the mean of its
+    /// neighbours' encoded observations, so a joint sees the bodies it moves in the same step
+    /// (off in the reference, where that arrives one step late through the carried messages).
+    #[serde(default)]
+    pub neighbour_obs: bool,
 }
 
 fn one() -> i64 {
@@ -86,6 +95,8 @@ impl Default for GnnConfig {
             separate_value: false,
             init_log_std: init_log_std(),
             output_gain: output_gain(),
+            global_context: false,
+            neighbour_obs: false,
         }
     }
 }
@@ -306,7 +317,8 @@ impl Propagator {
             nn::linear(q, i, o, nn::LinearConfig { ws_init: nn::Init::Orthogonal { gain: 1.0 }, ..Default::default() })
         };
         let name = |k: NodeKind| format!("{k:?}").to_lowercase();
-        let x = config.obs_embed + config.attr_embed;
+        let views = 1 + config.global_context as i64 + config.neighbour_obs as i64;
+        let x = views * config.obs_embed + config.attr_embed;
         let h = config.hidden;
         Propagator {
             phi: KINDS.iter().map(|&k| lin(p / "phi" / name(k), obs_features(k), config.obs_embed)).collect(),
@@ -406,16 +418,25 @@ impl NerveNet {
     }
 
     fn inputs(&self, t: &Propagator, g: &GraphTensors, obs: &[Tensor], b: i64) -> Tensor {
-        let mut xs = Vec::new();
+        let (mut os, mut attrs) = (Vec::new(), Vec::new());
         for (ki, &n) in g.counts.iter().enumerate() {
             if n == 0 {
                 continue;
             }
-            let o = t.phi[ki].forward(&obs[ki]).tanh();
-            let a = t.zeta[ki].forward(&g.attrs[ki]).tanh().unsqueeze(0).expand([b, n, self.config.attr_embed], false);
-            xs.push(Tensor::cat(&[o, a], 2));
+            os.push(t.phi[ki].forward(&obs[ki]).tanh());
+            attrs.push(
+                t.zeta[ki].forward(&g.attrs[ki]).tanh().unsqueeze(0).expand([b, n, self.config.attr_embed], false),
+            );
         }
-        Tensor::cat(&xs, 1)
+        let o = Tensor::cat(&os, 1);
+        let mut parts = vec![o.shallow_clone(), Tensor::cat(&attrs, 1)];
+        if self.config.global_context {
+            parts.push(o.narrow(1, 0, 1).expand([b, g.nodes(), self.config.obs_embed], false));
+        }
+        if self.config.neighbour_obs {
+            parts.push(neighbour_mean(g, &o));
+        }
+        Tensor::cat(&parts, 2)
     }
 
     fn messages(&self, t: &Propagator, g: &GraphTensors, hidden: &Tensor) -> Tensor {
@@ -423,7 +444,15 @@ impl NerveNet {
         if !self.config.message_passing || g.src.size()[0] == 0 {
             return zeros;
         }
-        let m = t.message.forward(hidden).index_select(1, &g.src);
-        zeros.index_add(1, &g.dst, &m) * &g.scale
+        neighbour_mean(g, &t.message.forward(hidden))
     }
+}
+
+/// Per node, the (mean- or sum-)aggregate of `x` (`[B, N, F]`) over its neighbours.
+fn neighbour_mean(g: &GraphTensors, x: &Tensor) -> Tensor {
+    let zeros = x.zeros_like();
+    if g.src.size()[0] == 0 {
+        return zeros;
+    }
+    zeros.index_add(1, &g.dst, &x.index_select(1, &g.src)) * &g.scale
 }

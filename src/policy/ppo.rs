@@ -72,9 +72,12 @@ pub fn clipped_surrogate(ratio: &Tensor, advantages: &Tensor, clip: f64) -> Tens
     -unclipped.minimum(&clipped).mean(tch::Kind::Float)
 }
 
-/// The reference's KL-adaptive learning rate: halve above 2× target, ×1.5 below target / 2.
+/// The reference's KL-adaptive learning rate: halve above 2× target, ×1.5 below target / 2; a
+/// target of 0 (or less) keeps the rate fixed.
 pub fn adapt_lr(lr: f64, kl: f64, target: f64) -> f64 {
-    if kl > 2.0 * target {
+    if target <= 0.0 {
+        lr
+    } else if kl > 2.0 * target {
         lr / 2.0
     } else if kl < target / 2.0 {
         lr * 1.5
@@ -163,5 +166,7 @@ mod tests {
         assert_eq!(adapt_lr(3e-4, 0.03, 0.01), 1.5e-4);
         assert!((adapt_lr(3e-4, 0.001, 0.01) - 4.5e-4).abs() < 1e-12);
         assert_eq!(adapt_lr(3e-4, 0.01, 0.01), 3e-4);
+        assert_eq!(adapt_lr(3e-4, 1.0, 0.0), 3e-4, "target 0 keeps the rate fixed");
+        assert_eq!(adapt_lr(3e-4, 0.0, 0.0), 3e-4);
     }
 }
