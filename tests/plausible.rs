@@ -159,3 +159,41 @@ proptest! {
         }
     }
 }
+
+/// A fish of the bundled template with the given limbs on its torso (contacts are off in water).
+fn fish_with(limbs: &str) -> Document {
+    let xml = format!(
+        r#"<mujoco><compiler angle="degree"/>
+  <option timestep="0.004" density="5000" viscosity="0.0001" gravity="0 0 0"><flag contact="disable" gravity="disable"/></option>
+  <default><joint type="hinge" limited="true" range="-40 40" damping="2e-5" armature="1e-5"/>
+    <geom type="ellipsoid" density="1000"/><position kp="5e-4" ctrlrange="-1 1" ctrllimited="true"/></default>
+  <worldbody><body name="torso"><freejoint name="root"/>
+    <geom name="torso" size="0.012 0.03 0.01"/><site name="head" pos="0 0.03 0" size="0.002"/>
+    {limbs}
+  </body></worldbody></mujoco>"#
+    );
+    Document::parse_str(&xml, "fish").unwrap()
+}
+
+/// A flat plate on the torso at `at`, along the same axis as its neighbours.
+fn plate(name: &str, at: &str, size: &str) -> String {
+    format!(
+        r#"<body name="{name}" pos="{at}"><joint name="{name}_j" axis="1 0 0"/>
+        <geom name="{name}" pos="0.0101 -0.0229 -0.0082" zaxis="0.383 -0.869 -0.312" size="{size}"/></body>"#
+    )
+}
+
+#[test]
+fn plates_through_each_other_in_water_are_caught_and_plates_side_by_side_are_not() {
+    // With contacts off nothing collides, yet each body takes its own share of the fluid's
+    // force: a plate grown through another pushes the water twice from one place.
+    let task = TaskConfig::named("fish", None).unwrap();
+    let one = plate("limb_1", "0.0065 -0.0156 -0.0066", "0.0099 0.0022 0.0263");
+    let parent = fish_with(&one);
+    let through = fish_with(&format!("{one}{}", plate("limb_3", "0.0145 -0.0156 -0.0066", "0.016 0.004 0.045")));
+    let reasons = judge(&parent, &through, &task).unwrap();
+    assert!(reasons.iter().any(|r| r.contains("'limb_3'") && r.contains("overlaps")), "{reasons:?}");
+    // The triple tail a search from scratch found: parallel plates 3-6 mm apart, not touching.
+    let beside = fish_with(&format!("{one}{}", plate("limb_3", "0.0011 -0.0108 0.0093", "0.0127 0.0032 0.0315")));
+    assert_eq!(judge(&parent, &beside, &task).unwrap(), Vec::<String>::new());
+}

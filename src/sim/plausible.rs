@@ -7,7 +7,8 @@
 //!   a tolerance relative to the thinner geom: MuJoCo would shoot the robot away;
 //! - a changed geom coincides with a geom of another body (same type, size, place and axis): a
 //!   copy landed on an existing limb, e.g. a mirrored copy on an already symmetric robot;
-//! - a changed geom overlaps a geom of a body it is not joined to, though the two do not collide,
+//! - a changed geom overlaps a geom of a body it is not joined to, though the two do not collide
+//!   (their contact bits miss each other, or the model turns contacts off, as in water),
 //!   unless the parent's own design already has such overlaps (2D robots keep both legs in one
 //!   plane) or siblings are joined at the same point (two legs from one hip);
 //! - left alone with zero control, the child still moves after settling (see
@@ -41,6 +42,9 @@ struct Geom {
     rbound: f64,
     contype: i32,
     conaffinity: i32,
+    /// Whether the model makes contacts at all (`<flag contact="disable"/>` turns them off, as in
+    /// water, where overlapping limbs would each take their own share of the fluid's force).
+    contacts: bool,
 }
 
 impl Geom {
@@ -71,8 +75,9 @@ impl Geom {
         similar && near && axis(self).dot(&axis(o)).abs() > 0.95
     }
 
+    /// Whether MuJoCo makes contacts between the two (never when the model turns contacts off).
     fn collides_with(&self, o: &Geom) -> bool {
-        (self.contype & o.conaffinity) != 0 || (o.contype & self.conaffinity) != 0
+        self.contacts && ((self.contype & o.conaffinity) != 0 || (o.contype & self.conaffinity) != 0)
     }
 }
 
@@ -106,6 +111,7 @@ fn pose(doc: &Document, task: &TaskConfig) -> Result<Posed, SimError> {
     data.forward();
     let name = |b: usize| model.id_to_name(MjtObjBase::mjOBJ_BODY, b).map(str::to_string);
     let mut index_in_body = vec![0usize; model.nbody() as usize];
+    let contacts = model.opt().disableflags & MjtDisableBit::mjDSBL_CONTACT as i32 == 0;
     let geoms = (0..model.ngeom() as usize)
         .map(|g| {
             let body = model.geom_bodyid()[g] as usize;
@@ -121,6 +127,7 @@ fn pose(doc: &Document, task: &TaskConfig) -> Result<Posed, SimError> {
                 rbound: model.geom_rbound()[g],
                 contype: model.geom_contype()[g],
                 conaffinity: model.geom_conaffinity()[g],
+                contacts,
             }
         })
         .collect();
