@@ -135,6 +135,8 @@ class Episode:
         self.model, self.data = model, mujoco.MjData(model)
         self.task, self.derived = manifest["task"], manifest["task_derived"]
         self.root = manifest["observation"]["root_body"]
+        # Action k drives MuJoCo actuator ctrl_index[k]; actuators on other top-level bodies stay 0.
+        self.ctrl_index = [a["index"] for a in manifest["actuators"]]
         self.axis = {"x": 0, "y": 1}[self.task["axis"]]
         progress = self.task["progress"]
         self.subtree = isinstance(progress, dict) and "subtree-velocity" in progress
@@ -173,7 +175,7 @@ class Episode:
     def step(self, action):
         m, d = self.model, self.data
         cost = 0.0
-        for k, a in enumerate(np.asarray(action, dtype=np.float64)):
+        for k, a in zip(self.ctrl_index, np.asarray(action, dtype=np.float64)):
             a = a if math.isfinite(a) else 0.0
             if m.actuator_ctrllimited[k]:
                 lo, hi = m.actuator_ctrlrange[k]

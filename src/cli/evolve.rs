@@ -8,7 +8,7 @@ use crate::policy::train::PpoConfig;
 use crate::sim::TaskConfig;
 use anyhow::{Context, Result, anyhow, bail};
 use clap::Args;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::Mutex;
 
 /// Starting points for every setting a search has; a flag still overrides each.
@@ -269,8 +269,8 @@ pub fn run_finetune(a: FinetuneArgs) -> Result<i32> {
     }
     let task = a.search.task_config(&a.task)?;
     let doc = Document::load(&a.file)?;
-    let base = a.file.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    let doc = doc.flattened().with_absolute_asset_dirs(base);
+    // The run's species name the robot's mesh and texture files by absolute path.
+    let doc = doc.relocated(None);
     crate::sim::Species::new(&doc, &task).with_context(|| format!("{} cannot be simulated", a.file.display()))?;
     let space = match (&a.space, crate::templates::get(&a.task)) {
         (Some(p), _) => DesignSpace::load(p)?,

@@ -138,15 +138,31 @@ pub fn inspect(a: InspectArgs) -> Result<i32> {
     for (a, b, k) in &graph.edges {
         println!("  edge {a} - {b} {k:?}");
     }
+    for h in &graph.held {
+        let name = h.name.clone().unwrap_or(format!("#{}", h.index));
+        println!("  held actuator {name} ({}): not on the robot; kept, its control stays 0", h.target);
+    }
     Ok(0)
+}
+
+/// The folder a written file's references are relative to.
+fn output_dir(output: &Path) -> &Path {
+    output.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."))
 }
 
 /// `nge flatten FILE -o OUT`.
 pub fn flatten(a: FlattenArgs) -> Result<i32> {
     let doc = load(&a.file)?;
-    sim::compile_file(&a.file)?;
-    let flat = doc.flattened();
+    let before = sim::stats(&sim::compile_file(&a.file)?);
+    let flat = doc.relocated(Some(output_dir(&a.output)));
     write_atomic(&a.output, flat.to_xml().as_bytes())?;
+    let after = sim::compile_file(&a.output)
+        .map(|m| sim::stats(&m))
+        .context("the flattened file does not compile (a bug in nge: please report it)")?;
+    anyhow::ensure!(
+        (before.nbody, before.njnt, before.ngeom, before.nu) == (after.nbody, after.njnt, after.ngeom, after.nu),
+        "the flattened file compiles to another model (a bug in nge: please report it)"
+    );
     println!("wrote {}", a.output.display());
     Ok(0)
 }
@@ -203,7 +219,7 @@ pub fn mutate(a: MutateArgs) -> Result<i32> {
         crate::sim::plausible::mutate_chain_plausibly(&doc, &space, req, a.count, &task, &mut rng)?
     };
     sim::compile_doc(&out).context("the mutated robot does not compile (a bug in nge: please report it)")?;
-    write_atomic(&a.output, out.to_xml().as_bytes())?;
+    write_atomic(&a.output, out.relocated(Some(output_dir(&a.output))).to_xml().as_bytes())?;
     if a.json {
         println!("{}", serde_json::to_string(&serde_json::json!({ "output": a.output, "mutations": log }))?);
     } else {

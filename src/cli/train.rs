@@ -121,7 +121,7 @@ pub fn run(a: TrainArgs) -> Result<i32> {
     super::ensure_usage((1..=4096).contains(&a.envs), "--envs must be in 1..=4096")?;
     let (species, task) = a.robot.load()?;
     anyhow::ensure!(
-        species.model.nu() > 0,
+        !species.graph.actuators.is_empty(),
         "{}: the robot has no actuator: there is nothing to train",
         a.robot.file.display()
     );

@@ -48,7 +48,7 @@ pub type Actor = Box<dyn FnMut(&VecEnv) -> Vec<f32>>;
 
 /// An action function for a policy name (zero, random, or a trained policy folder).
 pub fn actor(policy: &str, species: &Species, seed: u64) -> Result<Actor> {
-    let nu = species.model.nu() as usize;
+    let nu = species.graph.actuators.len();
     match policy {
         "zero" => Ok(Box::new(move |_| vec![0.0; nu])),
         "random" => {
@@ -191,7 +191,9 @@ pub fn run_export(a: ExportArgs) -> Result<i32> {
     }
     let doc = Document::load(&sdir.join("species.xml"))?;
     let composed = crate::sim::task::compose(&doc, &cfg.task)?;
-    let composed = copy_assets(composed, &a.output)?;
+    // The robot's mesh and texture files go into `<stem>_assets/` beside the output.
+    let mut composed = composed.bundled(&a.output)?;
+    composed.path = Some(a.output.clone());
     crate::sim::compile_doc(&composed)
         .context("the exported robot does not compile (a bug in nge: please report it)")?;
     super::write_atomic(&a.output, composed.to_xml().as_bytes())?;
@@ -203,42 +205,6 @@ pub fn run_export(a: ExportArgs) -> Result<i32> {
         println!("wrote the policy and its manifest to {}", out.display());
     }
     Ok(0)
-}
-
-/// Copies mesh, texture and height-field files referenced by absolute asset folders beside the
-/// output (`<stem>_assets/`) and points the compiler at them.
-fn copy_assets(mut doc: Document, output: &Path) -> Result<Document> {
-    let Some(ci) = doc.root.indexed().find(|(_, e)| e.tag == "compiler").map(|(i, _)| i) else { return Ok(doc) };
-    let crate::mjcf::Node::Element(c) = &doc.root.children[ci] else { return Ok(doc) };
-    let dirs: Vec<(String, PathBuf)> = ["meshdir", "texturedir"]
-        .iter()
-        .filter_map(|a| c.attr(a).map(|v| (a.to_string(), PathBuf::from(v))))
-        .filter(|(_, p)| p.is_absolute())
-        .collect();
-    if dirs.is_empty() {
-        return Ok(doc);
-    }
-    let stem = output.file_stem().map(|s| s.to_string_lossy().to_string()).unwrap_or_default();
-    let rel = format!("{stem}_assets");
-    let dest = output.parent().unwrap_or(Path::new(".")).join(&rel);
-    std::fs::create_dir_all(&dest).with_context(|| format!("cannot create {}", dest.display()))?;
-    for e in doc.root.descendants() {
-        let Some(file) = e.attr("file") else { continue };
-        let key = if e.tag == "mesh" || e.tag == "skin" || e.tag == "hfield" { "meshdir" } else { "texturedir" };
-        let Some((_, base)) = dirs.iter().find(|d| d.0 == key) else { continue };
-        let src = base.join(file);
-        let dst = dest.join(file);
-        if let Some(p) = dst.parent() {
-            std::fs::create_dir_all(p)?;
-        }
-        std::fs::copy(&src, &dst).with_context(|| format!("cannot copy {}", src.display()))?;
-    }
-    if let crate::mjcf::Node::Element(c) = &mut doc.root.children[ci] {
-        for (attr, _) in &dirs {
-            c.set_attr(attr, rel.clone());
-        }
-    }
-    Ok(doc)
 }
 
 /// Writes the policy files and `manifest.json` (schema `nge-policy-2`, in the README): the graph

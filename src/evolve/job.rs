@@ -92,7 +92,7 @@ fn train_species(job: &Job) -> Result<Outcome, String> {
     tch::manual_seed(job.seed as i64);
     let doc = Document::load(&job.dir.join("species.xml")).map_err(|e| e.to_string())?;
     let species = Species::new(&doc, &job.task).map_err(|e| e.to_string())?;
-    if species.model.nu() == 0 {
+    if species.graph.actuators.is_empty() {
         return Err("the robot has no actuator".into());
     }
     species.check_idle(&job.task)?;

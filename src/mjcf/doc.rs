@@ -426,24 +426,3 @@ fn qualified(ns: Option<&str>, name: &str, n: roxmltree::Node) -> String {
         _ => name.to_string(),
     }
 }
-
-impl Document {
-    /// A copy whose `<compiler>` names absolute mesh and texture folders, so the XML can be
-    /// compiled from memory and still find its assets. Only for compiling; never written back.
-    pub fn with_absolute_asset_dirs(&self, base: &Path) -> Document {
-        let mut doc = self.clone();
-        let idx = doc.root.indexed().find(|(_, e)| e.tag == "compiler").map(|(i, _)| i);
-        let idx = idx.unwrap_or_else(|| {
-            doc.root.children.insert(0, Node::Element(Element::new("compiler")));
-            0
-        });
-        let Node::Element(c) = &mut doc.root.children[idx] else { return doc };
-        let base = std::fs::canonicalize(base).unwrap_or_else(|_| base.to_path_buf());
-        let asset = c.remove_attr("assetdir");
-        for attr in ["meshdir", "texturedir"] {
-            let rel = c.attr(attr).map(str::to_string).or_else(|| asset.clone()).unwrap_or_default();
-            c.set_attr(attr, base.join(rel).display().to_string());
-        }
-        doc
-    }
-}

@@ -97,6 +97,18 @@ pub struct ActuatorOutput {
     pub node: usize,
 }
 
+/// An actuator on a body that is not part of the robot (a second top-level body parked beside
+/// it): kept in the model, never driven by the policy; its control stays 0.
+#[derive(Debug, Clone, Serialize)]
+pub struct HeldActuator {
+    /// MuJoCo's actuator id (document order).
+    pub index: usize,
+    /// Name, if any.
+    pub name: Option<String>,
+    /// What it acts on, as written (`joint="..."`).
+    pub target: String,
+}
+
 /// A joint of the root body (not a node of its own).
 #[derive(Debug, Clone, Serialize)]
 pub struct RootJoint {
@@ -117,8 +129,10 @@ pub struct BodyGraph {
     pub nodes: Vec<GraphNode>,
     /// Undirected edges (a, b, kind).
     pub edges: Vec<(usize, usize, EdgeKind)>,
-    /// One entry per actuator, in MuJoCo's actuator order.
+    /// One entry per actuator that drives the robot, in MuJoCo's actuator order.
     pub actuators: Vec<ActuatorOutput>,
+    /// Actuators on other top-level bodies: not the policy's, their control held at 0.
+    pub held: Vec<HeldActuator>,
     /// How the root moves.
     pub root_kind: RootKind,
     /// The root body's joints.
@@ -210,6 +224,8 @@ struct Builder<'a> {
     joint_by_name: HashMap<String, usize>,
     body_by_name: HashMap<String, usize>,
     site_body: HashMap<String, usize>,
+    /// `joint:NAME`, `body:NAME`, `site:NAME` of the top-level bodies that are not the robot.
+    elsewhere: std::collections::HashSet<String>,
     /// Joint info needed for A(u): node -> (joint element, cc, body pose, anchor in the root's
     /// frame).
     joint_elems: Vec<JointElem<'a>>,
@@ -295,6 +311,7 @@ impl<'a> Builder<'a> {
             nodes: Vec::new(),
             edges: Vec::new(),
             actuators: Vec::new(),
+            held: Vec::new(),
             root_kind: RootKind::Fixed,
             root_joints: Vec::new(),
         };
@@ -306,6 +323,7 @@ impl<'a> Builder<'a> {
             joint_by_name: HashMap::new(),
             body_by_name: HashMap::new(),
             site_body: HashMap::new(),
+            elsewhere: Default::default(),
             joint_elems: Vec::new(),
             frames: HashMap::new(),
         }
@@ -336,6 +354,12 @@ impl<'a> Builder<'a> {
             Contents::collect(view, item.elem, &item.path, item.elem.attr("childclass").or(item.cc), Pose::identity())?;
         self.next_body += 1;
         self.next_joint += c.joints.len();
+        let named = |kind: &str, items: &[Item]| {
+            items.iter().filter_map(|i| i.elem.attr("name")).map(|n| format!("{kind}:{n}")).collect::<Vec<_>>()
+        };
+        self.elsewhere.extend(item.elem.attr("name").map(|n| format!("body:{n}")));
+        self.elsewhere.extend(named("joint", &c.joints));
+        self.elsewhere.extend(named("site", &c.sites));
         for b in &c.bodies {
             self.skip_static(view, b)?;
         }
@@ -428,11 +452,26 @@ impl<'a> Builder<'a> {
         let acts: Vec<&Element> = sections.flat_map(|s| s.elements()).collect();
         let tendons = tendon_elements(doc);
         for (index, a) in acts.into_iter().enumerate() {
-            let node = self.actuator_node(a, &tendons)?;
             let name = a.attr("name").map(str::to_string);
-            self.graph.actuators.push(ActuatorOutput { index, name, tag: a.tag.clone(), node });
+            match self.actuator_node(a, &tendons) {
+                Ok(node) => self.graph.actuators.push(ActuatorOutput { index, name, tag: a.tag.clone(), node }),
+                Err(e) => match self.elsewhere_target(a) {
+                    Some(target) => self.graph.held.push(HeldActuator { index, name, target }),
+                    None => return Err(e),
+                },
+            }
         }
         Ok(())
+    }
+
+    /// `attr="value"` when the actuator acts on a joint, body or site of another top-level body.
+    fn elsewhere_target(&self, a: &Element) -> Option<String> {
+        [("joint", "joint"), ("jointinparent", "joint"), ("body", "body"), ("site", "site"), ("cranksite", "site")]
+            .into_iter()
+            .find_map(|(attr, kind)| {
+                let v = a.attr(attr)?;
+                self.elsewhere.contains(&format!("{kind}:{v}")).then(|| format!("{attr}=\"{v}\""))
+            })
     }
 
     fn actuator_node(&mut self, a: &Element, tendons: &[(usize, &'a Element)]) -> Result<usize> {

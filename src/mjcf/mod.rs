@@ -1,8 +1,9 @@
 //! MJCF documents: reading (roxmltree, with file:line:col in every error and limits against hostile
 //! input), `<include>` resolution, the computed view of defaults and compiler settings, writing
-//! (quick-xml), the body graph, the design space and the four mutation operators. Knows nothing of
+//! (quick-xml), file references (meshes, textures) resolved as MuJoCo does, the body graph, the design space and the four mutation operators. Knows nothing of
 //! MuJoCo or torch: MuJoCo compiles what this module writes, in `sim`.
 
+pub mod assets;
 pub mod doc;
 pub mod error;
 pub mod geom;

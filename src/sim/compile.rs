@@ -68,11 +68,7 @@ pub fn compile_file(path: &Path) -> Result<MjModel, SimError> {
 /// Compiles an in-memory document (includes must be flattened; asset paths resolve against the
 /// document's own folder).
 pub fn compile_doc(doc: &Document) -> Result<MjModel, SimError> {
-    let flat = if doc.has_includes() { doc.flattened() } else { doc.clone() };
-    let written = match doc.base_dir() {
-        Some(dir) => flat.with_absolute_asset_dirs(&dir),
-        None => flat,
-    };
+    let written = doc.relocated(None);
     let xml = written.to_xml();
     MjModel::from_xml_string(&xml).map_err(|e| {
         let message = error_text(e);

@@ -81,6 +81,8 @@ pub struct VecEnv {
     t: Vec<usize>,
     ep_return: Vec<f64>,
     ctrl_range: Vec<Option<(f64, f64)>>,
+    /// Per action: the MuJoCo actuator it drives.
+    ctrl_index: Vec<usize>,
     action_dt: f64,
     health: super::health::Health,
     /// Observation after the last step (after the reset, for environments that finished).
@@ -109,9 +111,11 @@ impl VecEnv {
     /// `envs` environments of a species, reset with seed `seed`.
     pub fn new(species: &Species, task: &TaskConfig, envs: usize, seed: u64) -> VecEnv {
         let model = species.model.clone();
-        let nu = model.nu() as usize;
-        let ctrl_range = (0..nu)
-            .map(|i| {
+        // The policy drives the robot's actuators; those on other top-level bodies stay at 0.
+        let ctrl_index: Vec<usize> = species.graph.actuators.iter().map(|a| a.index).collect();
+        let ctrl_range = ctrl_index
+            .iter()
+            .map(|&i| {
                 model.actuator_ctrllimited()[i]
                     .then(|| (model.actuator_ctrlrange()[i][0], model.actuator_ctrlrange()[i][1]))
             })
@@ -126,6 +130,7 @@ impl VecEnv {
             t: vec![0; envs],
             ep_return: vec![0.0; envs],
             ctrl_range,
+            ctrl_index,
             action_dt: task.action_dt(model.opt().timestep),
             health: super::health::Health::new(&model, task, layout.root_body),
             obs: ObsBuffers::new(&layout, envs),
@@ -205,7 +210,7 @@ impl VecEnv {
         let mut cost = 0.0;
         {
             let ctrl = self.datas[i].ctrl_mut();
-            for (k, (&a, range)) in action.iter().zip(&self.ctrl_range).enumerate() {
+            for ((&a, range), &k) in action.iter().zip(&self.ctrl_range).zip(&self.ctrl_index) {
                 let a = a as f64;
                 let a = if a.is_finite() { a } else { 0.0 };
                 let a = range.map_or(a, |(lo, hi)| a.clamp(lo, hi));

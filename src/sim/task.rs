@@ -187,6 +187,7 @@ pub fn compose(species: &Document, task: &TaskConfig) -> Result<Document, MjcfEr
 }
 
 fn into_world(species: &Document, world: &Document) -> Result<Document, MjcfError> {
+    let robot_path = root_body_path(species)?;
     let robot = root_body(species)?;
     let mut doc = world.clone();
     doc.path = species.path.clone();
@@ -194,6 +195,7 @@ fn into_world(species: &Document, world: &Document) -> Result<Document, MjcfErro
     let (idx, parent) = template_root.split_last().expect("a body is below <worldbody>");
     if let Some(p) = doc.root.at_path_mut(parent) {
         p.children[*idx] = Node::Element(robot);
+        p.children.extend(bodies_kept_beside(species, &robot_path).into_iter().map(Node::Element));
     }
     doc.root.children.retain(|n| !matches!(n, Node::Element(e) if CARRIED.contains(&e.tag.as_str())));
     let wb = doc.root.indexed().find(|(_, e)| e.tag == "worldbody").map(|(i, _)| i).unwrap_or(0);
@@ -213,6 +215,30 @@ fn into_world(species: &Document, world: &Document) -> Result<Document, MjcfErro
         doc.root.children.insert(0, Node::Element(asset.clone()));
     }
     Ok(doc)
+}
+
+/// The species' other top-level bodies that must come along into a task's world: those with a
+/// joint (their actuators and sensors are carried) and those a carried section names.
+fn bodies_kept_beside(species: &Document, robot_path: &[usize]) -> Vec<crate::mjcf::Element> {
+    let Some((wb, worldbody)) = species.root.indexed().find(|(_, e)| e.tag == "worldbody") else { return Vec::new() };
+    let named: std::collections::HashSet<&str> = species
+        .root
+        .elements()
+        .into_iter()
+        .filter(|e| CARRIED.contains(&e.tag.as_str()))
+        .flat_map(|e| e.descendants())
+        .flat_map(|e| e.attrs.iter().map(|(_, v)| v.as_str()))
+        .collect();
+    let needed = |b: &crate::mjcf::Element| {
+        b.descendants().iter().any(|e| {
+            matches!(e.tag.as_str(), "joint" | "freejoint") || e.attr("name").is_some_and(|n| named.contains(n))
+        })
+    };
+    worldbody
+        .indexed()
+        .filter(|(i, b)| b.tag == "body" && robot_path != [wb, *i] && needed(b))
+        .map(|(_, b)| b.clone())
+        .collect()
 }
 
 fn root_body_path(doc: &Document) -> Result<Vec<usize>, MjcfError> {

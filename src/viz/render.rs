@@ -80,7 +80,7 @@ fn framing(env: &VecEnv) -> ([f64; 3], f64) {
 pub fn render(species: &Species, env: &VecEnv, shot: &Shot, output: &Path) -> Result<(), String> {
     let dir = tempfile_dir()?;
     let model = dir.join("model.xml");
-    std::fs::write(&model, species.doc.to_xml()).map_err(|e| e.to_string())?;
+    std::fs::write(&model, species.doc.relocated(None).to_xml()).map_err(|e| e.to_string())?;
     let (lookat, size) = framing(env);
     let args = serde_json::json!({
         "model": model, "output": output, "width": shot.width, "height": shot.height,
