@@ -55,6 +55,39 @@ fn an_evolution_run_records_fitness_genealogy_and_the_best_creature() {
     for what in ["/fitness/best", "/fitness/mean", "GraphNodes", "GraphEdges", "/best/", "Ellipsoids3D", "/fluid"] {
         assert!(printed.contains(what), "run.rrd lacks {what}");
     }
+    let tables = rerun_cli(&["rrd", "print", "-vvv"], &rrd);
+    for what in ["ViewBlueprint:space_origin", "[/best/follow]", "[/fitness]", "[/genealogy]"] {
+        assert!(tables.contains(what), "run.rrd's blueprint lacks {what}");
+    }
+}
+
+#[test]
+fn a_replays_view_follows_the_creature_and_its_floor_is_sized_to_it() {
+    let dir = tempdir();
+    let out = dir.path().join("cheetah.rrd");
+    ok(nge().args(["replay", assets()[2].to_str().unwrap(), "--task", "cheetah", "-o", out.to_str().unwrap()]));
+    let tables = rerun_cli(&["rrd", "print", "-vvv"], &out);
+    // The blueprint: one 3D view whose origin is the follow entity, showing everything.
+    assert!(tables.contains("StoreId(Blueprint") && tables.contains("make_active: true"), "a blueprint comes first");
+    assert!(tables.contains("[/creature/follow]") && tables.contains("[/**]"), "the 3D view follows the creature");
+    // The follow entity moves with the root (its translations change over the episode), and the
+    // floor travels with it, a few robot sizes across instead of the template's 40 m.
+    let at = tables.find("entity_path: /creature/follow ").expect("the follow entity");
+    let rows: Vec<&str> = tables[at..].lines().filter(|l| l.contains("row_")).take(50).collect();
+    let xs: std::collections::BTreeSet<&str> = rows.iter().filter_map(|r| r.rsplit('[').next()).collect();
+    assert!(xs.len() > 10, "the follow entity moves: {} distinct translations", xs.len());
+    let printed = rerun_cli(&["rrd", "print", "--verbose"], &out);
+    assert!(printed.contains("/creature/follow/floor"), "the floor is drawn under the follow entity");
+    let floor_half = floor_half_size(&tables);
+    assert!((1.0..=10.0).contains(&floor_half), "floor half-size {floor_half} m for a 1 m cheetah");
+}
+
+/// The half-size of the first floor box in a `rrd print -vvv` dump (its row's last column).
+fn floor_half_size(tables: &str) -> f32 {
+    let at = tables.find("/creature/follow/floor").expect("a floor entity");
+    let row = tables[at..].lines().find(|l| l.contains("row_") && l.contains("[[")).expect("the floor's row");
+    let last = &row[row.rfind("[[").unwrap() + 2..];
+    last.split(',').next().and_then(|x| x.trim().parse().ok()).expect("a half-size")
 }
 
 #[test]

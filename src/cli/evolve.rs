@@ -308,7 +308,7 @@ fn resume(dir: RunDir, a: &SearchArgs, task: &str) -> Result<i32> {
 fn drive(mut evo: Evolution, a: &SearchArgs) -> Result<i32> {
     let exec = LocalExecutor::new(evo.cfg.workers).map_err(|e| anyhow!(e))?;
     let sink = super::viz::sink(&evo.dir.root.join("run.rrd"), a.rerun_spawn, &a.rerun_connect);
-    let rec = crate::viz::open("nge", &sink).map_err(|e| anyhow!(e))?;
+    let rec = crate::viz::open("nge", &sink, Some(crate::viz::run_blueprint("best"))).map_err(|e| anyhow!(e))?;
     let seen = Mutex::new(Vec::new());
     let (run_dir, task) = (evo.dir.clone(), evo.cfg.task.clone());
     let record = |r: &GenerationRecord| -> Result<()> {

@@ -155,8 +155,8 @@ pub fn run(a: TrainArgs) -> Result<i32> {
     let kept = kept_metrics(&metrics_path, updates)?;
     super::write_atomic(&metrics_path, kept.iter().map(|v| format!("{v}\n")).collect::<String>().as_bytes())?;
     let mut metrics = std::fs::OpenOptions::new().append(true).open(&metrics_path)?;
-    let rec =
-        crate::viz::open("nge", &crate::viz::Sink::File(a.out.join("train.rrd"))).map_err(|e| anyhow::anyhow!(e))?;
+    let rec = crate::viz::open("nge", &crate::viz::Sink::File(a.out.join("train.rrd")), None)
+        .map_err(|e| anyhow::anyhow!(e))?;
     for v in &kept {
         crate::viz::log_update(&rec, v).map_err(|e| anyhow::anyhow!(e))?;
     }

@@ -84,7 +84,9 @@ pub fn run_replay(a: ReplayArgs) -> Result<i32> {
     if let Some(d) = a.output.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(d).with_context(|| format!("cannot create {}", d.display()))?;
     }
-    let rec = viz::open("nge", &sink(&a.output, a.rerun_spawn, &a.rerun_connect)).map_err(|e| anyhow!(e))?;
+    let rec =
+        viz::open("nge", &sink(&a.output, a.rerun_spawn, &a.rerun_connect), Some(viz::replay_blueprint("creature")))
+            .map_err(|e| anyhow!(e))?;
     let ret = viz::log_replay(&rec, "creature", &species, &task, a.seed, &mut *act).map_err(|e| anyhow!(e))?;
     rec.flush_blocking().map_err(|e| anyhow!("{e}"))?;
     if a.rerun_spawn || a.rerun_connect.is_some() {

@@ -22,9 +22,17 @@ pub enum Sink {
     Connect(String),
 }
 
-/// Opens a recording.
-pub fn open(app: &'static str, sink: &Sink) -> Result<rerun::RecordingStream, String> {
+/// Opens a recording, with a blueprint (the viewer's layout) if given.
+pub fn open(
+    app: &'static str,
+    sink: &Sink,
+    blueprint: Option<rerun::blueprint::Blueprint>,
+) -> Result<rerun::RecordingStream, String> {
     let b = rerun::RecordingStreamBuilder::new(app);
+    let b = match blueprint {
+        Some(bp) => b.with_blueprint(bp),
+        None => b,
+    };
     let r = match sink {
         Sink::File(p) => b.save(p),
         Sink::Spawn(exe) => {
@@ -34,6 +42,35 @@ pub fn open(app: &'static str, sink: &Sink) -> Result<rerun::RecordingStream, St
         Sink::Connect(url) => b.connect_grpc_opts(url.clone()),
     };
     r.map_err(|e| format!("cannot open the recording: {e}"))
+}
+
+/// The entity a creature's 3D view follows: `<top>/follow`, moved with the root body along the
+/// floor (x, y; z stays 0). The floor is drawn under it, so it travels with the creature.
+pub fn follow_path(top: &str) -> String {
+    format!("{top}/follow")
+}
+
+/// The 3D view of the creature replayed under `top`: its origin follows the creature's root, so
+/// the camera starts framed on the creature and stays with it; everything logged is shown.
+pub fn creature_view(top: &str) -> rerun::blueprint::Spatial3DView {
+    rerun::blueprint::Spatial3DView::new("creature").with_origin(follow_path(top)).with_contents(["/**"])
+}
+
+/// The layout of a replay (`nge replay`): the creature's view alone.
+pub fn replay_blueprint(top: &str) -> rerun::blueprint::Blueprint {
+    rerun::blueprint::Blueprint::new(creature_view(top))
+}
+
+/// The layout of a run's recording: the best creature's view beside the fitness and surrogate
+/// curves and the genealogy.
+pub fn run_blueprint(top: &str) -> rerun::blueprint::Blueprint {
+    use rerun::blueprint::{GraphView, Horizontal, TimeSeriesView, Vertical};
+    let plots = Vertical::new([
+        TimeSeriesView::new("fitness").with_origin("/fitness").into(),
+        TimeSeriesView::new("surrogate").with_origin("/surrogate").into(),
+        GraphView::new("genealogy").with_origin("/genealogy").into(),
+    ]);
+    rerun::blueprint::Blueprint::new(Horizontal::new([creature_view(top).into(), plots.into()]))
 }
 
 /// The `rerun` viewer executable: `$NGE_RERUN`, `rerun` on PATH, or the one set-up installed.
@@ -62,10 +99,16 @@ fn color(body: usize, rgba: [f32; 4]) -> rerun::Color {
     rerun::Color::from_unmultiplied_rgba(c[0], c[1], c[2], (rgba[3].clamp(0.1, 1.0) * 255.0) as u8)
 }
 
-/// Logs each geom's shape under `prefix/geom<i>` (at the current time): primitives, meshes from
-/// the compiled model's vertices, and planes as a floor. Height fields and SDFs are not drawn.
-/// Returns the geoms drawn.
-pub fn log_shapes(rec: &rerun::RecordingStream, prefix: &str, model: &MjModel) -> Result<Vec<usize>, String> {
+/// Logs each geom's shape under `prefix/geom<i>` (at the current time): primitives and meshes from
+/// the compiled model's vertices. A plane becomes a floor under `floor.0` (the follow entity), no
+/// larger than `floor.1` on each side. Height fields and SDFs are not drawn. Returns the geoms
+/// drawn that move (planes excluded).
+pub fn log_shapes(
+    rec: &rerun::RecordingStream,
+    prefix: &str,
+    model: &MjModel,
+    floor: (&str, f32),
+) -> Result<Vec<usize>, String> {
     let e = |x: rerun::RecordingStreamError| x.to_string();
     let mut drawn = Vec::new();
     let (types, sizes, bodies, rgbas) = (model.geom_type(), model.geom_size(), model.geom_bodyid(), model.geom_rgba());
@@ -75,9 +118,13 @@ pub fn log_shapes(rec: &rerun::RecordingStream, prefix: &str, model: &MjModel) -
         let path = format!("{prefix}/geom{i}");
         match types[i] as i32 {
             0 => {
-                let half = [if s[0] > 0.0 { s[0] } else { 10.0 }, if s[1] > 0.0 { s[1] } else { 10.0 }, 0.001];
-                let floor = rerun::Boxes3D::from_half_sizes([half]).with_colors([rerun::Color::from_rgb(90, 90, 100)]);
-                rec.log(path.as_str(), &floor.with_fill_mode(rerun::FillMode::Solid)).map_err(e)?;
+                let side = |x: f32| if x > 0.0 { x.min(floor.1) } else { floor.1 };
+                let half = [side(s[0]), side(s[1]), 0.001];
+                let plane = rerun::Boxes3D::from_half_sizes([half])
+                    .with_centers([[0.0, 0.0, -0.001]])
+                    .with_colors([rerun::Color::from_rgb(90, 90, 100)]);
+                rec.log(format!("{}/floor{i}", floor.0), &plane.with_fill_mode(rerun::FillMode::Solid)).map_err(e)?;
+                continue;
             }
             2 => rec
                 .log(
@@ -150,24 +197,41 @@ fn log_poses(rec: &rerun::RecordingStream, prefix: &str, env: &VecEnv, geoms: &[
     Ok(())
 }
 
-/// In a fluid (density > 0), a translucent volume around the robot's start (ten robot sizes).
-fn log_fluid(rec: &rerun::RecordingStream, prefix: &str, env: &VecEnv, geoms: &[usize]) -> Result<(), String> {
-    let m = env.model();
-    if m.opt().density <= 0.0 || geoms.is_empty() {
+/// The robot's size at its start: the largest distance of a geom's bounding sphere from the
+/// root body.
+fn robot_size(env: &VecEnv) -> f64 {
+    let (m, d) = (env.model(), env.data(0));
+    let root = d.xpos()[env.layout.root_body];
+    let (pos, rb, body) = (d.geom_xpos(), m.geom_rbound(), m.geom_bodyid());
+    let dist = |i: usize| (0..3).map(|k| (pos[i][k] - root[k]).powi(2)).sum::<f64>().sqrt();
+    (0..rb.len()).filter(|&i| body[i] != 0).map(|i| dist(i) + rb[i]).fold(0.01, f64::max)
+}
+
+/// In a fluid (density > 0), the water around the creature as the edges of a box three robot
+/// sizes across, travelling with it: it shows the medium without hiding the creature.
+fn log_fluid(rec: &rerun::RecordingStream, follow: &str, env: &VecEnv) -> Result<(), String> {
+    if env.model().opt().density <= 0.0 {
         return Ok(());
     }
-    let d = env.data(0);
-    let (pos, rb) = (d.geom_xpos(), m.geom_rbound());
-    let size = geoms.iter().map(|&i| pos[i].iter().map(|x| x.abs()).fold(0.0, f64::max) + rb[i]).fold(0.01, f64::max);
-    let half = (10.0 * size) as f32;
+    let half = (1.5 * robot_size(env)) as f32;
     let water = rerun::Boxes3D::from_half_sizes([[half, half, half]])
-        .with_colors([rerun::Color::from_unmultiplied_rgba(60, 120, 200, 40)])
-        .with_fill_mode(rerun::FillMode::Solid);
-    rec.log(format!("{prefix}/fluid"), &water).map_err(|e| e.to_string())
+        .with_colors([rerun::Color::from_unmultiplied_rgba(60, 120, 200, 120)])
+        .with_fill_mode(rerun::FillMode::MajorWireframe);
+    rec.log(format!("{follow}/fluid"), &water).map_err(|e| e.to_string())
+}
+
+/// Moves the follow entity to the root body's place along the floor (z kept at 0 on land, the
+/// root's height in a fluid, where there is no floor).
+fn log_follow(rec: &rerun::RecordingStream, follow: &str, env: &VecEnv) -> Result<(), String> {
+    let p = env.data(0).xpos()[env.layout.root_body];
+    let z = if env.model().opt().density > 0.0 { p[2] } else { 0.0 };
+    rec.log(follow, &rerun::Transform3D::from_translation([p[0] as f32, p[1] as f32, z as f32]))
+        .map_err(|e| e.to_string())
 }
 
 /// Replays one episode of a species under `prefix` on the `sim_time` timeline (seconds); `act`
-/// gives the actions for the current observations. Returns the episode's return.
+/// gives the actions for the current observations. The follow entity of the views
+/// ([`follow_path`] of `prefix`'s first segment) moves with the root. Returns the episode's return.
 pub fn log_replay(
     rec: &rerun::RecordingStream,
     prefix: &str,
@@ -179,11 +243,14 @@ pub fn log_replay(
     let mut env = VecEnv::new(species, task, 1, seed);
     let dt = task.action_dt(species.model.opt().timestep);
     rec.set_duration_secs("sim_time", 0.0);
-    let geoms = log_shapes(rec, prefix, &species.model)?;
-    log_fluid(rec, prefix, &env, &geoms)?;
+    let follow = follow_path(prefix.split('/').next().unwrap_or(prefix));
+    let floor = (5.0 * robot_size(&env)).max(1.0) as f32;
+    let geoms = log_shapes(rec, prefix, &species.model, (&follow, floor))?;
+    log_fluid(rec, &follow, &env)?;
     let mut t = 0usize;
     while env.episodes.is_empty() && env.invalid.is_none() {
         rec.set_duration_secs("sim_time", t as f64 * dt);
+        log_follow(rec, &follow, &env)?;
         log_poses(rec, prefix, &env, &geoms)?;
         let a = act(&env);
         env.step(&a);
