@@ -14,7 +14,7 @@ MUJOCO_VERSION=3.17.0
 RERUN_VERSION=0.36.3
 PY_PKGS_NODEPS="torch==$TORCH_VERSION nvidia-cuda-runtime==13.0.96 nvidia-cuda-cupti==13.0.85"
 PY_PKGS="mujoco==$MUJOCO_VERSION rerun-sdk==$RERUN_VERSION"
-DEBIAN_PKGS="build-essential pkg-config ca-certificates libmujoco-samples libgl1 libegl1 libosmesa6 fonts-dejavu-core"
+DEBIAN_PKGS="build-essential pkg-config ca-certificates libmujoco-samples libgl1 libegl1 libosmesa6 fonts-dejavu-core chromium procps"
 STAMP="$VENV/.nge-stamp"
 STAMP_TEXT="$PY_PKGS_NODEPS $PY_PKGS"
 

@@ -66,7 +66,7 @@ pub enum Command {
     Replay(viz::ReplayArgs),
     /// Open the Rerun viewer on a run directory, an .rrd file, or an XML robot (replayed first).
     #[command(
-        after_help = "Examples:\n  nge view runs/fish\n  nge view replay.rrd\n  nge view assets/walker.xml --task walker"
+        after_help = "Examples:\n  nge view runs/fish\n  nge view replay.rrd\n  nge view assets/walker.xml --task walker\n  nge view runs/fish --web --port 9090   # headless machine: open the printed URL in a browser"
     )]
     View(viz::ViewArgs),
     /// Write a species of a run as standalone MJCF (and its policy with a manifest).

@@ -108,6 +108,13 @@ pub struct ViewArgs {
     /// For an XML robot: zero, random or a trained policy folder.
     #[arg(long, default_value = "zero")]
     pub policy: String,
+    /// Serve the recording with Rerun's web viewer instead of opening a window (for machines
+    /// without a display): prints the URL to open in a browser; Ctrl-C stops the server.
+    #[arg(long)]
+    pub web: bool,
+    /// With --web: the web viewer's HTTP port; the recording is served over gRPC on the next one.
+    #[arg(long, default_value_t = 9090, requires = "web")]
+    pub port: u16,
 }
 
 /// `nge view RUN_DIR|FILE.rrd|FILE.xml`.
@@ -132,8 +139,32 @@ pub fn run_view(a: ViewArgs) -> Result<i32> {
         out
     };
     let exe = viz::viewer().context("no Rerun viewer found: run scripts/setup.sh, or set NGE_RERUN")?;
-    let status = std::process::Command::new(&exe).arg(&rrd).status().with_context(|| format!("cannot start {exe}"))?;
+    let mut cmd = std::process::Command::new(&exe);
+    if a.web {
+        let grpc = a.port.checked_add(1).context("--port must be below 65535")?;
+        cmd.arg("--serve-web").arg(&rrd).args(["--web-viewer-port", &a.port.to_string(), "--port", &grpc.to_string()]);
+        println!("open {} in a browser", web_url(a.port, grpc));
+        println!(
+            "(from another machine: ssh -L {0}:localhost:{0} -L {1}:localhost:{1} this-host; Ctrl-C stops)",
+            a.port, grpc
+        );
+    } else {
+        let display = ["DISPLAY", "WAYLAND_DISPLAY"].iter().any(|v| std::env::var_os(v).is_some_and(|x| !x.is_empty()));
+        anyhow::ensure!(
+            display || std::env::var_os("NGE_RERUN").is_some(),
+            "no display to open the viewer's window on (DISPLAY and WAYLAND_DISPLAY are unset): \
+             use `nge view {} --web` and open the printed URL in a browser",
+            a.target.display()
+        );
+        cmd.arg(&rrd);
+    }
+    let status = cmd.status().with_context(|| format!("cannot start {exe}"))?;
     Ok(if status.success() { 0 } else { 1 })
+}
+
+/// The address a browser opens for the web viewer on `port` reading the recording served on `grpc`.
+pub fn web_url(port: u16, grpc: u16) -> String {
+    format!("http://localhost:{port}/?url=rerun%2Bhttp%3A%2F%2Flocalhost%3A{grpc}%2Fproxy")
 }
 
 /// `nge export`.
