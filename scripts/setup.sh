@@ -12,9 +12,10 @@ VENV="$NGE_HOME/venv"
 TORCH_VERSION=2.13.0
 MUJOCO_VERSION=3.17.0
 RERUN_VERSION=0.36.3
+RAY_VERSION=2.60.0
 PY_PKGS_NODEPS="torch==$TORCH_VERSION nvidia-cuda-runtime==13.0.96 nvidia-cuda-cupti==13.0.85"
-PY_PKGS="mujoco==$MUJOCO_VERSION rerun-sdk==$RERUN_VERSION"
-DEBIAN_PKGS="build-essential pkg-config ca-certificates libmujoco-samples libgl1 libegl1 libosmesa6 fonts-dejavu-core chromium procps"
+PY_PKGS="mujoco==$MUJOCO_VERSION rerun-sdk==$RERUN_VERSION ray==$RAY_VERSION"
+DEBIAN_PKGS="build-essential pkg-config ca-certificates libmujoco-samples libgl1 libegl1 libosmesa6 fonts-dejavu-core chromium procps slurm-wlm munge"
 STAMP="$VENV/.nge-stamp"
 STAMP_TEXT="$PY_PKGS_NODEPS $PY_PKGS"
 
@@ -37,14 +38,14 @@ debian_packages() {
 
 python_venv() {
   if [ -f "$STAMP" ] && [ "$(cat "$STAMP")" = "$STAMP_TEXT" ]; then return 0; fi
-  step "installing torch $TORCH_VERSION (CPU libraries), mujoco $MUJOCO_VERSION, rerun-sdk $RERUN_VERSION into $VENV"
+  step "installing torch $TORCH_VERSION (CPU libraries), mujoco $MUJOCO_VERSION, rerun-sdk $RERUN_VERSION, ray $RAY_VERSION into $VENV"
   mkdir -p "$NGE_HOME" || fail "cannot create $NGE_HOME (set NGE_HOME to a writable folder)"
   if [ ! -x "$VENV/bin/python" ]; then
     python3 -m venv "$VENV" || fail "python3 -m venv failed (install python3-venv)"
   fi
   "$VENV/bin/pip" install -q --upgrade pip || fail "pip upgrade failed"
   # shellcheck disable=SC2086
-  "$VENV/bin/pip" install -q $PY_PKGS || fail "pip install mujoco rerun-sdk failed"
+  "$VENV/bin/pip" install -q $PY_PKGS || fail "pip install mujoco rerun-sdk ray failed"
   # torch's CUDA dependencies are left out on purpose: libtorch_cpu needs only cudart and cupti.
   # Installed last, so pip's check of the other packages never sees torch's missing (unneeded)
   # dependencies.

@@ -2,7 +2,7 @@
 //! population from the user's robot), both resumable, with a progress display per generation.
 
 use super::train::PpoArgs;
-use crate::evolve::{Event, Evolution, GenerationRecord, LocalExecutor, Method, Pruning, RunConfig, RunDir};
+use crate::evolve::{Event, Evolution, Executor, GenerationRecord, LocalExecutor, Method, Pruning, RunConfig, RunDir};
 use crate::mjcf::{BodyGraph, DesignSpace, Document, View};
 use crate::policy::train::PpoConfig;
 use crate::sim::TaskConfig;
@@ -147,6 +147,104 @@ pub struct SearchArgs {
     /// PPO settings.
     #[command(flatten)]
     pub ppo: PpoArgs,
+    /// Where species are trained.
+    #[command(flatten)]
+    pub cluster: ClusterArgs,
+}
+
+/// Where the species' jobs run: this machine, a Slurm cluster or a Ray cluster.
+#[derive(Debug, Clone, Args)]
+pub struct ClusterArgs {
+    /// local: threads on this machine (--workers); slurm: one `sbatch --array` per generation
+    /// (the run folder must be on a file system the nodes share); ray: Ray tasks (no shared file
+    /// system needed).
+    #[arg(long, value_enum, default_value_t = ExecutorKind::Local)]
+    pub executor: ExecutorKind,
+    /// Slurm: the partition to submit to.
+    #[arg(long)]
+    pub partition: Option<String>,
+    /// Slurm: more sbatch arguments, e.g. "--time=02:00:00 --mem=2G".
+    #[arg(long, allow_hyphen_values = true)]
+    pub slurm_args: Option<String>,
+    /// Slurm: most array tasks running at once.
+    #[arg(long)]
+    pub max_jobs: Option<usize>,
+    /// Ray: the cluster's address (default: a local Ray started for the run).
+    #[arg(long)]
+    pub ray_address: Option<String>,
+    /// The nge binary the nodes run (default: this one; give a path on the shared file system).
+    #[arg(long)]
+    pub nge_binary: Option<PathBuf>,
+    /// Submissions of a failed job after the first (Slurm), retries of a lost task (Ray).
+    #[arg(long, default_value_t = 2)]
+    pub retries: usize,
+}
+
+/// The executors.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ExecutorKind {
+    /// Threads on this machine.
+    Local,
+    /// A Slurm cluster (sbatch, squeue, scancel on PATH).
+    Slurm,
+    /// A Ray cluster (through python/nge_ray.py and the set-up's venv).
+    Ray,
+}
+
+impl ClusterArgs {
+    /// The executor these flags ask for; `workers` sizes the local one.
+    pub fn executor(&self, workers: usize) -> Result<Box<dyn Executor>> {
+        let nge = match &self.nge_binary {
+            Some(p) => std::path::absolute(p)?,
+            None => std::env::current_exe().context("cannot find this nge binary")?,
+        };
+        Ok(match self.executor {
+            ExecutorKind::Local => Box::new(LocalExecutor::new(workers).map_err(|e| anyhow!(e))?),
+            ExecutorKind::Slurm => {
+                let extra = self.slurm_args.as_deref().unwrap_or("").split_whitespace().map(str::to_string).collect();
+                let cfg = crate::evolve::slurm::SlurmConfig {
+                    partition: self.partition.clone(),
+                    extra,
+                    max_jobs: self.max_jobs,
+                    nge,
+                    retries: self.retries,
+                    poll: std::time::Duration::from_secs(2),
+                };
+                Box::new(crate::evolve::slurm::SlurmExecutor::new(cfg).map_err(|e| anyhow!(e))?)
+            }
+            ExecutorKind::Ray => {
+                let cfg =
+                    crate::evolve::ray::RayConfig { address: self.ray_address.clone(), nge, retries: self.retries };
+                Box::new(crate::evolve::ray::RayExecutor::new(cfg).map_err(|e| anyhow!(e))?)
+            }
+        })
+    }
+}
+
+/// `nge job ...`.
+#[derive(Debug, clap::Subcommand)]
+pub enum JobCommand {
+    /// Trains one species as its job file says and writes result.json beside it (exit 0 also
+    /// for an invalid species: the reason is in the result; non-zero when the job cannot run).
+    #[command(after_help = "Example:\n  nge job run runs/fish/generations/.3.tmp/s00042/job.json")]
+    Run(JobRunArgs),
+}
+
+/// `nge job run JOB.json`.
+#[derive(Debug, Args)]
+pub struct JobRunArgs {
+    /// The job file (written by the executor into the species' folder).
+    pub job: PathBuf,
+}
+
+/// `nge job run JOB.json`.
+pub fn run_job_file(a: JobRunArgs) -> Result<i32> {
+    tch::set_num_threads(1);
+    let job = crate::evolve::job::read_job(&a.job)?;
+    let r = crate::evolve::job::run_and_record(&job)?;
+    let what = r.invalid.as_deref().map_or(format!("fitness {:.3}", r.fitness), |w| format!("invalid: {w}"));
+    println!("{}: {} steps, {what}", job.id, r.steps);
+    Ok(0)
 }
 
 /// `nge evolve`.
@@ -306,7 +404,7 @@ fn resume(dir: RunDir, a: &SearchArgs, task: &str) -> Result<i32> {
 }
 
 fn drive(mut evo: Evolution, a: &SearchArgs) -> Result<i32> {
-    let exec = LocalExecutor::new(evo.cfg.workers).map_err(|e| anyhow!(e))?;
+    let exec = a.cluster.executor(evo.cfg.workers)?;
     let sink = super::viz::sink(&evo.dir.root.join("run.rrd"), a.rerun_spawn, &a.rerun_connect);
     let rec = crate::viz::open("nge", &sink, Some(crate::viz::run_blueprint("best"))).map_err(|e| anyhow!(e))?;
     let seen = Mutex::new(Vec::new());
@@ -340,6 +438,7 @@ fn drive(mut evo: Evolution, a: &SearchArgs) -> Result<i32> {
                 b.set_message(format!("last {} {f}", r.id));
             }
             Event::FinalProgress(f) => say(&b, final_line(f)),
+            Event::Queue(q) => b.set_message(q.to_string()),
             Event::GenerationDone(r) => {
                 b.finish_and_clear();
                 say(&b, summary_line(r, budget, gens));
@@ -349,7 +448,7 @@ fn drive(mut evo: Evolution, a: &SearchArgs) -> Result<i32> {
             }
         }
     };
-    let history = evo.run(&exec, &on).map_err(|e| anyhow!(e))?;
+    let history = evo.run(exec.as_ref(), &on).map_err(|e| anyhow!(e))?;
     let best = history
         .iter()
         .filter_map(|r| r.best().map(|b| (r.generation, b)))

@@ -87,6 +87,9 @@ pub enum Command {
     /// Benchmarks (JSON with --json).
     #[command(subcommand)]
     Bench(simulate::BenchCommand),
+    /// One species job, as the cluster executors run it on a node.
+    #[command(subcommand)]
+    Job(evolve::JobCommand),
 }
 
 /// Runs the command line; returns the process exit code.
@@ -109,6 +112,7 @@ pub fn main() -> i32 {
         Command::Bench(simulate::BenchCommand::Sim(a)) => simulate::run_bench_sim(a),
         Command::Bench(simulate::BenchCommand::Policy(a)) => simulate::run_bench_policy(a),
         Command::Bench(simulate::BenchCommand::Train(a)) => simulate::run_bench_train(a),
+        Command::Job(evolve::JobCommand::Run(a)) => evolve::run_job_file(a),
     };
     match result {
         Ok(code) => code,

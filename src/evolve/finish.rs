@@ -131,7 +131,8 @@ impl Evolution {
                 steps: CHUNK.min(rec.target_steps - rec.steps),
                 seed: super::run::seeded(self.cfg.seed, u64::MAX - 3, rec.steps as u64),
             };
-            let r = exec.run(std::slice::from_ref(&job), &|_| {}).pop().ok_or("the executor returned nothing")?;
+            let r =
+                exec.run(std::slice::from_ref(&job), &|_| {}, &|_| {})?.pop().ok_or("the executor returned nothing")?;
             append_metrics(&dir, rec.steps)?;
             match r.invalid {
                 Some(why) => rec.stopped = Some(why),

@@ -1,7 +1,9 @@
 //! Evaluating a species is a pure job: a species folder in (`species.xml`, optionally a policy to
 //! start from), the trained species and its fitness out. Jobs run behind an [`Executor`]; the local
-//! one runs them on a rayon pool with one libtorch thread each. Nothing here panics on a bad robot:
-//! a compile failure, unstable physics or a diverged update makes the species invalid with a reason.
+//! one runs them on a rayon pool with one libtorch thread each, the cluster ones (`slurm`, `ray`)
+//! as `nge job run FOLDER/job.json` processes that write `result.json` beside it. Nothing here
+//! panics on a bad robot: a compile failure, unstable physics or a diverged update makes the
+//! species invalid with a reason.
 
 use crate::mjcf::Document;
 use crate::policy::net::NetKind;
@@ -48,6 +50,110 @@ pub struct JobResult {
     pub updates: usize,
     /// Wall-clock seconds.
     pub secs: f64,
+}
+
+/// The job's description in its folder, as `nge job run` reads it.
+pub const JOB_FILE: &str = "job.json";
+/// What a job writes into its folder when it is done (atomically, last).
+pub const RESULT_FILE: &str = "result.json";
+
+/// Why a job file could not be read, run or written (not a species' failure: that is a result).
+#[derive(Debug, thiserror::Error)]
+pub enum JobError {
+    /// A file could not be read.
+    #[error("{path}: cannot read: {cause}")]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// The OS error.
+        cause: String,
+    },
+    /// The job file is not a job.
+    #[error("{path}: not an nge job: {message}")]
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// The parser's message.
+        message: String,
+    },
+    /// A file could not be written.
+    #[error("{path}: cannot write: {cause}")]
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// The OS error.
+        cause: String,
+    },
+}
+
+impl Job {
+    /// The same job with absolute paths (a cluster node may start in another folder).
+    pub fn absolute(&self) -> Job {
+        let abs = |p: &Path| std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf());
+        Job { dir: abs(&self.dir), init_policy: self.init_policy.as_deref().map(abs), ..self.clone() }
+    }
+
+    /// Writes `job.json` (absolute paths) into the job's folder and removes any old result; returns
+    /// the file's path.
+    pub fn write(&self) -> Result<PathBuf, JobError> {
+        let job = self.absolute();
+        let path = job.dir.join(JOB_FILE);
+        let text = serde_json::to_string_pretty(&job)
+            .map_err(|e| JobError::Parse { path: path.clone(), message: e.to_string() })?;
+        let _ = std::fs::remove_file(job.dir.join(RESULT_FILE));
+        super::rundir::write_atomic(&path, text.as_bytes())
+            .map_err(|e| JobError::Write { path: path.clone(), cause: e.to_string() })?;
+        Ok(path)
+    }
+
+    /// The result already in the job's folder when that folder ran exactly this job (its
+    /// `job.json` says so and `result.json` is complete): what a resumed generation reuses.
+    pub fn finished(&self) -> Option<JobResult> {
+        let on_disk: Job = read_job(&self.dir.join(JOB_FILE)).ok()?;
+        let same = serde_json::to_value(&on_disk).ok()? == serde_json::to_value(self.absolute()).ok()?;
+        same.then(|| read_result(&self.dir)).flatten()
+    }
+}
+
+/// Reads a job file.
+pub fn read_job(path: &Path) -> Result<Job, JobError> {
+    let text =
+        std::fs::read_to_string(path).map_err(|e| JobError::Read { path: path.to_path_buf(), cause: e.to_string() })?;
+    serde_json::from_str(&text).map_err(|e| JobError::Parse { path: path.to_path_buf(), message: e.to_string() })
+}
+
+/// The result a job wrote into folder `dir`, if it has finished.
+pub fn read_result(dir: &Path) -> Option<JobResult> {
+    let text = std::fs::read_to_string(dir.join(RESULT_FILE)).ok()?;
+    let mut v: serde_json::Value = serde_json::from_str(&text).ok()?;
+    // An invalid species' fitness is written as null (JSON has no −∞).
+    if !v["fitness"].is_number() {
+        v["fitness"] = serde_json::json!(0.0);
+    }
+    let mut r: JobResult = serde_json::from_value(v).ok()?;
+    if r.invalid.is_some() {
+        r.fitness = f64::NEG_INFINITY;
+    }
+    Some(r)
+}
+
+/// Runs a job and writes its `result.json` (atomically, after the trained policy), as `nge job
+/// run` does. An invalid species is a result, not an error; an error means the job could not run.
+pub fn run_and_record(job: &Job) -> Result<JobResult, JobError> {
+    let species = job.dir.join("species.xml");
+    if !species.is_file() {
+        return Err(JobError::Read { path: species, cause: "no such file".into() });
+    }
+    if let Some(p) = job.init_policy.as_ref().filter(|p| !p.join("policy.safetensors").is_file()) {
+        return Err(JobError::Read { path: p.join("policy.safetensors"), cause: "no such file".into() });
+    }
+    let r = run_job(job);
+    let path = job.dir.join(RESULT_FILE);
+    let written = r.clone();
+    let text = serde_json::to_string_pretty(&written)
+        .map_err(|e| JobError::Parse { path: path.clone(), message: e.to_string() })?;
+    super::rundir::write_atomic(&path, text.as_bytes()).map_err(|e| JobError::Write { path, cause: e.to_string() })?;
+    Ok(r)
 }
 
 /// Runs a job; never panics on the species' account.
@@ -130,8 +236,15 @@ fn train_species(job: &Job) -> Result<Outcome, String> {
 /// Runs jobs somewhere and reports each result as it arrives.
 pub trait Executor {
     /// Runs `jobs`; `done` is called once per finished job (from any thread). Results come back in
-    /// the order of `jobs`.
-    fn run(&self, jobs: &[Job], done: &(dyn Fn(&JobResult) + Sync)) -> Vec<JobResult>;
+    /// the order of `jobs`. An error means the jobs could not be run at all (the cluster refused
+    /// them, every attempt failed to start, or the user interrupted); invalid species are results.
+    /// `status` gets a line about the cluster's queue (queued / running / done) when there is one.
+    fn run(
+        &self,
+        jobs: &[Job],
+        done: &(dyn Fn(&JobResult) + Sync),
+        status: &(dyn Fn(&str) + Sync),
+    ) -> Result<Vec<JobResult>, String>;
 }
 
 /// Jobs on a local rayon pool, one libtorch thread per worker.
@@ -149,15 +262,21 @@ impl LocalExecutor {
 }
 
 impl Executor for LocalExecutor {
-    fn run(&self, jobs: &[Job], done: &(dyn Fn(&JobResult) + Sync)) -> Vec<JobResult> {
+    fn run(
+        &self,
+        jobs: &[Job],
+        done: &(dyn Fn(&JobResult) + Sync),
+        _status: &(dyn Fn(&str) + Sync),
+    ) -> Result<Vec<JobResult>, String> {
         use rayon::prelude::*;
         self.pool.install(|| {
             jobs.par_iter()
                 .with_max_len(1)
                 .map(|j| {
-                    let r = run_job(j);
+                    j.write().map_err(|e| e.to_string())?;
+                    let r = run_and_record(j).map_err(|e| e.to_string())?;
                     done(&r);
-                    r
+                    Ok(r)
                 })
                 .collect()
         })

@@ -52,6 +52,8 @@ pub enum Event<'a> {
     },
     /// A species finished training.
     SpeciesDone(&'a JobResult),
+    /// A cluster executor's queue changed (e.g. `slurm 12: 3 queued, 2 running, 11 done`).
+    Queue(&'a str),
     /// A generation was committed.
     GenerationDone(&'a GenerationRecord),
     /// A chunk of the final training of the best design was checkpointed.
@@ -135,8 +137,9 @@ impl Evolution {
     /// reached, then the final training of the best design (see [`super::finish`]). Returns the
     /// records of every complete generation.
     pub fn run(&mut self, exec: &dyn Executor, on: &(dyn Fn(Event) + Sync)) -> Result<Vec<GenerationRecord>, String> {
-        self.dir.remove_unfinished()?;
         let done = self.dir.complete_generations();
+        // The generation that was running when the run stopped keeps its finished jobs.
+        self.dir.remove_unfinished(done.last().map_or(0, |g| g + 1))?;
         let mut history: Vec<GenerationRecord> =
             done.iter().map(|&g| self.dir.read_generation(g)).collect::<Result<_, _>>()?;
         match history.last() {
@@ -230,10 +233,15 @@ impl Evolution {
         let t0 = std::time::Instant::now();
         let tmp = self.dir.generation_tmp(g);
         std::fs::create_dir_all(&tmp).map_err(|e| format!("{}: {e}", tmp.display()))?;
+        remove_strangers(&tmp, pop);
         let mut jobs = Vec::new();
         for (i, m) in pop.iter().enumerate() {
             let d = tmp.join(&m.id);
             std::fs::create_dir_all(&d).map_err(|e| format!("{}: {e}", d.display()))?;
+            // A folder left by an interrupted run keeps its result only for the same species.
+            if std::fs::read_to_string(d.join("species.xml")).is_ok_and(|old| old != m.xml) {
+                let _ = std::fs::remove_file(d.join(super::job::JOB_FILE));
+            }
             write_atomic(&d.join("species.xml"), m.xml.as_bytes()).map_err(|e| e.to_string())?;
             jobs.push(Job {
                 id: m.id.clone(),
@@ -247,7 +255,7 @@ impl Evolution {
             });
         }
         on(Event::GenerationStart { generation: g, species: jobs.len() });
-        let results = exec.run(&jobs, &|r| on(Event::SpeciesDone(r)));
+        let results = run_unfinished(exec, &jobs, &|r| on(Event::SpeciesDone(r)), &|s| on(Event::Queue(s)))?;
         let species: Vec<SpeciesRecord> = pop
             .iter()
             .zip(&results)
@@ -468,4 +476,30 @@ pub fn graph_tensors(xml: &str, task: &crate::sim::TaskConfig) -> Option<GraphTe
     let view = View::new(&composed).ok()?;
     let graph = BodyGraph::build(&composed, &view).ok()?;
     Some(GraphTensors::new(&graph, Aggregation::Mean))
+}
+
+/// Runs the jobs whose folders do not already hold their result (a generation interrupted while
+/// its jobs ran, then resumed: what finished is kept, the rest runs once more); results in the
+/// order of `jobs`.
+fn run_unfinished(
+    exec: &dyn Executor,
+    jobs: &[Job],
+    done: &(dyn Fn(&JobResult) + Sync),
+    status: &(dyn Fn(&str) + Sync),
+) -> Result<Vec<JobResult>, String> {
+    let kept: Vec<Option<JobResult>> = jobs.iter().map(Job::finished).collect();
+    kept.iter().flatten().for_each(done);
+    let todo: Vec<Job> = jobs.iter().zip(&kept).filter(|(_, k)| k.is_none()).map(|(j, _)| j.clone()).collect();
+    let mut ran = exec.run(&todo, done, status)?.into_iter();
+    kept.into_iter().map(|k| k.or_else(|| ran.next()).ok_or_else(|| "the executor lost a job".to_string())).collect()
+}
+
+/// Removes species folders of an interrupted generation that the population does not have.
+fn remove_strangers(tmp: &std::path::Path, pop: &[Member]) {
+    let Ok(rd) = std::fs::read_dir(tmp) else { return };
+    for e in rd.flatten().filter(|e| e.path().is_dir()) {
+        if !pop.iter().any(|m| *m.id == *e.file_name().to_string_lossy()) {
+            let _ = std::fs::remove_dir_all(e.path());
+        }
+    }
 }

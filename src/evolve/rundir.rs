@@ -248,12 +248,14 @@ impl RunDir {
         std::fs::rename(&tmp, &dst).map_err(|e| err(&dst, e))
     }
 
-    /// Removes unfinished generation folders (left by a killed run).
-    pub fn remove_unfinished(&self) -> Result<(), String> {
+    /// Removes unfinished generation folders (left by a killed run), except generation `keep`'s:
+    /// the one to continue, whose finished jobs are reused.
+    pub fn remove_unfinished(&self, keep: usize) -> Result<(), String> {
         let Ok(rd) = std::fs::read_dir(self.root.join("generations")) else { return Ok(()) };
+        let kept = self.generation_tmp(keep);
         for e in rd.flatten() {
             let name = e.file_name().to_string_lossy().to_string();
-            if name.starts_with('.') && name.ends_with(".tmp") {
+            if name.starts_with('.') && name.ends_with(".tmp") && e.path() != kept {
                 std::fs::remove_dir_all(e.path()).map_err(|x| err(&e.path(), x))?;
             }
         }
