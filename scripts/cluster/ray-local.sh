@@ -11,7 +11,7 @@
 # Each node runs `ray start --block` in the background, so stopping that pid stops the node.
 set -euo pipefail
 cmd="${1:-}"
-dir="${2:-${NGE_RAY_DIR:-/tmp/nge-ray}}"
+dir="$(realpath -m "${2:-${NGE_RAY_DIR:-/tmp/nge-ray}}")"
 home="${NGE_HOME:-/opt/nge}"
 ray="$home/venv/bin/ray"
 port="${NGE_RAY_PORT:-6390}"

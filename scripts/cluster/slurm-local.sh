@@ -12,7 +12,7 @@
 # no accounting, select/cons_tres with CR_CPU, one node named after the host.
 set -euo pipefail
 cmd="${1:-}"
-dir="${2:-${NGE_SLURM_DIR:-/tmp/nge-slurm}}"
+dir="$(realpath -m "${2:-${NGE_SLURM_DIR:-/tmp/nge-slurm}}")"
 conf="$dir/slurm.conf"
 die() { echo "slurm-local.sh: $*" >&2; exit 1; }
 for t in munged slurmctld slurmd sbatch sinfo; do

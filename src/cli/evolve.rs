@@ -503,11 +503,12 @@ fn summary_line(rec: &GenerationRecord, budget: Option<u64>, gens: Option<usize>
     let g_of = gens.map_or(String::new(), |g| format!("/{g}"));
     let eval = rec.best_eval.as_ref().map_or(String::new(), |e| format!(" (its mean action {:.2})", e.mean_return));
     format!(
-        "gen {}{g_of}: best {best:.2}{eval} mean {mean:.2} ({} valid of {}), steps {}{of}, {:.1} s",
+        "gen {}{g_of}: best {best:.2}{eval} mean {mean:.2} ({} valid of {}), steps {}{of}, {:.1} s (driver {:.2} s)",
         rec.generation,
         valid,
         rec.species.len(),
         rec.steps_total,
-        rec.secs
+        rec.secs,
+        rec.driver_secs
     )
 }

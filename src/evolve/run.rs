@@ -150,13 +150,15 @@ impl Evolution {
                 }
             }
         }
+        let t_pop = std::time::Instant::now();
         let mut pop = match history.last() {
             Some(last) => self.next_population(&history, last.generation)?,
             None => self.initial_population()?,
         };
+        let mut pop_secs = t_pop.elapsed().as_secs_f64();
         while !self.finished(&history) {
             let g = history.last().map_or(0, |r| r.generation + 1);
-            let rec = self.evaluate(g, &pop, &history, exec, on)?;
+            let rec = self.evaluate(g, &pop, &history, exec, on, pop_secs)?;
             self.dir.commit_generation(&rec)?;
             self.dir.append_logs(&rec)?;
             on(Event::GenerationDone(&rec));
@@ -164,7 +166,9 @@ impl Evolution {
             if self.finished(&history) {
                 break;
             }
+            let t_pop = std::time::Instant::now();
             pop = self.next_population(&history, g)?;
+            pop_secs = t_pop.elapsed().as_secs_f64();
         }
         self.train_final(&history, exec, on)?;
         Ok(history)
@@ -229,6 +233,7 @@ impl Evolution {
         history: &[GenerationRecord],
         exec: &dyn Executor,
         on: &(dyn Fn(Event) + Sync),
+        pop_secs: f64,
     ) -> Result<GenerationRecord, String> {
         let t0 = std::time::Instant::now();
         let tmp = self.dir.generation_tmp(g);
@@ -255,7 +260,9 @@ impl Evolution {
             });
         }
         on(Event::GenerationStart { generation: g, species: jobs.len() });
+        let t_exec = std::time::Instant::now();
         let results = run_unfinished(exec, &jobs, &|r| on(Event::SpeciesDone(r)), &|s| on(Event::Queue(s)))?;
+        let exec_secs = t_exec.elapsed().as_secs_f64();
         let species: Vec<SpeciesRecord> = pop
             .iter()
             .zip(&results)
@@ -284,6 +291,7 @@ impl Evolution {
             steps,
             steps_total: before + steps,
             secs: t0.elapsed().as_secs_f64(),
+            driver_secs: pop_secs + t0.elapsed().as_secs_f64() - exec_secs,
             surrogate_loss,
             best_eval: best_eval.map(|(e, _)| e),
         })

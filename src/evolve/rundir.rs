@@ -57,6 +57,11 @@ pub struct GenerationRecord {
     pub steps_total: u64,
     /// Wall-clock seconds of this generation.
     pub secs: f64,
+    /// Seconds of it the driver spent on its own work: choosing and mutating the population
+    /// (surrogate, selection, plausibility), writing the species and evaluating the best; the
+    /// rest is the executor running the jobs.
+    #[serde(default)]
+    pub driver_secs: f64,
     /// The surrogate's training loss before this generation's children were chosen.
     pub surrogate_loss: Option<f64>,
     /// The deterministic evaluation of the generation's best species (mean action, fixed seeds).
@@ -109,7 +114,7 @@ impl GenerationRecord {
         let best_eval = self.best_eval.as_ref().map(|e| e.mean_return);
         serde_json::json!({"type": "generation", "generation": self.generation, "best": best, "mean": mean,
             "worst": worst, "valid": f.len(), "invalid": self.species.len() - f.len(), "steps": self.steps,
-            "steps_total": self.steps_total, "secs": self.secs, "surrogate_loss": self.surrogate_loss,
+            "steps_total": self.steps_total, "secs": self.secs, "driver_secs": self.driver_secs, "surrogate_loss": self.surrogate_loss,
             "best_eval": best_eval})
     }
 }
