@@ -189,7 +189,8 @@ class Episode:
         v = (self.position() - before) / self.derived["action_dt"]
         if self.clip is not None:
             v = min(max(v, -self.clip), self.clip)
-        reward = 0.0 if unstable or not math.isfinite(v) else v - self.task["ctrl_cost"] * cost
+        alive = 0.0 if self.fallen() else self.task.get("alive_bonus", 0.0)
+        reward = 0.0 if unstable or not math.isfinite(v) else v - self.task["ctrl_cost"] * cost + alive
         return reward, unstable, unstable or self.fallen()
 
 

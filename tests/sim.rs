@@ -305,3 +305,22 @@ fn a_robot_that_moves_on_its_own_is_caught_and_one_at_rest_is_not() {
     let err = species(&f, &task).check_idle(&task).unwrap_err();
     assert!(err.contains("moves on its own"), "{err}");
 }
+
+#[test]
+fn the_alive_bonus_pays_each_step_that_does_not_end_in_a_fall() {
+    let walker = &assets()[1];
+    let plain = short("walker", 200);
+    let bonus = TaskConfig { alive_bonus: 1.0, ..plain.clone() };
+    let a = rollout(&species(walker, &plain), &plain, FixedPolicy::Zero, 1, 3);
+    let b = rollout(&species(walker, &bonus), &bonus, FixedPolicy::Zero, 1, 3);
+    assert_eq!(a.lengths, b.lengths, "the bonus changes no dynamics");
+    let len = a.lengths[0] as f64;
+    // A walker left alone falls before 200 steps: every step but the last is paid.
+    assert!(len < 200.0, "the idle walker falls ({len} steps)");
+    assert!(
+        (b.returns[0] - a.returns[0] - (len - 1.0)).abs() < 1e-6,
+        "{} vs {} over {len} steps",
+        b.returns[0],
+        a.returns[0]
+    );
+}

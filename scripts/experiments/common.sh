@@ -13,12 +13,15 @@ mkdir -p "$OUT"
 # Searches use nge's default preset (fast: 16 species of 4 environments, 250-step episodes, one
 # PPO update of 2000 steps per species and generation, minibatch 512, 4 epochs); a fixed design
 # is trained with the same per-species settings for the whole budget.
-printf 'episode_steps = 250\n' > "$OUT/short.toml"
+# TASK_EXTRA adds task settings to every run, searches and fixed designs alike (e.g.
+# TASK_EXTRA='alive_bonus = 1.0').
+printf 'episode_steps = 250\n%b\n' "${TASK_EXTRA:-}" > "$OUT/short.toml"
 FIXED=(--envs 4 --minibatch 512 --epochs 4 --task-config "$OUT/short.toml")
+SEARCH_TASK=(); [ -n "${TASK_EXTRA:-}" ] && SEARCH_TASK=(--task-config "$OUT/short.toml")
 run() { # run NAME ARGS...: starts or resumes one search
   local name="$1"; shift
   if [ -f "$OUT/$name/run.toml" ]; then "$NGE" "$@" --out "$OUT/$name" --resume --budget-steps "$BUDGET" --workers "$WORKERS"
-  else "$NGE" "$@" --budget-steps "$BUDGET" --workers "$WORKERS" --out "$OUT/$name"; fi
+  else "$NGE" "$@" "${SEARCH_TASK[@]}" --budget-steps "$BUDGET" --workers "$WORKERS" --out "$OUT/$name"; fi
 }
 fixed() { # fixed NAME ROBOT TASK SEED: the hand design trained alone with the budget, then evaluated
   local dir="$OUT/$1"

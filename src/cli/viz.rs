@@ -352,7 +352,7 @@ fn manifest(
         "task": task,
         "task_derived": {
             "action_dt": task.action_dt(species.model.opt().timestep),
-            "progress": "per action: (p_after - p_before) / action_dt of xpos[root] (root-velocity) or subtree_com[root] (subtree-velocity, clipped to ±clip) along the axis; reward = progress - ctrl_cost · Σ ctrl²",
+            "progress": "per action: (p_after - p_before) / action_dt of xpos[root] (root-velocity) or subtree_com[root] (subtree-velocity, clipped to ±clip) along the axis; reward = progress - ctrl_cost · Σ ctrl² + alive_bonus (when the step did not end in a fall)",
             "fallen_below_z": min_z,
             "upright": upright.map(|(up, cos)| serde_json::json!({"up_in_root_frame": up, "cos_limit": cos,
                 "rule": "fallen when (xmat[root] · up).z < cos_limit"})),

@@ -227,15 +227,17 @@ impl VecEnv {
         if let Progress::SubtreeVelocity { clip } = self.task.progress {
             v = v.clamp(-clip, clip);
         }
-        let reward = if unstable.is_some() || !v.is_finite() { 0.0 } else { v - self.task.ctrl_cost * cost };
-        self.finish_step(i, reward, unstable);
+        let fell = self.health.fallen(&self.datas[i]);
+        // The alive bonus (Gymnasium's healthy reward) pays every step that does not end in a fall.
+        let alive = if fell { 0.0 } else { self.task.alive_bonus };
+        let reward = if unstable.is_some() || !v.is_finite() { 0.0 } else { v - self.task.ctrl_cost * cost + alive };
+        self.finish_step(i, reward, unstable, fell);
     }
 
-    fn finish_step(&mut self, i: usize, reward: f64, unstable: Option<String>) {
+    fn finish_step(&mut self, i: usize, reward: f64, unstable: Option<String>, fell: bool) {
         self.rewards[i] = reward as f32;
         self.ep_return[i] += reward;
         self.t[i] += 1;
-        let fell = self.health.fallen(&self.datas[i]);
         let exploded = unstable.is_some();
         if let Some(reason) = unstable {
             self.note_explosion(reason);

@@ -57,6 +57,10 @@ pub struct TaskConfig {
     pub progress: Progress,
     /// Weight of the control cost Σa².
     pub ctrl_cost: f64,
+    /// Reward for every action after which the robot has not fallen (Gymnasium's healthy reward
+    /// for its walkers: 1); 0 by default, so standing still earns nothing.
+    #[serde(default)]
+    pub alive_bonus: f64,
     /// The episode terminates when the root falls below this height (m).
     pub fall_height: Option<f64>,
     /// The episode terminates when the root's height above the floor drops below this fraction
@@ -98,6 +102,7 @@ impl TaskConfig {
             episode_steps: 1000,
             progress: Progress::SubtreeVelocity { clip: 10.0 },
             ctrl_cost: 1e-3,
+            alive_bonus: 0.0,
             fall_height: None,
             // A walker has fallen when its root is at half its standing height or tilts past
             // 60 degrees (gymnasium's Walker2d: z < 0.8 of 1.25, |pitch| > 1 rad).
@@ -116,6 +121,7 @@ impl TaskConfig {
                 episode_steps: 1000,
                 progress: Progress::RootVelocity,
                 ctrl_cost: 0.0,
+                alive_bonus: 0.0,
                 fall_height: None,
                 fall_fraction: 0.0,
                 max_tilt_deg: never_tilts(),
