@@ -160,6 +160,19 @@ fn slurm_runs_match_the_local_executor_survive_killed_jobs_and_resume() {
     let list = resumed.join("generations/0/.slurm/jobs-0.txt");
     let reruns = std::fs::read_to_string(list).map_or(0, |t| t.lines().count());
     assert!(reruns <= 3 - kept, "only unfinished jobs were submitted after the resume ({reruns} of 3, {kept} kept)");
+    // Ctrl-C cancels the arrays and says how to go on.
+    let stopped = dir.path().join("slurm-interrupted");
+    let mut driver = spawn(search(&stopped, "3000", &short).env("SLURM_CONF", &conf).args(["--executor", "slurm"]));
+    wait_for("a running job", 120, || !job_pids(&stopped).is_empty());
+    assert!(Command::new("kill").args(["-INT", &driver.id().to_string()]).status().unwrap().success());
+    let o = driver.wait_with_output().unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--resume"), "{}", String::from_utf8_lossy(&o.stderr));
+    let queue = || {
+        let q = Command::new("squeue").args(["-h", "-o", "%i"]).env("SLURM_CONF", &conf).output().unwrap();
+        String::from_utf8_lossy(&q.stdout).trim().to_string()
+    };
+    wait_for("the cancelled array to leave the queue", 60, || queue().is_empty());
     // A binary the nodes cannot run is a clear error.
     let bad = dir.path().join("bad");
     let o = search(&bad, "100", &short)

@@ -19,6 +19,15 @@ const CART: &str = r#"<mujoco>
   <actuator><motor joint="slide" gear="5" ctrlrange="-1 1" ctrllimited="true"/></actuator>
 </mujoco>"#;
 
+/// libtorch's random generator is one per process: tests that seed it and train hold this lock,
+/// so that tests running in parallel threads do not draw from each other's sequence (which made
+/// their results depend on timing).
+static TORCH_RNG: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn torch_rng() -> std::sync::MutexGuard<'static, ()> {
+    TORCH_RNG.lock().unwrap_or_else(|p| p.into_inner())
+}
+
 fn episode_return(species: &Species, task: &TaskConfig, policy: &mut dyn FnMut(&VecEnv) -> Vec<f32>) -> f64 {
     let mut env = VecEnv::new(species, task, 1, 99);
     while env.episodes.is_empty() {
@@ -81,11 +90,13 @@ fn learns_the_cart_with(
 
 #[test]
 fn ppo_with_the_default_network_reaches_near_optimal_return_on_a_cart() {
+    let _rng = torch_rng();
     learns_the_cart(|_| NetConfig::default());
 }
 
 #[test]
 fn ppo_with_every_other_network_reaches_near_optimal_return() {
+    let _rng = torch_rng();
     use nge::policy::net::NetKind;
     for kind in [NetKind::Nervenet, NetKind::Bodyshare, NetKind::Mlp] {
         eprintln!("{kind:?}");
@@ -99,6 +110,7 @@ fn ppo_with_every_other_network_reaches_near_optimal_return() {
 
 #[test]
 fn a_stochastic_rollout_reproduces_the_training_return() {
+    let _rng = torch_rng();
     use nge::policy::train::{Acting, evaluate};
     let (mut trainer, species, task, trained, best) = learns_the_cart(|_| NetConfig::default());
     let sampled = evaluate(&mut trainer, &species, &task, 16, 7, Acting::Sample);
@@ -114,6 +126,7 @@ fn training_replays_exactly_what_the_rollout_did() {
     // Updates of 40 steps per environment against 50-step episodes: every other update starts with
     // a carried, non-zero GRU state. With the learning rate at zero the replayed log-probabilities
     // must equal the rollout's (KL 0), however the state was carried.
+    let _rng = torch_rng();
     tch::manual_seed(0);
     tch::set_num_threads(1);
     let dir = tempdir();
@@ -139,6 +152,7 @@ fn training_replays_exactly_what_the_rollout_did() {
 
 #[test]
 fn an_mlp_fits_only_its_own_graph() {
+    let _rng = torch_rng();
     let parent = Document::load(&assets()[2]).unwrap();
     let task = TaskConfig::named("cheetah", None).unwrap();
     let s = Species::new(&parent, &task).unwrap();
