@@ -162,7 +162,7 @@ fn slurm_runs_match_the_local_executor_survive_killed_jobs_and_resume() {
     assert!(reruns <= 3 - kept, "only unfinished jobs were submitted after the resume ({reruns} of 3, {kept} kept)");
     // Ctrl-C cancels the arrays and says how to go on.
     let stopped = dir.path().join("slurm-interrupted");
-    let mut driver = spawn(search(&stopped, "3000", &short).env("SLURM_CONF", &conf).args(["--executor", "slurm"]));
+    let driver = spawn(search(&stopped, "3000", &short).env("SLURM_CONF", &conf).args(["--executor", "slurm"]));
     wait_for("a running job", 120, || !job_pids(&stopped).is_empty());
     assert!(Command::new("kill").args(["-INT", &driver.id().to_string()]).status().unwrap().success());
     let o = driver.wait_with_output().unwrap();
