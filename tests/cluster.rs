@@ -221,3 +221,44 @@ fn ray_runs_match_the_local_executor_and_survive_a_lost_worker() {
     assert!(status.success(), "{err}");
     same(&local, &lost);
 }
+
+#[test]
+fn a_job_file_runs_twice_to_the_same_result_and_bad_ones_are_clear_errors() {
+    let dir = tempdir();
+    let species = dir.path().join("s00000");
+    std::fs::create_dir_all(&species).unwrap();
+    std::fs::copy(&assets()[0], species.join("species.xml")).unwrap();
+    let task = nge::sim::TaskConfig { episode_steps: 50, ..nge::sim::TaskConfig::named("fish", None).unwrap() };
+    let ppo = nge::policy::train::PpoConfig { steps_per_update: 200, envs: 2, epochs: 1, ..Default::default() };
+    let job = nge::evolve::Job {
+        id: "s00000".into(),
+        dir: species.clone(),
+        init_policy: None,
+        net: nge::policy::net::NetKind::Hyper,
+        task,
+        ppo,
+        steps: 400,
+        seed: 5,
+    };
+    let file = job.write().unwrap();
+    let run = || {
+        ok(nge().arg("job").arg("run").arg(&file));
+        let mut r: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(species.join("result.json")).unwrap()).unwrap();
+        r["secs"] = 0.into();
+        (r, std::fs::read(species.join("policy.safetensors")).unwrap())
+    };
+    let (a, b) = (run(), run());
+    assert!(a.0["fitness"].is_number() && a.0["steps"] == 400, "{}", a.0);
+    assert_eq!(a, b, "the same job gives the same result and policy");
+    // What cannot run says which file, and exits non-zero.
+    let missing = dir.path().join("nowhere/job.json");
+    let o = nge().arg("job").arg("run").arg(&missing).output().unwrap();
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("nowhere/job.json"));
+    let bad = write(dir.path(), "bad.json", "{\"id\": 3}");
+    let o = nge().arg("job").arg("run").arg(&bad).output().unwrap();
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("not an nge job"));
+    std::fs::remove_file(species.join("species.xml")).unwrap();
+    let o = nge().arg("job").arg("run").arg(&file).output().unwrap();
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("species.xml"));
+}
