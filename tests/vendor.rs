@@ -76,13 +76,15 @@ const ROBOT: &str = r#"<mujoco model="bot">
   <sensor><jointpos name="not_use_pos" joint="not_use_joint"/></sensor>
 </mujoco>"#;
 
+/// The scene: its own `<worldbody>` (light, floor and a static box) comes before the robot's.
 const SCENE: &str = r#"<mujoco model="scene">
   <compiler meshdir="robot/meshes"/>
-  <include file="robot/robot.xml"/>
   <worldbody>
     <light pos="0 0 3" dir="0 0 -1"/>
     <geom name="floor" type="plane" size="10 10 0.1"/>
+    <body name="crate" pos="3 0 0.1"><geom type="box" size="0.1 0.1 0.1"/></body>
   </worldbody>
+  <include file="robot/robot.xml"/>
 </mujoco>"#;
 
 /// The fixture in `dir`: `scene.xml` (returned) including `robot/robot.xml`, meshes in
@@ -133,7 +135,7 @@ fn flatten_and_mutate_write_into_other_folders_and_still_compile() {
     let original = mujoco_counts(&scene);
     assert_eq!(
         (original["nbody"].as_i64(), original["nmesh"].as_i64(), original["nu"].as_i64()),
-        (Some(5), Some(2), Some(3))
+        (Some(6), Some(2), Some(3))
     );
     ok(nge().args(["check", s(&scene)]));
     let flat = dir.path().join("elsewhere/deeper/flat.xml");
@@ -144,7 +146,7 @@ fn flatten_and_mutate_write_into_other_folders_and_still_compile() {
     std::fs::create_dir_all(mutant.parent().unwrap()).unwrap();
     ok(nge().args(["mutate", s(&scene), "--op", "add-node", "--seed", "3", "-o", s(&mutant)]));
     let m = mujoco_counts(&mutant);
-    assert_eq!(m["nbody"].as_i64(), Some(6), "one limb more");
+    assert_eq!(m["nbody"].as_i64(), Some(7), "one limb more");
     assert_eq!(m["nmesh"].as_i64(), Some(2));
     assert!(m["actuators"].as_array().unwrap().iter().any(|a| a == "not_use"), "the parked body's motor is kept: {m}");
     assert_eq!(m["nsensor"].as_i64(), Some(1), "and its sensor");

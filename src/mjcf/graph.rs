@@ -242,13 +242,18 @@ impl BodyGraph {
                 message: "flatten includes before building the graph".into(),
             });
         }
-        let (wb_index, worldbody) = doc
-            .root
-            .indexed()
-            .find(|(_, e)| e.tag == "worldbody")
+        // A scene may have several <worldbody> sections (its own floor, the robot's include):
+        // MuJoCo numbers their bodies in document order, as one.
+        let sections: Vec<(usize, &Element)> = doc.root.indexed().filter(|(_, e)| e.tag == "worldbody").collect();
+        let worldbody = sections
+            .first()
+            .map(|s| s.1)
             .ok_or_else(|| MjcfError::Invalid { pos: doc.root.at(), message: "the model has no <worldbody>".into() })?;
         let mut b = Builder::new(view);
-        let top = Contents::collect(view, worldbody, &[wb_index], None, Pose::identity())?;
+        let mut top = Contents::default();
+        for &(i, wb) in &sections {
+            top.bodies.extend(Contents::collect(view, wb, &[i], None, Pose::identity())?.bodies);
+        }
         let root_at = pick_root(&top);
         for (i, item) in top.bodies.iter().enumerate() {
             if Some(i) == root_at {

@@ -226,7 +226,6 @@ fn into_world(species: &Document, world: &Document) -> Result<Document, MjcfErro
 /// The species' other top-level bodies that must come along into a task's world: those with a
 /// joint (their actuators and sensors are carried) and those a carried section names.
 fn bodies_kept_beside(species: &Document, robot_path: &[usize]) -> Vec<crate::mjcf::Element> {
-    let Some((wb, worldbody)) = species.root.indexed().find(|(_, e)| e.tag == "worldbody") else { return Vec::new() };
     let named: std::collections::HashSet<&str> = species
         .root
         .elements()
@@ -240,10 +239,13 @@ fn bodies_kept_beside(species: &Document, robot_path: &[usize]) -> Vec<crate::mj
             matches!(e.tag.as_str(), "joint" | "freejoint") || e.attr("name").is_some_and(|n| named.contains(n))
         })
     };
-    worldbody
-        .indexed()
-        .filter(|(i, b)| b.tag == "body" && robot_path != [wb, *i] && needed(b))
-        .map(|(_, b)| b.clone())
+    let sections = species.root.indexed().filter(|(_, e)| e.tag == "worldbody");
+    sections
+        .flat_map(|(wb, section)| {
+            section.indexed().filter(move |(i, b)| b.tag == "body" && robot_path != [wb, *i]).map(|(_, b)| b)
+        })
+        .filter(|b| needed(b))
+        .cloned()
         .collect()
 }
 
