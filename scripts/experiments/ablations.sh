@@ -37,4 +37,13 @@ A=assets/cheetah.xml
 "$POL" abl-hyper-fixedlr "$ROOT/$A" cheetah 100000 --net hyper "${FAST[@]}" --target-kl 0
 "$POL" abl-hyper-sharedvalue "$ROOT/$A" cheetah 100000 --net hyper "${FAST[@]}" \
   --net-config "$(conf sharedvalue 'separate_value = false\n')"
-python3 "$ROOT/scripts/experiments/policy_table.py" "$OUT"/policy/abl-*
+# The decisive switches again on the walker asset.
+W=assets/walker.xml
+"$POL" ablw-nervenet "$ROOT/$W" walker 100000 --net nervenet "${FAST[@]}"
+"$POL" ablw-nervenet-value "$ROOT/$W" walker 100000 --net nervenet "${FAST[@]}" --net-config "$CFG/value.toml"
+"$POL" ablw-nervenet-global "$ROOT/$W" walker 100000 --net nervenet "${FAST[@]}" --net-config "$CFG/global.toml"
+"$POL" ablw-nervenet-neighbour "$ROOT/$W" walker 100000 --net nervenet "${FAST[@]}" --net-config "$CFG/neighbour.toml"
+"$POL" ablw-nervenet-fixedlr "$ROOT/$W" walker 100000 --net nervenet "${FAST[@]}" --target-kl 0
+"$POL" ablw-hyper "$ROOT/$W" walker 100000 --net hyper "${FAST[@]}"
+"$POL" ablw-hyper-fixedlr "$ROOT/$W" walker 100000 --net hyper "${FAST[@]}" --target-kl 0
+python3 "$ROOT/scripts/experiments/policy_table.py" "$OUT"/policy/abl-* "$OUT"/policy/ablw-*
