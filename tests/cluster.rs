@@ -201,24 +201,12 @@ fn ray_runs_match_the_local_executor_and_survive_a_lost_worker() {
     same(&local, &on_ray);
     // The extra worker node stops while jobs run on it: Ray runs them again on the head.
     let lost = dir.path().join("ray-lost");
-    let mut driver = spawn(search(&lost, "3000", &short).args(["--executor", "ray", "--ray-address", &address]));
+    let driver = spawn(search(&lost, "3000", &short).args(["--executor", "ray", "--ray-address", &address]));
     wait_for("jobs running on both nodes", 120, || ray_jobs() >= 2);
     let o = Command::new(&ray.script).arg("kill-worker").arg(&ray.dir).output().unwrap();
     assert!(o.status.success());
-    let status = driver.wait().unwrap();
-    let err = String::from_utf8_lossy(
-        &driver
-            .stderr
-            .take()
-            .map(|mut s| {
-                let mut v = Vec::new();
-                std::io::Read::read_to_end(&mut s, &mut v).unwrap();
-                v
-            })
-            .unwrap_or_default(),
-    )
-    .to_string();
-    assert!(status.success(), "{err}");
+    let o = driver.wait_with_output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     same(&local, &lost);
 }
 

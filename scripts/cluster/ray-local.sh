@@ -28,6 +28,16 @@ stop_pid() {
   rm -f "$f"
 }
 
+# started NAME: waits until the node NAME (head or worker) reports that Ray runs, or dies.
+started() {
+  for _ in $(seq 1 120); do
+    grep -q "Ray runtime started" "$dir/$1.log" 2>/dev/null && return 0
+    kill -0 "$(cat "$dir/$1.pid")" 2>/dev/null || die "the $1 did not start: $(tail -3 "$dir/$1.log")"
+    sleep 0.5
+  done
+  die "the $1 did not start within a minute: $(tail -3 "$dir/$1.log")"
+}
+
 start() {
   mkdir -p "$dir"
   local tmp="$dir/tmp"
@@ -35,19 +45,11 @@ start() {
   RAY_USAGE_STATS_ENABLED=0 "$ray" start --head --block --port="$port" --num-cpus=1 --include-dashboard=false \
     --temp-dir="$tmp" --disable-usage-stats > "$dir/head.log" 2>&1 &
   echo $! > "$dir/head.pid"
-  for _ in $(seq 1 120); do
-    grep -q "Ray runtime started" "$dir/head.log" 2>/dev/null && break
-    kill -0 "$(cat "$dir/head.pid")" 2>/dev/null || die "the head did not start: $(tail -3 "$dir/head.log")"
-    sleep 0.5
-  done
+  started head
   RAY_USAGE_STATS_ENABLED=0 "$ray" start --block --address="127.0.0.1:$port" --num-cpus=1 \
     --disable-usage-stats > "$dir/worker.log" 2>&1 &
   echo $! > "$dir/worker.pid"
-  for _ in $(seq 1 120); do
-    grep -q "Ray runtime started" "$dir/worker.log" 2>/dev/null && break
-    kill -0 "$(cat "$dir/worker.pid")" 2>/dev/null || die "the worker did not start: $(tail -3 "$dir/worker.log")"
-    sleep 0.5
-  done
+  started worker
   echo "RAY_ADDRESS=127.0.0.1:$port"
 }
 

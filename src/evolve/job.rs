@@ -149,11 +149,24 @@ pub fn run_and_record(job: &Job) -> Result<JobResult, JobError> {
     }
     let r = run_job(job);
     let path = job.dir.join(RESULT_FILE);
-    let written = r.clone();
-    let text = serde_json::to_string_pretty(&written)
-        .map_err(|e| JobError::Parse { path: path.clone(), message: e.to_string() })?;
+    let text =
+        serde_json::to_string_pretty(&r).map_err(|e| JobError::Parse { path: path.clone(), message: e.to_string() })?;
     super::rundir::write_atomic(&path, text.as_bytes()).map_err(|e| JobError::Write { path, cause: e.to_string() })?;
     Ok(r)
+}
+
+impl JobResult {
+    /// The result of a job that produced none: the species is invalid for `reason`.
+    pub fn invalid(id: &str, reason: String) -> JobResult {
+        JobResult {
+            id: id.to_string(),
+            fitness: f64::NEG_INFINITY,
+            invalid: Some(reason),
+            steps: 0,
+            updates: 0,
+            secs: 0.0,
+        }
+    }
 }
 
 /// Runs a job; never panics on the species' account.

@@ -39,6 +39,9 @@ struct Driver {
 impl RayExecutor {
     /// Starts the driver and waits until it is connected to Ray.
     pub fn new(cfg: RayConfig) -> Result<RayExecutor, String> {
+        if !cfg.nge.is_absolute() || !cfg.nge.is_file() {
+            return Err(format!("--nge-binary {}: not a file at an absolute path", cfg.nge.display()));
+        }
         let py = crate::viz::render::python();
         let mut cmd = Command::new(&py);
         cmd.arg("-c").arg(DRIVER).arg("--nge").arg(&cfg.nge).arg("--retries").arg(cfg.retries.to_string());
@@ -67,10 +70,6 @@ impl RayExecutor {
             let why = hello["error"].as_str().unwrap_or("unknown").to_string();
             let _ = child.kill();
             return Err(format!("the Ray driver could not start: {why}"));
-        }
-        if !cfg.nge.is_absolute() || !cfg.nge.is_file() {
-            let _ = child.kill();
-            return Err(format!("--nge-binary {}: not a file at an absolute path", cfg.nge.display()));
         }
         Ok(RayExecutor { driver: Mutex::new(Driver { child, stdin, lines }) })
     }
@@ -122,14 +121,7 @@ impl Executor for RayExecutor {
                 }
                 Some("failed") if results[key].is_none() => {
                     let why = msg["error"].as_str().unwrap_or("unknown");
-                    let r = JobResult {
-                        id: jobs[key].id.clone(),
-                        fitness: f64::NEG_INFINITY,
-                        invalid: Some(format!("the Ray task failed: {why}")),
-                        steps: 0,
-                        updates: 0,
-                        secs: 0.0,
-                    };
+                    let r = JobResult::invalid(&jobs[key].id, format!("the Ray task failed: {why}"));
                     done(&r);
                     results[key] = Some(r);
                     finished += 1;

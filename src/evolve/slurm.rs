@@ -124,8 +124,8 @@ impl SlurmExecutor {
         Ok(id)
     }
 
-    /// Array tasks of `id` still queued or running (`squeue`), by task index; `None` when squeue
-    /// failed (the controller is busy: try again).
+    /// How many tasks of array `id` are queued and how many running (`squeue`); `None` when
+    /// squeue failed (the controller is busy: try again).
     fn alive(id: &str) -> Option<(usize, usize)> {
         let out = Command::new("squeue").args(["-h", "-r", "-j", id, "-o", "%T"]).output().ok()?;
         if !out.status.success() {
@@ -264,16 +264,12 @@ impl Executor for SlurmExecutor {
             .zip(results)
             .zip(&failures)
             .map(|((j, r), &n)| {
-                r.unwrap_or_else(|| JobResult {
-                    id: j.id.clone(),
-                    fitness: f64::NEG_INFINITY,
-                    invalid: Some(format!(
+                r.unwrap_or_else(|| {
+                    let why = format!(
                         "the Slurm task failed {n} times without a result (see {}/slurm-*.out)",
                         folder.display()
-                    )),
-                    steps: 0,
-                    updates: 0,
-                    secs: 0.0,
+                    );
+                    JobResult::invalid(&j.id, why)
                 })
             })
             .collect())

@@ -42,9 +42,6 @@ struct Geom {
     rbound: f64,
     contype: i32,
     conaffinity: i32,
-    /// Whether the model makes contacts at all (`<flag contact="disable"/>` turns them off, as in
-    /// water, where overlapping limbs would each take their own share of the fluid's force).
-    contacts: bool,
 }
 
 impl Geom {
@@ -75,9 +72,8 @@ impl Geom {
         similar && near && axis(self).dot(&axis(o)).abs() > 0.95
     }
 
-    /// Whether MuJoCo makes contacts between the two (never when the model turns contacts off).
     fn collides_with(&self, o: &Geom) -> bool {
-        self.contacts && ((self.contype & o.conaffinity) != 0 || (o.contype & self.conaffinity) != 0)
+        (self.contype & o.conaffinity) != 0 || (o.contype & self.conaffinity) != 0
     }
 }
 
@@ -86,6 +82,9 @@ struct Posed {
     model: Arc<MjModel>,
     data: MjData<Arc<MjModel>>,
     geoms: Vec<Geom>,
+    /// Whether the model makes contacts at all (`<flag contact="disable"/>` turns them off, as in
+    /// water, where overlapping limbs would each take their own share of the fluid's force).
+    contacts: bool,
 }
 
 /// The kinds of violation, in the words of the report.
@@ -111,7 +110,6 @@ fn pose(doc: &Document, task: &TaskConfig) -> Result<Posed, SimError> {
     data.forward();
     let name = |b: usize| model.id_to_name(MjtObjBase::mjOBJ_BODY, b).map(str::to_string);
     let mut index_in_body = vec![0usize; model.nbody() as usize];
-    let contacts = model.opt().disableflags & MjtDisableBit::mjDSBL_CONTACT as i32 == 0;
     let geoms = (0..model.ngeom() as usize)
         .map(|g| {
             let body = model.geom_bodyid()[g] as usize;
@@ -127,11 +125,11 @@ fn pose(doc: &Document, task: &TaskConfig) -> Result<Posed, SimError> {
                 rbound: model.geom_rbound()[g],
                 contype: model.geom_contype()[g],
                 conaffinity: model.geom_conaffinity()[g],
-                contacts,
             }
         })
         .collect();
-    Ok(Posed { model, data, geoms })
+    let contacts = model.opt().disableflags & MjtDisableBit::mjDSBL_CONTACT as i32 == 0;
+    Ok(Posed { model, data, geoms, contacts })
 }
 
 impl Posed {
@@ -178,7 +176,11 @@ impl Posed {
                     out.push(Violation { kind: Kind::LandsOn, a, b, depth: ga.thickness() });
                     continue;
                 }
-                if ga.collides_with(gb) || self.joined(ga, gb) || (changed.is_some() && is_changed(b) && b < a) {
+                // Without contacts nothing collides: an overlap is only an overlap.
+                if (self.contacts && ga.collides_with(gb))
+                    || self.joined(ga, gb)
+                    || (changed.is_some() && is_changed(b) && b < a)
+                {
                     continue;
                 }
                 let tol = Self::tolerance(ga, gb);
