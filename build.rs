@@ -1,7 +1,8 @@
 //! Gives the `nge` binary (and every test binary) an rpath to libtorch and libmujoco, so it runs
 //! without `LD_LIBRARY_PATH`. The paths come from `LIBTORCH` and `MUJOCO_DYNAMIC_LINK_DIR`, which
 //! `.cargo/config.toml` points at the links `scripts/setup.sh` makes; symlinks are resolved so the
-//! rpath names the machine-level install, not this checkout.
+//! rpath names the machine-level install, not this checkout. It also records the Python virtual
+//! environment that MuJoCo came from (`NGE_VENV`), where the renderer, the viewer and Ray live.
 
 use std::path::{Path, PathBuf};
 
@@ -14,9 +15,20 @@ fn main() {
         None => missing("LIBTORCH"),
     }
     match std::env::var_os("MUJOCO_DYNAMIC_LINK_DIR") {
-        Some(dir) => rpath(&mujoco_dir(Path::new(&dir))),
+        Some(dir) => {
+            let lib = mujoco_dir(Path::new(&dir));
+            rpath(&lib);
+            venv(&lib);
+        }
         None => missing("MUJOCO_DYNAMIC_LINK_DIR"),
     }
+}
+
+/// Tells the crate (`NGE_VENV`) which Python virtual environment holds the MuJoCo it links: the
+/// same environment has the renderer's `mujoco` module, `rerun` and `ray`.
+fn venv(lib: &Path) {
+    let venv = lib.ancestors().find(|a| a.join("pyvenv.cfg").is_file());
+    println!("cargo:rustc-env=NGE_VENV={}", venv.map(|v| v.display().to_string()).unwrap_or_default());
 }
 
 /// The folder that really holds libmujoco (the link target's folder, when `libmujoco.so` is a link).

@@ -3,6 +3,7 @@
 
 mod common;
 use common::*;
+use nge::evolve::rundir::Lineage;
 use nge::evolve::surrogate::Surrogate;
 use nge::evolve::{GenerationRecord, Job, run_job};
 use nge::mjcf::mutate::mutate_chain;
@@ -76,6 +77,7 @@ fn nge_writes_the_run_directory_with_lineage_and_shared_policies() {
         assert_eq!(c.policy_from, c.parent, "a child starts from its parent's policy");
     }
     let survivors: Vec<_> = gens[1..].iter().flat_map(|r| &r.species).filter(|s| s.born < s.generation).collect();
+    assert!(!survivors.is_empty(), "each generation after the first has survivors");
     assert!(survivors.iter().all(|s| s.policy_from.as_deref() == Some(s.id.as_str())), "survivors keep training");
     assert!(gens[2].steps_total > gens[1].steps_total && gens[1].steps_total > gens[0].steps_total);
     let genealogy = std::fs::read_to_string(run.join("genealogy.jsonl")).unwrap();
@@ -99,6 +101,7 @@ fn every_baseline_runs_in_the_same_loop() {
         let gens = generations(&dir.path().join(method));
         assert_eq!(gens.len(), 2, "{method}");
         let second = &gens[1].species;
+        assert!(second.len() >= 2 && second.iter().any(|s| s.born == 1), "{method}: a second generation with children");
         match method {
             "rgs" => assert!(second.iter().all(|s| s.born == 1 && s.parent.is_none() && s.policy_from.is_none())),
             "ess-sims" => assert!(second.iter().all(|s| s.policy_from.is_none()), "ess-sims retrains from scratch"),
@@ -244,7 +247,7 @@ fn finetune_starts_from_the_users_robot_and_keep_topology_only_perturbs() {
         .args(["--envs", "2", "--steps-per-generation", "100", "--generations", "2", "--epochs", "1"])
         .args(["--task-config", short.to_str().unwrap(), "--out", out.to_str().unwrap()]));
     let gens = generations(&out);
-    assert_eq!(gens[0].species[0].mutation, "start");
+    assert_eq!(gens[0].species[0].mutation, Lineage::Start);
     let nodes = |g: usize, id: &str| {
         let d = Document::load(&out.join("generations").join(g.to_string()).join(id).join("species.xml")).unwrap();
         d.root.descendants().into_iter().filter(|e| e.tag == "body").count()
@@ -253,7 +256,8 @@ fn finetune_starts_from_the_users_robot_and_keep_topology_only_perturbs() {
     for rec in &gens {
         for s in &rec.species {
             assert_eq!(nodes(rec.generation, &s.id), start, "{s:?} keeps the topology");
-            assert!(s.mutation == "start" || s.mutation.starts_with("pert-graph"), "{}", s.mutation);
+            let perturbed = matches!(s.mutation, Lineage::Mutated { op: nge::mjcf::Op::PertGraph, .. });
+            assert!(s.mutation == Lineage::Start || perturbed, "{}", s.mutation);
         }
     }
 }
@@ -269,7 +273,7 @@ fn the_surrogate_learns_to_rank_graphs_by_a_function_of_their_shape() {
     for i in 0..60 {
         let req = Request { op: Some(nge::mjcf::Op::AddNode), ..Default::default() };
         let (doc, _) = mutate_chain(&root, &space, req, 1 + i % 6, &mut rng).unwrap();
-        let g = nge::evolve::run::graph_tensors(&doc.to_xml(), &task).unwrap();
+        let g = nge::evolve::run::graph_tensors(&doc, &task).unwrap();
         let bodies = g.counts[1] as f64;
         graphs.push((g, 10.0 * bodies));
     }
@@ -307,7 +311,9 @@ fn a_robot_no_mutation_applies_to_competes_as_copies() {
         .args(["--envs", "2", "--steps-per-generation", "100", "--generations", "2", "--epochs", "1"])
         .args(["--task-config", short.to_str().unwrap(), "--out", out.to_str().unwrap()]));
     let gens = generations(&out);
-    assert!(gens.iter().flat_map(|r| &r.species).all(|s| s.mutation == "start" || s.mutation == "copy"));
+    let species: Vec<_> = gens.iter().flat_map(|r| &r.species).collect();
+    assert_eq!((gens.len(), species.len()), (2, 6), "two generations of three species");
+    assert!(species.iter().all(|s| matches!(s.mutation, Lineage::Start | Lineage::Copy)), "{species:?}");
 }
 
 #[test]
@@ -329,7 +335,7 @@ fn an_ordinary_mjcf_quadruped_trains_and_evolves_in_its_own_world() {
     let gens = generations(&out);
     assert_eq!(gens.len(), 2);
     assert!(
-        gens[0].species.iter().any(|s| s.mutation != "start" && s.mutation != "copy"),
+        gens[0].species.iter().any(|s| matches!(s.mutation, Lineage::Mutated { .. })),
         "the inferred space mutates"
     );
     assert!(gens.iter().flat_map(|r| &r.species).any(|s| s.fitness.is_some()));
@@ -414,4 +420,16 @@ fn the_best_design_is_trained_with_the_rest_of_the_budget_and_exported() {
         std::fs::read(pol.join("policy.safetensors")).unwrap(),
         std::fs::read(run.join("final/policy.safetensors")).unwrap()
     );
+}
+
+#[test]
+fn lineage_is_typed_in_records_and_reads_the_text_of_older_runs() {
+    let typed = Lineage::Mutated { op: nge::mjcf::Op::AddGraph, target: "thigh".into(), mirrored: true };
+    let json = serde_json::to_string(&typed).unwrap();
+    assert!(json.contains("\"kind\":\"mutated\""), "{json}");
+    assert_eq!(serde_json::from_str::<Lineage>(&json).unwrap(), typed);
+    assert_eq!(serde_json::from_str::<Lineage>("\"add-graph (mirrored) on thigh\"").unwrap(), typed);
+    assert_eq!(serde_json::from_str::<Lineage>("\"start\"").unwrap(), Lineage::Start);
+    assert_eq!(serde_json::from_str::<Lineage>("\"random\"").unwrap(), Lineage::Random);
+    assert_eq!(typed.to_string(), "add-graph (mirrored) on thigh");
 }

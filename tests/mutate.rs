@@ -124,7 +124,15 @@ fn deleting_a_subtree_repairs_actuators_sensors_tendons_contacts_equalities_and_
         if m.removed == vec!["foot".to_string()] {
             assert!(!xml.contains("exclude") && !xml.contains("<pair"), "{xml}");
             assert!(xml.contains(r#"<joint joint="hip" coef="1"/>"#) && !xml.contains(r#"joint="ankle""#), "{xml}");
-            assert!(!xml.contains("<equality>\n    <joint"), "{xml}");
+            let equality_joints = out
+                .root
+                .descendants()
+                .into_iter()
+                .filter(|e| e.tag == "equality")
+                .flat_map(|e| e.elements())
+                .filter(|e| e.tag == "joint")
+                .count();
+            assert_eq!(equality_joints, 0, "the joint equality on the removed ankle is gone: {xml}");
             assert!(xml.contains("m_hip") && xml.contains("m_t") && !xml.contains("m_ankle"), "{xml}");
             assert!(xml.contains("foot_site") && xml.contains("actuatorfrc"), "{xml}");
             assert!(xml.contains(r#"qpos="0 0 1 1 0 0 0 0.1""#), "qpos keeps the hip's value: {xml}");

@@ -87,7 +87,11 @@ fn time_limits_truncate_and_fall_heights_terminate() {
         assert_eq!(env.terminated, vec![false; 2]);
     }
     assert_eq!(env.episodes.len(), 2);
-    assert!(env.obs.root[0] > env.terminal_obs.root[0] - 1.0, "a new episode started");
+    for i in 0..2 {
+        // Without a reset the clock would stand at 5 actions of simulated time.
+        assert_eq!(env.data(i).time(), 0.0, "env {i} started a new episode");
+    }
+    assert_ne!(env.obs.root, env.terminal_obs.root, "the terminal observation is the old episode's last");
     let falls = TaskConfig { fall_height: Some(5.0), ..task };
     let mut env = VecEnv::new(&s, &falls, 1, 0);
     env.step(&a[..env.nu()]);
@@ -199,10 +203,13 @@ fn rollout_and_bench_commands_print_json() {
         .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    for key in ["raw_mj_steps_per_s", "env_steps_per_s", "frame_skip", "envs", "overhead"] {
-        assert!(v.get(key).is_some(), "missing {key}: {v}");
-    }
-    assert_eq!(v["frame_skip"], 10);
+    let f = |k: &str| v[k].as_f64().unwrap_or_else(|| panic!("missing {k}: {v}"));
+    assert_eq!((v["frame_skip"].as_u64(), v["envs"].as_u64()), (Some(10), Some(2)), "{v}");
+    // The fish steps at thousands of MuJoCo steps per second here; the VecEnv can only be slower.
+    assert!(f("raw_mj_steps_per_s") > 1000.0 && f("env_steps_per_s") > 10.0, "{v}");
+    assert!(f("env_steps_per_s") * 10.0 <= f("raw_mj_steps_per_s") * 1.5, "{v}");
+    let overhead = 1.0 - f("env_steps_per_s") * 10.0 / f("raw_mj_steps_per_s");
+    assert!((f("overhead") - overhead).abs() < 1e-9 && f("overhead") < 0.9, "{v}");
 }
 
 const HUMANOID: &str = r#"<mujoco model="mini-humanoid">
@@ -303,7 +310,8 @@ fn a_robot_that_moves_on_its_own_is_caught_and_one_at_rest_is_not() {
     let f = write(dir.path(), "pushed.xml", pushed);
     let task = TaskConfig::named("forward", None).unwrap();
     let err = species(&f, &task).check_idle(&task).unwrap_err();
-    assert!(err.contains("moves on its own"), "{err}");
+    assert!(matches!(err, nge::sim::SimError::MovesOnItsOwn { .. }), "{err}");
+    assert!(err.to_string().contains("moves on its own"), "{err}");
 }
 
 #[test]

@@ -220,15 +220,26 @@ fn bench_policy_and_bench_train_print_json() {
     };
     let p = run(&["bench", "policy", f.to_str().unwrap(), "--task", "forward", "--seconds", "0.2", "--json"]);
     assert_eq!(p["forward"].as_array().unwrap().len(), 3);
-    for key in ["train_us_per_sample", "sim_us_per_env_step", "forward32_over_sim"] {
-        assert!(p[key].as_f64().unwrap() > 0.0, "{key}: {p}");
-    }
+    // A cart's step costs microseconds; a sample of the update tens to thousands of them.
+    let us = |k: &str| p[k].as_f64().unwrap_or_else(|| panic!("missing {k}: {p}"));
+    assert!((0.1..10_000.0).contains(&us("sim_us_per_env_step")), "{p}");
+    assert!((1.0..100_000.0).contains(&us("train_us_per_sample")), "{p}");
+    assert!((0.001..1000.0).contains(&us("forward32_over_sim")), "{p}");
     let t = run(&["bench", "train", f.to_str().unwrap(), "--task", "forward", "--json"]);
     assert_eq!(t["steps"], 4000, "two measured updates of 2000 steps: {t}");
     assert_eq!(t["net"]["kind"], "hyper");
     let (rate, frac) = (t["env_steps_per_s"].as_f64().unwrap(), t["fraction_of_sim"].as_f64().unwrap());
     let sim = t["sim_env_steps_per_s"].as_f64().unwrap();
     assert!(rate > 10.0 && sim > rate && (frac - rate / sim).abs() < 1e-9 && frac < 1.0, "{t}");
+    let g = |k: &str| t[k].as_f64().unwrap_or_else(|| panic!("missing {k}: {t}"));
+    // The roofline numbers: a small net's FLOPs per sample, an update below the measured peak, and
+    // peaks of tens to thousands of GFLOP/s on any CPU that runs this.
+    assert!((1e3..1e9).contains(&g("flops_per_sample")), "{t}");
+    assert!((1.0..10_000.0).contains(&g("peak_gflops_fp32")) && g("peak_gflops_bf16") > 0.0, "{t}");
+    assert!(
+        g("update_gflops") > 0.0 && g("update_gflops") < 2.0 * g("peak_gflops_fp32").max(g("peak_gflops_bf16")),
+        "{t}"
+    );
     let t = run(&["bench", "train", f.to_str().unwrap(), "--task", "forward", "--net", "nervenet", "--json"]);
     assert_eq!(t["steps"], 4032, "nervenet rounds updates to whole Γ = 4 chunks of 8 envs: {t}");
 }

@@ -7,12 +7,8 @@ use common::*;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-fn home() -> PathBuf {
-    PathBuf::from(std::env::var("NGE_HOME").unwrap_or_else(|_| "/opt/nge".into()))
-}
-
 fn rerun_cli(args: &[&str], file: &Path) -> String {
-    let out = Command::new(home().join("bin/rerun")).args(args).arg(file).output().expect("the rerun CLI");
+    let out = Command::new(rerun_exe()).args(args).arg(file).output().expect("the rerun CLI");
     format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr))
 }
 
@@ -101,7 +97,7 @@ fn export_writes_mjcf_that_mujoco_3_and_2_load_and_a_policy_manifest() {
         .args(["--policy-out", pol.to_str().unwrap()]));
     let text = std::fs::read_to_string(&xml).unwrap();
     assert!(!text.contains("nge:") && !text.contains("nge-uid"), "no nge-only markup");
-    let py = home().join("venv/bin/python");
+    let py = nge::viz::render::python();
     let script = "import mujoco,sys; m=mujoco.MjModel.from_xml_path(sys.argv[1]); d=mujoco.MjData(m); \
                   mujoco.mj_step(m,d); print(mujoco.__version__, m.nu)";
     let o = Command::new(py).args(["-c", script]).arg(&xml).output().unwrap();
@@ -235,12 +231,13 @@ fn replay_streams_live_to_a_running_viewer_server() {
     let dir = tempdir();
     let saved = dir.path().join("live.rrd");
     let port = 20000 + std::process::id() % 20000;
-    let mut server = Command::new(home().join("bin/rerun"))
-        .args(["--save", saved.to_str().unwrap(), "--port", &port.to_string()])
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .expect("the rerun CLI");
+    // The `rerun` launcher runs the real server as a child: both are in the group ended below.
+    let server = Group::spawn(
+        Command::new(rerun_exe())
+            .args(["--save", saved.to_str().unwrap(), "--port", &port.to_string()])
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null()),
+    );
     let url = format!("rerun+http://127.0.0.1:{port}/proxy");
     let t0 = std::time::Instant::now();
     while std::net::TcpStream::connect(("127.0.0.1", port as u16)).is_err() {
@@ -253,11 +250,7 @@ fn replay_streams_live_to_a_running_viewer_server() {
         .unwrap();
     let streamed = o.status.success() && String::from_utf8_lossy(&o.stdout).contains("streamed");
     std::thread::sleep(std::time::Duration::from_secs(2));
-    // The `rerun` launcher runs the real server as a child: end every process serving this
-    // test's file, so that none outlives the test.
-    let _ = Command::new("pkill").args(["-KILL", "-f"]).arg(&saved).status();
-    let _ = server.kill();
-    server.wait().unwrap();
+    drop(server);
     assert!(streamed, "nge replay could not stream to the viewer server");
     assert!(
         rerun_cli(&["rrd", "print", "--verbose"], &saved).contains("/creature/geom"),

@@ -6,9 +6,8 @@
 mod common;
 use common::*;
 use std::io::{BufRead, BufReader};
-use std::os::unix::process::CommandExt;
 use std::path::Path;
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 
 /// Two consecutive free TCP ports (the web viewer's and the recording's).
 fn free_ports() -> u16 {
@@ -20,20 +19,6 @@ fn free_ports() -> u16 {
         }
     }
     panic!("no two free ports");
-}
-
-/// `nge view --web` in its own process group, so that it and the viewer it starts end together.
-struct Server(Child);
-
-impl Drop for Server {
-    fn drop(&mut self) {
-        // The group's id is the child's pid (`process_group(0)`); pkill -g takes it as a positive
-        // number, so nothing else can be hit.
-        let pgid = self.0.id();
-        assert!(pgid > 1);
-        let _ = Command::new("pkill").args(["-TERM", "-g", &pgid.to_string()]).status();
-        let _ = self.0.wait();
-    }
 }
 
 /// Pixels of the fish's orange (its rgba 0.85 0.55 0.25, shaded) in the central part of the 3D
@@ -66,15 +51,13 @@ fn the_web_viewer_shows_a_replayed_fish_in_headless_chromium() {
         nge().args(["replay", assets()[0].to_str().unwrap(), "--task", "fish", "-o", rrd.to_str().unwrap()]).output();
     assert!(o.unwrap().status.success());
     let port = free_ports();
-    let mut child = nge()
-        .args(["view", rrd.to_str().unwrap(), "--web", "--port", &port.to_string()])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .process_group(0)
-        .spawn()
-        .unwrap();
-    let stdout = child.stdout.take().unwrap();
-    let server = Server(child);
+    let mut server = Group::spawn(
+        nge()
+            .args(["view", rrd.to_str().unwrap(), "--web", "--port", &port.to_string()])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null()),
+    );
+    let stdout = server.0.stdout.take().unwrap();
     let mut lines = BufReader::new(stdout).lines();
     let first = lines.next().expect("nge view prints the URL").unwrap();
     // Keep reading what it prints, so that its writes never meet a closed pipe.

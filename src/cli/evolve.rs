@@ -199,7 +199,7 @@ impl ClusterArgs {
             None => std::env::current_exe().context("cannot find this nge binary")?,
         };
         Ok(match self.executor {
-            ExecutorKind::Local => Box::new(LocalExecutor::new(workers).map_err(|e| anyhow!(e))?),
+            ExecutorKind::Local => Box::new(LocalExecutor::new(workers)?),
             ExecutorKind::Slurm => {
                 let extra = self.slurm_args.as_deref().unwrap_or("").split_whitespace().map(str::to_string).collect();
                 let cfg = crate::evolve::slurm::SlurmConfig {
@@ -210,12 +210,12 @@ impl ClusterArgs {
                     retries: self.retries,
                     poll: std::time::Duration::from_secs(2),
                 };
-                Box::new(crate::evolve::slurm::SlurmExecutor::new(cfg).map_err(|e| anyhow!(e))?)
+                Box::new(crate::evolve::slurm::SlurmExecutor::new(cfg)?)
             }
             ExecutorKind::Ray => {
                 let cfg =
                     crate::evolve::ray::RayConfig { address: self.ray_address.clone(), nge, retries: self.retries };
-                Box::new(crate::evolve::ray::RayExecutor::new(cfg).map_err(|e| anyhow!(e))?)
+                Box::new(crate::evolve::ray::RayExecutor::new(cfg)?)
             }
         })
     }
@@ -329,7 +329,7 @@ impl SearchArgs {
             ppo,
         };
         cfg.candidates = self.candidates.unwrap_or(5 * cfg.eliminated());
-        cfg.check().map_err(|e| anyhow!(e))?;
+        cfg.check()?;
         Ok(cfg)
     }
 
@@ -355,7 +355,7 @@ pub fn run_evolve(a: EvolveArgs) -> Result<i32> {
         .with_context(|| format!("unknown task '{}': evolve grows creatures of fish, walker or cheetah", a.task))?;
     let task = a.search.task_config(&a.task)?;
     let cfg = a.search.config(task, a.initial_mutations, false)?;
-    let evo = Evolution::create(dir, cfg, tpl.space()?, tpl.document()?, false).map_err(|e| anyhow!(e))?;
+    let evo = Evolution::create(dir, cfg, tpl.space()?, tpl.document()?, false)?;
     drive(evo, &a.search)
 }
 
@@ -379,14 +379,13 @@ pub fn run_finetune(a: FinetuneArgs) -> Result<i32> {
         }
     };
     let cfg = a.search.config(task, 0, a.keep_topology)?;
-    let evo = Evolution::create(dir, cfg, space, doc, true).map_err(|e| anyhow!(e))?;
+    let evo = Evolution::create(dir, cfg, space, doc, true)?;
     drive(evo, &a.search)
 }
 
 fn resume(dir: RunDir, a: &SearchArgs, task: &str) -> Result<i32> {
-    let mut evo = Evolution::open(dir.clone())
-        .map_err(|e| anyhow!(e))
-        .with_context(|| format!("--resume needs a run in {}", dir.root.display()))?;
+    let mut evo =
+        Evolution::open(dir.clone()).with_context(|| format!("--resume needs a run in {}", dir.root.display()))?;
     super::ensure_usage(
         evo.cfg.task.name == task,
         format!("{} is a {} run: --resume it with --task {}", dir.root.display(), evo.cfg.task.name, evo.cfg.task.name),
@@ -398,21 +397,21 @@ fn resume(dir: RunDir, a: &SearchArgs, task: &str) -> Result<i32> {
     if let Some(w) = a.workers {
         evo.cfg.workers = w;
     }
-    evo.cfg.check().map_err(|e| anyhow!(e))?;
-    evo.dir.write_config(&evo.cfg).map_err(|e| anyhow!(e))?;
+    evo.cfg.check()?;
+    evo.dir.write_config(&evo.cfg)?;
     drive(evo, a)
 }
 
 fn drive(mut evo: Evolution, a: &SearchArgs) -> Result<i32> {
     let exec = a.cluster.executor(evo.cfg.workers)?;
     let sink = super::viz::sink(&evo.dir.root.join("run.rrd"), a.rerun_spawn, &a.rerun_connect);
-    let rec = crate::viz::open("nge", &sink, Some(crate::viz::run_blueprint("best"))).map_err(|e| anyhow!(e))?;
+    let rec = crate::viz::open("nge", &sink, Some(crate::viz::run_blueprint("best")))?;
     let seen = Mutex::new(Vec::new());
     let (run_dir, task) = (evo.dir.clone(), evo.cfg.task.clone());
     let record = |r: &GenerationRecord| -> Result<()> {
         let mut h = seen.lock().unwrap_or_else(|p| p.into_inner());
         h.push(r.clone());
-        crate::viz::log_generation(&rec, &h).map_err(|e| anyhow!(e))?;
+        crate::viz::log_generation(&rec, &h)?;
         super::viz::log_best(&rec, &run_dir, r, &task)
     };
     for r in super::viz::history(&evo.dir)? {
@@ -448,7 +447,7 @@ fn drive(mut evo: Evolution, a: &SearchArgs) -> Result<i32> {
             }
         }
     };
-    let history = evo.run(exec.as_ref(), &on).map_err(|e| anyhow!(e))?;
+    let history = evo.run(exec.as_ref(), &on)?;
     let best = history
         .iter()
         .filter_map(|r| r.best().map(|b| (r.generation, b)))

@@ -126,7 +126,7 @@ pub fn run(a: TrainArgs) -> Result<i32> {
         a.robot.file.display()
     );
     // One process per output folder: a second one would interleave checkpoints and metrics.
-    let _lock = crate::evolve::rundir::lock_folder(&a.out, "train").map_err(|e| anyhow::anyhow!(e))?;
+    let _lock = crate::evolve::rundir::lock_folder(&a.out, "train")?;
     let (mut trainer, mut steps, mut updates) = if a.resume {
         let (t, s) = checkpoint::load(&a.out).context("--resume needs a checkpoint in --out")?;
         (t, s.steps, s.updates)
@@ -155,10 +155,9 @@ pub fn run(a: TrainArgs) -> Result<i32> {
     let kept = kept_metrics(&metrics_path, updates)?;
     super::write_atomic(&metrics_path, kept.iter().map(|v| format!("{v}\n")).collect::<String>().as_bytes())?;
     let mut metrics = std::fs::OpenOptions::new().append(true).open(&metrics_path)?;
-    let rec = crate::viz::open("nge", &crate::viz::Sink::File(a.out.join("train.rrd")), None)
-        .map_err(|e| anyhow::anyhow!(e))?;
+    let rec = crate::viz::open("nge", &crate::viz::Sink::File(a.out.join("train.rrd")), None)?;
     for v in &kept {
-        crate::viz::log_update(&rec, v).map_err(|e| anyhow::anyhow!(e))?;
+        crate::viz::log_update(&rec, v)?;
     }
     while steps < a.steps {
         let t0 = Instant::now();
@@ -171,7 +170,7 @@ pub fn run(a: TrainArgs) -> Result<i32> {
             "steps_per_s": speed});
         writeln!(metrics, "{line}")?;
         checkpoint::save(&a.out, &trainer, steps, updates, &task)?;
-        crate::viz::log_update(&rec, &line).map_err(|e| anyhow::anyhow!(e))?;
+        crate::viz::log_update(&rec, &line)?;
         bar.set_position(steps.min(a.steps) as u64);
         bar.set_message(format!("return {:.2}  {:.0} steps/s", s.mean_return, speed));
         if let Some(why) = &env.invalid {

@@ -85,9 +85,8 @@ pub fn run_replay(a: ReplayArgs) -> Result<i32> {
         std::fs::create_dir_all(d).with_context(|| format!("cannot create {}", d.display()))?;
     }
     let rec =
-        viz::open("nge", &sink(&a.output, a.rerun_spawn, &a.rerun_connect), Some(viz::replay_blueprint("creature")))
-            .map_err(|e| anyhow!(e))?;
-    let ret = viz::log_replay(&rec, "creature", &species, &task, a.seed, &mut *act).map_err(|e| anyhow!(e))?;
+        viz::open("nge", &sink(&a.output, a.rerun_spawn, &a.rerun_connect), Some(viz::replay_blueprint("creature")))?;
+    let ret = viz::log_replay(&rec, "creature", &species, &task, a.seed, &mut *act)?;
     rec.flush_blocking().map_err(|e| anyhow!("{e}"))?;
     if a.rerun_spawn || a.rerun_connect.is_some() {
         println!("streamed one episode (return {ret:.2})");
@@ -205,13 +204,13 @@ fn choose(history: &[GenerationRecord], id: Option<&str>) -> Result<SpeciesRecor
 
 /// The run's complete generations.
 pub fn history(dir: &RunDir) -> Result<Vec<GenerationRecord>> {
-    dir.complete_generations().into_iter().map(|g| dir.read_generation(g).map_err(|e| anyhow!(e))).collect()
+    Ok(dir.complete_generations().into_iter().map(|g| dir.read_generation(g)).collect::<Result<_, _>>()?)
 }
 
 /// `nge export RUN_DIR -o OUT.xml`.
 pub fn run_export(a: ExportArgs) -> Result<i32> {
     let dir = RunDir::new(&a.run);
-    let cfg = dir.read_config().map_err(|e| anyhow!(e)).context("not a run directory")?;
+    let cfg = dir.read_config().context("not a run directory")?;
     let s = choose(&history(&dir)?, a.species.as_deref())?;
     let mut sdir = dir.generation(s.generation).join(&s.id);
     let mut what = format!("{} of generation {}", s.id, s.generation);
@@ -370,7 +369,7 @@ pub fn log_best(rec: &rerun::RecordingStream, dir: &RunDir, last: &GenerationRec
     let mut act = actor(&sdir.display().to_string(), &species, 0)?;
     rec.set_time_sequence("generation", last.generation as i64);
     rec.log("best", &rerun::Clear::recursive()).map_err(|e| anyhow!("{e}"))?;
-    viz::log_replay(rec, &format!("best/{}", best.id), &species, task, 0, &mut *act).map_err(|e| anyhow!(e))?;
+    viz::log_replay(rec, &format!("best/{}", best.id), &species, task, 0, &mut *act)?;
     rec.reset_time();
     Ok(())
 }
@@ -391,12 +390,12 @@ pub struct PlotArgs {
 
 /// `nge plot RUN... -o fitness.png`.
 pub fn run_plot(a: PlotArgs) -> Result<i32> {
-    let curves: Vec<_> = a.runs.iter().map(|r| viz::plot::curve(r).map_err(|e| anyhow!(e))).collect::<Result<_>>()?;
+    let curves: Vec<_> = a.runs.iter().map(|r| viz::plot::curve(r)).collect::<Result<_, _>>()?;
     let title = a.title.clone().unwrap_or_else(|| curves[0].group.clone());
     if let Some(d) = a.output.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(d).with_context(|| format!("cannot create {}", d.display()))?;
     }
-    viz::plot::plot(&curves, &title, &a.output).map_err(|e| anyhow!(e))?;
+    viz::plot::plot(&curves, &title, &a.output)?;
     println!("wrote {} ({} runs)", a.output.display(), curves.len());
     Ok(0)
 }
@@ -460,7 +459,7 @@ pub fn run_render(a: RenderArgs) -> Result<i32> {
         elevation: a.elevation,
         zoom: a.zoom,
     };
-    viz::render::render(&species, &env, &shot, &a.output).map_err(|e| anyhow!(e))?;
+    viz::render::render(&species, &env, &shot, &a.output)?;
     println!("wrote {}", a.output.display());
     Ok(0)
 }

@@ -1,6 +1,7 @@
 //! The settings of an evolution run (`run.toml`): method, population, selection, budget, PPO.
 //! Everything needed to reproduce the run is here, with the seed and the nge version.
 
+use super::error::EvolveError;
 use crate::policy::net::NetKind;
 use crate::policy::train::PpoConfig;
 use crate::sim::TaskConfig;
@@ -143,8 +144,8 @@ impl RunConfig {
     }
 
     /// Checks ranges; the message names the offending setting.
-    pub fn check(&self) -> Result<(), String> {
-        let fail = |m: &str| Err(m.to_string());
+    pub fn check(&self) -> Result<(), EvolveError> {
+        let fail = |m: &str| Err(EvolveError::Config { message: m.to_string() });
         if !(2..=4096).contains(&self.population) {
             return fail("--population must be in 2..=4096");
         }
@@ -162,10 +163,12 @@ impl RunConfig {
         }
         let round = self.ppo.envs * self.task.episode_steps;
         if self.steps_per_generation < round {
-            return Err(format!(
-                "--steps-per-generation must be at least envs × episode_steps = {round} so that every species \
-                 finishes episodes to be scored"
-            ));
+            return Err(EvolveError::Config {
+                message: format!(
+                    "--steps-per-generation must be at least envs × episode_steps = {round} so that every species \
+                     finishes episodes to be scored"
+                ),
+            });
         }
         if !(1..=256).contains(&self.workers) {
             return fail("--workers must be in 1..=256");

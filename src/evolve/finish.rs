@@ -5,9 +5,10 @@
 //! `final/`, so a killed run resumes it where it stopped. `final/metrics.jsonl` gathers the PPO
 //! updates of every chunk.
 
+use super::error::{EvolveError, file_error, lost_job};
 use super::job::{Executor, Job};
 use super::run::{Event, Evolution};
-use super::rundir::{BestEval, GenerationRecord, RunDir, write_atomic};
+use super::rundir::{BestEval, GenerationRecord, RunDir, save};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -53,10 +54,10 @@ pub fn read_final(dir: &RunDir) -> Option<FinalRecord> {
     serde_json::from_str(&text).ok()
 }
 
-fn write_final(dir: &Path, rec: &FinalRecord) -> Result<(), String> {
+fn write_final(dir: &Path, rec: &FinalRecord) -> Result<(), EvolveError> {
     let p = dir.join("final.json");
-    let text = serde_json::to_string_pretty(rec).map_err(|e| e.to_string())?;
-    write_atomic(&p, text.as_bytes()).map_err(|e| format!("{}: {e}", p.display()))
+    let text = serde_json::to_string_pretty(rec).map_err(|e| file_error(&p, e))?;
+    save(&p, text.as_bytes())
 }
 
 fn trained_steps(dir: &Path) -> usize {
@@ -65,16 +66,15 @@ fn trained_steps(dir: &Path) -> usize {
 
 /// Appends the chunk's PPO updates (`train.jsonl`, rewritten by every chunk) to `metrics.jsonl`,
 /// with steps counted from the start of the final training.
-fn append_metrics(dir: &Path, before: usize) -> Result<(), String> {
+fn append_metrics(dir: &Path, before: usize) -> Result<(), EvolveError> {
     use std::io::Write;
     let text = std::fs::read_to_string(dir.join("train.jsonl")).unwrap_or_default();
     let p = dir.join("metrics.jsonl");
-    let mut out =
-        std::fs::OpenOptions::new().create(true).append(true).open(&p).map_err(|e| format!("{}: {e}", p.display()))?;
+    let mut out = std::fs::OpenOptions::new().create(true).append(true).open(&p).map_err(|e| file_error(&p, e))?;
     for mut v in text.lines().filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok()) {
         let steps = v["steps"].as_u64().unwrap_or(0) + before as u64;
         v["steps"] = steps.into();
-        writeln!(out, "{v}").map_err(|e| format!("{}: {e}", p.display()))?;
+        writeln!(out, "{v}").map_err(|e| file_error(&p, e))?;
     }
     Ok(())
 }
@@ -101,7 +101,7 @@ impl Evolution {
         history: &[GenerationRecord],
         exec: &dyn Executor,
         on: &(dyn Fn(Event) + Sync),
-    ) -> Result<Option<FinalRecord>, String> {
+    ) -> Result<Option<FinalRecord>, EvolveError> {
         let Some(last) = history.last() else { return Ok(None) };
         let target = self.final_steps(last.steps_total);
         if target == 0 {
@@ -131,8 +131,7 @@ impl Evolution {
                 steps: CHUNK.min(rec.target_steps - rec.steps),
                 seed: super::run::seeded(self.cfg.seed, u64::MAX - 3, rec.steps as u64),
             };
-            let r =
-                exec.run(std::slice::from_ref(&job), &|_| {}, &|_| {})?.pop().ok_or("the executor returned nothing")?;
+            let r = exec.run(std::slice::from_ref(&job), &|_| {}, &|_| {})?.pop().ok_or_else(|| lost_job(&job.id))?;
             append_metrics(&dir, rec.steps)?;
             match r.invalid {
                 Some(why) => rec.stopped = Some(why),
@@ -152,16 +151,21 @@ impl Evolution {
     }
 
     /// Copies the last generation's best species into `final/` and writes its first record.
-    fn start_final(&self, last: &GenerationRecord, target: usize, dir: &Path) -> Result<Option<FinalRecord>, String> {
+    fn start_final(
+        &self,
+        last: &GenerationRecord,
+        target: usize,
+        dir: &Path,
+    ) -> Result<Option<FinalRecord>, EvolveError> {
         let Some(best) = last.best() else { return Ok(None) };
         let src = self.dir.generation(last.generation).join(&best.id);
         if dir.exists() {
-            std::fs::remove_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+            std::fs::remove_dir_all(dir).map_err(|e| file_error(dir, e))?;
         }
-        std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+        std::fs::create_dir_all(dir).map_err(|e| file_error(dir, e))?;
         for f in ["species.xml", "policy.safetensors", "stats.json", "optimizer.safetensors"] {
             if f != "optimizer.safetensors" || src.join(f).exists() {
-                std::fs::copy(src.join(f), dir.join(f)).map_err(|e| format!("{}: {e}", src.join(f).display()))?;
+                std::fs::copy(src.join(f), dir.join(f)).map_err(|e| file_error(&src.join(f), e))?;
             }
         }
         let rec = FinalRecord {

@@ -5,6 +5,7 @@
 //! panics on a bad robot: a compile failure, unstable physics or a diverged update makes the
 //! species invalid with a reason.
 
+use super::error::{EvolveError, executor_error, file_error};
 use crate::mjcf::Document;
 use crate::policy::net::NetKind;
 use crate::policy::train::{PpoConfig, Trainer};
@@ -172,8 +173,10 @@ impl JobResult {
 /// Runs a job; never panics on the species' account.
 pub fn run_job(job: &Job) -> JobResult {
     let t0 = std::time::Instant::now();
-    let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| train_species(job)))
-        .unwrap_or_else(|p| Err(format!("internal error: {}", panic_message(&p))));
+    // A species that cannot be trained is a result: the error's message becomes its reason.
+    let outcome =
+        std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| train_species(job).map_err(|e| e.to_string())))
+            .unwrap_or_else(|p| Err(format!("internal error: {}", panic_message(&p))));
     let (fitness, invalid, steps, updates) = match outcome {
         Ok(o) if o.fitness.is_finite() => (o.fitness, None, o.steps, o.updates),
         Ok(o) => (f64::NEG_INFINITY, Some(o.invalid.unwrap_or_else(|| "no finite return".into())), o.steps, o.updates),
@@ -193,10 +196,17 @@ struct Outcome {
     updates: usize,
 }
 
+impl Outcome {
+    /// A species that could not be trained at all.
+    fn invalid(reason: String) -> Outcome {
+        Outcome { fitness: f64::NAN, invalid: Some(reason), steps: 0, updates: 0 }
+    }
+}
+
 /// A trainer for the job: the initial policy when it fits the graph, else a fresh one.
-fn trainer_for(job: &Job, g: &GraphTensors) -> Result<(Trainer, usize), String> {
+fn trainer_for(job: &Job, g: &GraphTensors) -> Result<(Trainer, usize), EvolveError> {
     if let Some(dir) = &job.init_policy {
-        let (mut t, stats) = checkpoint::load(dir).map_err(|e| e.to_string())?;
+        let (mut t, stats) = checkpoint::load(dir)?;
         if t.net.fits(g) {
             let lr = t.lr;
             t.cfg = job.ppo.clone();
@@ -207,20 +217,23 @@ fn trainer_for(job: &Job, g: &GraphTensors) -> Result<(Trainer, usize), String> 
     Ok((Trainer::new(job.net.config(g), job.ppo.clone()), 0))
 }
 
-fn train_species(job: &Job) -> Result<Outcome, String> {
+fn train_species(job: &Job) -> Result<Outcome, EvolveError> {
     tch::manual_seed(job.seed as i64);
-    let doc = Document::load(&job.dir.join("species.xml")).map_err(|e| e.to_string())?;
-    let species = Species::new(&doc, &job.task).map_err(|e| e.to_string())?;
+    let doc = Document::load(&job.dir.join("species.xml"))?;
+    let species = Species::new(&doc, &job.task)?;
     if species.graph.actuators.is_empty() {
-        return Err("the robot has no actuator".into());
+        return Ok(Outcome::invalid("the robot has no actuator".into()));
     }
-    species.check_idle(&job.task)?;
+    if let Err(why) = species.check_idle(&job.task) {
+        return Ok(Outcome::invalid(why.to_string()));
+    }
     let g = GraphTensors::new(&species.graph, Aggregation::Mean);
     let (mut trainer, trained_before) = trainer_for(job, &g)?;
     let g = GraphTensors::new(&species.graph, trainer.net.aggregation());
     let mut env = VecEnv::new(&species, &job.task, job.ppo.envs, job.seed);
     let mut hidden = trainer.net.zero_state(&g, job.ppo.envs as i64);
-    let mut log = std::fs::File::create(job.dir.join("train.jsonl")).map_err(|e| e.to_string())?;
+    let log_path = job.dir.join("train.jsonl");
+    let mut log = std::fs::File::create(&log_path).map_err(|e| file_error(&log_path, e))?;
     let (mut steps, mut updates) = (0, 0);
     while steps < job.steps {
         trainer.cfg.steps_per_update = job.ppo.steps_per_update.min(job.steps - steps);
@@ -230,7 +243,7 @@ fn train_species(job: &Job) -> Result<Outcome, String> {
         let line = serde_json::json!({"update": updates, "steps": steps, "mean_return": s.mean_return,
             "kl": s.kl, "lr": s.lr, "policy_loss": s.policy_loss, "value_loss": s.value_loss, "exploded": s.exploded,
             "steps_per_s": s.steps as f64 / (s.rollout_secs + s.optimize_secs)});
-        writeln!(log, "{line}").map_err(|e| e.to_string())?;
+        writeln!(log, "{line}").map_err(|e| file_error(&log_path, e))?;
         if let Some(why) = &env.invalid {
             return Ok(Outcome { fitness: f64::NAN, invalid: Some(why.clone()), steps, updates });
         }
@@ -239,7 +252,7 @@ fn train_species(job: &Job) -> Result<Outcome, String> {
         }
     }
     trainer.cfg.steps_per_update = job.ppo.steps_per_update;
-    checkpoint::save(&job.dir, &trainer, trained_before + steps, updates, &job.task).map_err(|e| e.to_string())?;
+    checkpoint::save(&job.dir, &trainer, trained_before + steps, updates, &job.task)?;
     let last: Vec<f64> = env.episodes.iter().rev().filter(|e| !e.exploded).take(job.ppo.envs).map(|e| e.ret).collect();
     let fitness = if last.is_empty() { f64::NAN } else { last.iter().sum::<f64>() / last.len() as f64 };
     let invalid = last.is_empty().then(|| "no episode finished".to_string());
@@ -257,7 +270,7 @@ pub trait Executor {
         jobs: &[Job],
         done: &(dyn Fn(&JobResult) + Sync),
         status: &(dyn Fn(&str) + Sync),
-    ) -> Result<Vec<JobResult>, String>;
+    ) -> Result<Vec<JobResult>, EvolveError>;
 }
 
 /// Jobs on a local rayon pool, one libtorch thread per worker.
@@ -267,9 +280,12 @@ pub struct LocalExecutor {
 
 impl LocalExecutor {
     /// A pool of `workers` threads.
-    pub fn new(workers: usize) -> Result<LocalExecutor, String> {
+    pub fn new(workers: usize) -> Result<LocalExecutor, EvolveError> {
         tch::set_num_threads(1);
-        let pool = rayon::ThreadPoolBuilder::new().num_threads(workers.max(1)).build().map_err(|e| e.to_string())?;
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(workers.max(1))
+            .build()
+            .map_err(|e| executor_error("local", e.to_string()))?;
         Ok(LocalExecutor { pool })
     }
 }
@@ -280,14 +296,14 @@ impl Executor for LocalExecutor {
         jobs: &[Job],
         done: &(dyn Fn(&JobResult) + Sync),
         _status: &(dyn Fn(&str) + Sync),
-    ) -> Result<Vec<JobResult>, String> {
+    ) -> Result<Vec<JobResult>, EvolveError> {
         use rayon::prelude::*;
         self.pool.install(|| {
             jobs.par_iter()
                 .with_max_len(1)
                 .map(|j| {
-                    j.write().map_err(|e| e.to_string())?;
-                    let r = run_and_record(j).map_err(|e| e.to_string())?;
+                    j.write()?;
+                    let r = run_and_record(j)?;
                     done(&r);
                     Ok(r)
                 })

@@ -4,6 +4,7 @@
 //! species' jobs (local threads, Slurm, Ray).
 
 pub mod config;
+pub mod error;
 pub mod finish;
 pub mod job;
 pub mod ray;
@@ -13,6 +14,7 @@ pub mod slurm;
 pub mod surrogate;
 
 pub use config::{Method, Pruning, RunConfig};
+pub use error::EvolveError;
 pub use finish::FinalRecord;
 pub use job::{Executor, Job, JobResult, LocalExecutor, run_job};
 pub use run::{Event, Evolution};

@@ -4,6 +4,7 @@
 //! into the job's folder, so the workers need no shared file system. Ray retries tasks whose
 //! worker died; a job that still fails is an invalid species with the reason.
 
+use super::error::{EvolveError, executor_error, lost_job};
 use super::job::{Executor, Job, JobResult, read_result};
 use std::io::{BufRead, BufReader, Write};
 use std::path::PathBuf;
@@ -38,9 +39,12 @@ struct Driver {
 
 impl RayExecutor {
     /// Starts the driver and waits until it is connected to Ray.
-    pub fn new(cfg: RayConfig) -> Result<RayExecutor, String> {
+    pub fn new(cfg: RayConfig) -> Result<RayExecutor, EvolveError> {
         if !cfg.nge.is_absolute() || !cfg.nge.is_file() {
-            return Err(format!("--nge-binary {}: not a file at an absolute path", cfg.nge.display()));
+            return Err(executor_error(
+                "ray",
+                format!("--nge-binary {}: not a file at an absolute path", cfg.nge.display()),
+            ));
         }
         let py = crate::viz::render::python();
         let mut cmd = Command::new(&py);
@@ -50,10 +54,13 @@ impl RayExecutor {
         }
         let mut child =
             cmd.stdin(Stdio::piped()).stdout(Stdio::piped()).stderr(Stdio::inherit()).spawn().map_err(|e| {
-                format!("cannot start the Ray driver with {} (run scripts/setup.sh): {e}", py.display())
+                executor_error(
+                    "ray",
+                    format!("cannot start the Ray driver with {} (run scripts/setup.sh): {e}", py.display()),
+                )
             })?;
-        let stdin = child.stdin.take().ok_or("the Ray driver has no stdin")?;
-        let stdout = child.stdout.take().ok_or("the Ray driver has no stdout")?;
+        let stdin = child.stdin.take().ok_or_else(|| executor_error("ray", "the Ray driver has no stdin"))?;
+        let stdout = child.stdout.take().ok_or_else(|| executor_error("ray", "the Ray driver has no stdout"))?;
         let (tx, lines) = channel();
         std::thread::spawn(move || {
             for line in BufReader::new(stdout).lines().map_while(Result::ok) {
@@ -65,11 +72,11 @@ impl RayExecutor {
         });
         let hello = lines
             .recv_timeout(std::time::Duration::from_secs(180))
-            .map_err(|_| "the Ray driver did not connect to Ray within 3 minutes".to_string())?;
+            .map_err(|_| executor_error("ray", "the Ray driver did not connect to Ray within 3 minutes"))?;
         if hello["ready"] != true {
             let why = hello["error"].as_str().unwrap_or("unknown").to_string();
             let _ = child.kill();
-            return Err(format!("the Ray driver could not start: {why}"));
+            return Err(executor_error("ray", format!("the Ray driver could not start: {why}")));
         }
         Ok(RayExecutor { driver: Mutex::new(Driver { child, stdin, lines }) })
     }
@@ -98,23 +105,25 @@ impl Executor for RayExecutor {
         jobs: &[Job],
         done: &(dyn Fn(&JobResult) + Sync),
         status: &(dyn Fn(&str) + Sync),
-    ) -> Result<Vec<JobResult>, String> {
+    ) -> Result<Vec<JobResult>, EvolveError> {
         let mut d = self.driver.lock().unwrap_or_else(|p| p.into_inner());
         for (key, j) in jobs.iter().enumerate() {
-            let path = j.write().map_err(|e| e.to_string())?;
+            let path = j.write()?;
             writeln!(d.stdin, "{}", serde_json::json!({"key": key, "job": path}))
-                .map_err(|e| format!("the Ray driver stopped: {e}"))?;
+                .map_err(|e| executor_error("ray", format!("the Ray driver stopped: {e}")))?;
         }
-        d.stdin.flush().map_err(|e| format!("the Ray driver stopped: {e}"))?;
+        d.stdin.flush().map_err(|e| executor_error("ray", format!("the Ray driver stopped: {e}")))?;
         let mut results: Vec<Option<JobResult>> = vec![None; jobs.len()];
         let (mut queued, mut finished) = (0, 0);
         while finished < jobs.len() {
-            let msg = d.lines.recv().map_err(|_| "the Ray driver exited (see its messages above)".to_string())?;
+            let msg =
+                d.lines.recv().map_err(|_| executor_error("ray", "the Ray driver exited (see its messages above)"))?;
             let Some(key) = msg["key"].as_u64().map(|k| k as usize).filter(|&k| k < jobs.len()) else { continue };
             match msg["status"].as_str() {
                 Some("queued") => queued += 1,
                 Some("done") if results[key].is_none() => {
-                    let r = read_result(&jobs[key].dir).ok_or("the Ray driver wrote no result")?;
+                    let r = read_result(&jobs[key].dir)
+                        .ok_or_else(|| executor_error("ray", "the Ray driver wrote no result"))?;
                     done(&r);
                     results[key] = Some(r);
                     finished += 1;
@@ -130,6 +139,6 @@ impl Executor for RayExecutor {
             }
             status(&format!("ray: {} queued or running, {finished} done", queued - finished));
         }
-        results.into_iter().map(|r| r.ok_or_else(|| "the Ray driver lost a job".to_string())).collect()
+        results.into_iter().zip(jobs).map(|(r, j)| r.ok_or_else(|| lost_job(&j.id))).collect()
     }
 }

@@ -5,8 +5,9 @@
 //! starts, so a killed run resumes from its last complete generation.
 
 use super::config::{Pruning, RunConfig};
+use super::error::{EvolveError, file_error, lost_job};
 use super::job::{Executor, Job, JobResult};
-use super::rundir::{BestEval, GenerationRecord, RunDir, SpeciesRecord, write_atomic};
+use super::rundir::{BestEval, GenerationRecord, Lineage, RunDir, SpeciesRecord, save};
 use super::surrogate::Surrogate;
 use crate::mjcf::mutate::Mutation;
 use crate::mjcf::{BodyGraph, DesignSpace, Document, Op, Request, View};
@@ -29,13 +30,13 @@ pub struct Member {
     /// Its parent.
     pub parent: Option<String>,
     /// What made it.
-    pub mutation: String,
+    pub mutation: Lineage,
     /// Generation of birth.
     pub born: usize,
     /// The surrogate's prediction.
     pub predicted: Option<f64>,
-    /// The species MJCF.
-    pub xml: String,
+    /// The species' robot.
+    pub doc: Document,
     /// Policy to start from: (species id it belongs to, its folder).
     pub policy: Option<(String, PathBuf)>,
 }
@@ -98,28 +99,28 @@ impl Evolution {
         space: DesignSpace,
         start: Document,
         finetune: bool,
-    ) -> Result<Evolution, String> {
+    ) -> Result<Evolution, EvolveError> {
         cfg.check()?;
         let lock = super::rundir::lock_folder(&dir.root, "run")?;
         if dir.config_path().exists() {
-            return Err(format!("{} already holds a run: use --resume, or another --out", dir.root.display()));
+            return Err(EvolveError::Exists { path: dir.root.clone() });
         }
-        std::fs::create_dir_all(dir.root.join("generations")).map_err(|e| format!("{}: {e}", dir.root.display()))?;
-        let design = toml::to_string(&space).map_err(|e| e.to_string())?;
-        write_atomic(&dir.root.join("design.toml"), design.as_bytes()).map_err(|e| e.to_string())?;
-        write_atomic(&dir.root.join("start.xml"), start.to_xml().as_bytes()).map_err(|e| e.to_string())?;
+        std::fs::create_dir_all(dir.root.join("generations")).map_err(|e| file_error(&dir.root, e))?;
+        let design = toml::to_string(&space).map_err(|e| file_error(&dir.root.join("design.toml"), e))?;
+        save(&dir.root.join("design.toml"), design.as_bytes())?;
+        save(&dir.root.join("start.xml"), start.to_xml().as_bytes())?;
         let marker = if finetune { "finetune" } else { "random" };
-        write_atomic(&dir.root.join("start.kind"), marker.as_bytes()).map_err(|e| e.to_string())?;
+        save(&dir.root.join("start.kind"), marker.as_bytes())?;
         dir.write_config(&cfg)?;
         Ok(Evolution { cfg, space, start, finetune, dir, graphs: HashMap::new(), surrogate_loss: None, _lock: lock })
     }
 
     /// An existing run, as written by [`Evolution::create`].
-    pub fn open(dir: RunDir) -> Result<Evolution, String> {
+    pub fn open(dir: RunDir) -> Result<Evolution, EvolveError> {
         let cfg = dir.read_config()?;
         let lock = super::rundir::lock_folder(&dir.root, "run")?;
-        let space = DesignSpace::load(&dir.root.join("design.toml")).map_err(|e| e.to_string())?;
-        let start = Document::load(&dir.root.join("start.xml")).map_err(|e| e.to_string())?;
+        let space = DesignSpace::load(&dir.root.join("design.toml"))?;
+        let start = Document::load(&dir.root.join("start.xml"))?;
         let kind = std::fs::read_to_string(dir.root.join("start.kind")).unwrap_or_default();
         Ok(Evolution {
             cfg,
@@ -136,7 +137,11 @@ impl Evolution {
     /// Runs (or resumes) until the generation count or the search's share of the budget is
     /// reached, then the final training of the best design (see [`super::finish`]). Returns the
     /// records of every complete generation.
-    pub fn run(&mut self, exec: &dyn Executor, on: &(dyn Fn(Event) + Sync)) -> Result<Vec<GenerationRecord>, String> {
+    pub fn run(
+        &mut self,
+        exec: &dyn Executor,
+        on: &(dyn Fn(Event) + Sync),
+    ) -> Result<Vec<GenerationRecord>, EvolveError> {
         let done = self.dir.complete_generations();
         // The generation that was running when the run stopped keeps its finished jobs.
         self.dir.remove_unfinished(done.last().map_or(0, |g| g + 1))?;
@@ -146,7 +151,7 @@ impl Evolution {
             Some(last) => self.dir.repair_logs(last.generation)?,
             None => {
                 for p in [self.dir.genealogy(), self.dir.metrics()] {
-                    write_atomic(&p, b"").map_err(|e| e.to_string())?;
+                    save(&p, b"")?;
                 }
             }
         }
@@ -180,36 +185,35 @@ impl Evolution {
         self.cfg.generations.is_some_and(|g| gens >= g) || self.cfg.search_budget().is_some_and(|b| steps >= b)
     }
 
-    fn random_graph(&self, rng: &mut ChaCha8Rng) -> Result<(Document, String), String> {
+    fn random_graph(&self, rng: &mut ChaCha8Rng) -> Result<Document, EvolveError> {
         let first = Request { op: Some(Op::AddNode), ..Default::default() };
         let (doc, _) = self.mutate(&self.start, first, rng)?;
         let extra = rng.random_range(0..self.cfg.initial_mutations.max(1));
-        let (doc, _) = mutate_chain_plausibly(&doc, &self.space, Request::default(), extra, &self.cfg.task, rng)
-            .map_err(|e| e.to_string())?;
-        Ok((doc, "random".into()))
+        let (doc, _) = mutate_chain_plausibly(&doc, &self.space, Request::default(), extra, &self.cfg.task, rng)?;
+        Ok(doc)
     }
 
     /// A mutation of `doc` that MuJoCo judges plausible at birth in the task's world.
-    fn mutate(&self, doc: &Document, req: Request, rng: &mut ChaCha8Rng) -> Result<(Document, Mutation), String> {
-        mutate_plausibly(doc, &self.space, req, &self.cfg.task, rng).map_err(|e| e.to_string())
+    fn mutate(&self, doc: &Document, req: Request, rng: &mut ChaCha8Rng) -> Result<(Document, Mutation), EvolveError> {
+        Ok(mutate_plausibly(doc, &self.space, req, &self.cfg.task, rng)?)
     }
 
     fn request(&self) -> Request {
         Request { keep_topology: self.cfg.keep_topology, ..Default::default() }
     }
 
-    fn initial_population(&mut self) -> Result<Vec<Member>, String> {
+    fn initial_population(&mut self) -> Result<Vec<Member>, EvolveError> {
         let mut rng = ChaCha8Rng::seed_from_u64(seeded(self.cfg.seed, 0, 0));
         let mut pop = Vec::new();
         for i in 0..self.cfg.population {
             let (doc, how) = if !self.finetune {
-                self.random_graph(&mut rng)?
+                (self.random_graph(&mut rng)?, Lineage::Random)
             } else if i == 0 {
-                (self.start.clone(), "start".into())
+                (self.start.clone(), Lineage::Start)
             } else {
                 match (0..10).find_map(|_| self.mutate(&self.start, self.request(), &mut rng).ok()) {
-                    Some((d, m)) => (d, describe(&m)),
-                    None => (self.start.clone(), "copy".into()),
+                    Some((d, m)) => (d, Lineage::from(&m)),
+                    None => (self.start.clone(), Lineage::Copy),
                 }
             };
             pop.push(Member {
@@ -218,7 +222,7 @@ impl Evolution {
                 mutation: how,
                 born: 0,
                 predicted: None,
-                xml: doc.to_xml(),
+                doc,
                 policy: None,
             });
         }
@@ -234,20 +238,21 @@ impl Evolution {
         exec: &dyn Executor,
         on: &(dyn Fn(Event) + Sync),
         pop_secs: f64,
-    ) -> Result<GenerationRecord, String> {
+    ) -> Result<GenerationRecord, EvolveError> {
         let t0 = std::time::Instant::now();
         let tmp = self.dir.generation_tmp(g);
-        std::fs::create_dir_all(&tmp).map_err(|e| format!("{}: {e}", tmp.display()))?;
+        std::fs::create_dir_all(&tmp).map_err(|e| file_error(&tmp, e))?;
         remove_strangers(&tmp, pop);
         let mut jobs = Vec::new();
         for (i, m) in pop.iter().enumerate() {
             let d = tmp.join(&m.id);
-            std::fs::create_dir_all(&d).map_err(|e| format!("{}: {e}", d.display()))?;
+            std::fs::create_dir_all(&d).map_err(|e| file_error(&d, e))?;
             // A folder left by an interrupted run keeps its result only for the same species.
-            if std::fs::read_to_string(d.join("species.xml")).is_ok_and(|old| old != m.xml) {
+            let xml = m.doc.to_xml();
+            if std::fs::read_to_string(d.join("species.xml")).is_ok_and(|old| old != xml) {
                 let _ = std::fs::remove_file(d.join(super::job::JOB_FILE));
             }
-            write_atomic(&d.join("species.xml"), m.xml.as_bytes()).map_err(|e| e.to_string())?;
+            save(&d.join("species.xml"), xml.as_bytes())?;
             jobs.push(Job {
                 id: m.id.clone(),
                 dir: d,
@@ -325,14 +330,15 @@ impl Evolution {
         Some((BestEval { id, mean_return, returns: r.returns, seed }, used))
     }
 
-    fn species_xml(&self, g: usize, id: &str) -> Result<String, String> {
-        let p = self.dir.generation(g).join(id).join("species.xml");
-        std::fs::read_to_string(&p).map_err(|e| format!("{}: {e}", p.display()))
+    /// The robot of species `id` as generation `g` evaluated it.
+    fn species_doc(&self, g: usize, id: &str) -> Result<Document, EvolveError> {
+        Ok(Document::load(&self.dir.generation(g).join(id).join("species.xml"))?)
     }
 
     /// Survivors of generation `g` and the children chosen for generation `g + 1`.
-    fn next_population(&mut self, history: &[GenerationRecord], g: usize) -> Result<Vec<Member>, String> {
-        let rec = history.last().ok_or("no generation to select from")?;
+    fn next_population(&mut self, history: &[GenerationRecord], g: usize) -> Result<Vec<Member>, EvolveError> {
+        let rec =
+            history.last().ok_or_else(|| EvolveError::Records { message: "no generation to select from".into() })?;
         let mut rng = ChaCha8Rng::seed_from_u64(seeded(self.cfg.seed, g as u64 + 1, u64::MAX));
         let next_id = history.iter().flat_map(|r| &r.species).filter_map(|s| s.id[1..].parse::<usize>().ok()).max();
         let mut next_id = next_id.map_or(0, |n| n + 1);
@@ -352,7 +358,7 @@ impl Evolution {
                 mutation: s.mutation.clone(),
                 born: s.born,
                 predicted: s.predicted,
-                xml: self.species_xml(g, &s.id)?,
+                doc: self.species_doc(g, &s.id)?,
                 policy,
             });
         }
@@ -362,14 +368,22 @@ impl Evolution {
         } else {
             self.mutated_children(history, &ranked, wanted, &mut rng)?
         };
-        for (xml, parent, how, predicted) in children {
+        for Child { doc, parent, lineage, predicted } in children {
             let policy = match &parent {
                 Some(p) if self.cfg.method.children_inherit() && !reset => {
                     ranked.iter().find(|s| &s.id == p).and_then(|s| policy_of(s))
                 }
                 _ => None,
             };
-            pop.push(Member { id: species_id(next_id), parent, mutation: how, born: g + 1, predicted, xml, policy });
+            pop.push(Member {
+                id: species_id(next_id),
+                parent,
+                mutation: lineage,
+                born: g + 1,
+                predicted,
+                doc,
+                policy,
+            });
             next_id += 1;
         }
         Ok(pop)
@@ -377,10 +391,10 @@ impl Evolution {
 
     /// Fresh random graphs; where none can be grown plausibly (a start robot that explodes on its
     /// own, say), a copy of the start competes instead.
-    fn random_children(&self, n: usize, rng: &mut ChaCha8Rng) -> Result<Vec<Child>, String> {
+    fn random_children(&self, n: usize, rng: &mut ChaCha8Rng) -> Result<Vec<Child>, EvolveError> {
         let one = |rng: &mut ChaCha8Rng| match self.random_graph(rng) {
-            Ok((d, how)) => (d.to_xml(), None, how, None),
-            Err(_) => (self.start.to_xml(), None, "copy".to_string(), None),
+            Ok(doc) => Child { doc, parent: None, lineage: Lineage::Random, predicted: None },
+            Err(_) => Child { doc: self.start.clone(), parent: None, lineage: Lineage::Copy, predicted: None },
         };
         Ok((0..n).map(|_| one(rng)).collect())
     }
@@ -391,26 +405,28 @@ impl Evolution {
         parents: &[&SpeciesRecord],
         n: usize,
         rng: &mut ChaCha8Rng,
-    ) -> Result<Vec<Child>, String> {
+    ) -> Result<Vec<Child>, EvolveError> {
         let g = history.last().map_or(0, |r| r.generation);
         let count = if self.cfg.uses_surrogate() { self.cfg.candidates.max(n) } else { n };
         let mut cands: Vec<Child> = Vec::new();
         let mut docs = HashMap::new();
         for p in parents {
-            let xml = self.species_xml(g, &p.id)?;
-            let doc = Document::parse_str(&xml, &p.id).map_err(|e| e.to_string())?;
-            docs.insert(p.id.as_str(), (xml, doc));
+            docs.insert(p.id.as_str(), self.species_doc(g, &p.id)?);
         }
         let mut attempts = 0;
         while cands.len() < count {
-            let p = parents.choose(rng).ok_or("no parent")?;
-            let (xml, doc) = &docs[p.id.as_str()];
+            let p =
+                parents.choose(rng).ok_or_else(|| EvolveError::Records { message: "no parent to mutate".into() })?;
+            let doc = &docs[p.id.as_str()];
+            let parent = Some(p.id.clone());
             attempts += 1;
             match self.mutate(doc, self.request(), rng) {
-                Ok((child, m)) => cands.push((child.to_xml(), Some(p.id.clone()), describe(&m), None)),
+                Ok((child, m)) => cands.push(Child { doc: child, parent, lineage: Lineage::from(&m), predicted: None }),
                 // A parent no operator applies to (e.g. nothing to perturb): after many tries,
                 // its unchanged copy competes instead of stopping the run.
-                Err(_) if attempts > count => cands.push((xml.clone(), Some(p.id.clone()), "copy".into(), None)),
+                Err(_) if attempts > count => {
+                    cands.push(Child { doc: doc.clone(), parent, lineage: Lineage::Copy, predicted: None })
+                }
                 Err(_) => {}
             }
         }
@@ -419,13 +435,9 @@ impl Evolution {
             return Ok(cands);
         }
         let predicted = self.rank(history, &cands, rng)?;
-        let mut order: Vec<usize> = (0..cands.len()).collect();
-        order.sort_by(|&a, &b| predicted[b].partial_cmp(&predicted[a]).unwrap_or(std::cmp::Ordering::Equal));
-        Ok(order
-            .into_iter()
-            .take(n)
-            .map(|i| (cands[i].0.clone(), cands[i].1.clone(), cands[i].2.clone(), Some(predicted[i])))
-            .collect())
+        let mut ranked: Vec<(f64, Child)> = predicted.into_iter().zip(cands).collect();
+        ranked.sort_by(|a, b| b.0.partial_cmp(&a.0).unwrap_or(std::cmp::Ordering::Equal));
+        Ok(ranked.into_iter().take(n).map(|(p, c)| Child { predicted: Some(p), ..c }).collect())
     }
 
     /// The surrogate's predictions for the candidates, after fitting it on every evaluation so far
@@ -435,7 +447,7 @@ impl Evolution {
         history: &[GenerationRecord],
         cands: &[Child],
         rng: &mut ChaCha8Rng,
-    ) -> Result<Vec<f64>, String> {
+    ) -> Result<Vec<f64>, EvolveError> {
         let mut latest: HashMap<String, (usize, f64)> = HashMap::new();
         for r in history {
             for s in &r.species {
@@ -447,11 +459,10 @@ impl Evolution {
         let mut ids: Vec<(String, usize, f64)> = latest.into_iter().map(|(id, (g, f))| (id, g, f)).collect();
         ids.sort_by(|a, b| a.0.cmp(&b.0));
         for (id, g, _) in &ids {
-            if !self.graphs.contains_key(id) {
-                let xml = self.species_xml(*g, id)?;
-                if let Some(t) = graph_tensors(&xml, &self.cfg.task) {
-                    self.graphs.insert(id.clone(), t);
-                }
+            if !self.graphs.contains_key(id)
+                && let Ok(t) = graph_tensors(&self.species_doc(*g, id)?, &self.cfg.task)
+            {
+                self.graphs.insert(id.clone(), t);
             }
         }
         let data: Vec<(&GraphTensors, f64)> =
@@ -460,30 +471,31 @@ impl Evolution {
         let mut s = Surrogate::new();
         let steps = 200 + 2 * data.len().min(400);
         self.surrogate_loss = Some(s.fit(&data, steps));
-        let graphs: Vec<GraphTensors> = cands
-            .iter()
-            .map(|c| graph_tensors(&c.0, &self.cfg.task).ok_or_else(|| "a candidate has no graph".to_string()))
-            .collect::<Result<_, _>>()?;
+        let graphs: Vec<GraphTensors> =
+            cands.iter().map(|c| graph_tensors(&c.doc, &self.cfg.task)).collect::<Result<_, _>>()?;
         let mask = (self.cfg.pruning == Pruning::GmUc).then(Surrogate::sample_mask);
         Ok(s.predict(&graphs, mask.as_ref()))
     }
 }
 
-/// A proposed child: XML, parent, how it was made, predicted fitness.
-type Child = (String, Option<String>, String, Option<f64>);
-
-fn describe(m: &Mutation) -> String {
-    let op = serde_json::to_value(m.op).ok().and_then(|v| v.as_str().map(str::to_string)).unwrap_or_default();
-    if m.mirrored { format!("{op} (mirrored) on {}", m.target) } else { format!("{op} on {}", m.target) }
+/// A proposed child.
+struct Child {
+    /// Its robot.
+    doc: Document,
+    /// The species it was made from.
+    parent: Option<String>,
+    /// How.
+    lineage: Lineage,
+    /// The surrogate's prediction, once ranked.
+    predicted: Option<f64>,
 }
 
 /// The graph tensors of a species composed into the task's world (no compile needed).
-pub fn graph_tensors(xml: &str, task: &crate::sim::TaskConfig) -> Option<GraphTensors> {
-    let doc = Document::parse_str(xml, "species").ok()?;
-    let composed = compose(&doc, task).ok()?;
-    let view = View::new(&composed).ok()?;
-    let graph = BodyGraph::build(&composed, &view).ok()?;
-    Some(GraphTensors::new(&graph, Aggregation::Mean))
+pub fn graph_tensors(doc: &Document, task: &crate::sim::TaskConfig) -> Result<GraphTensors, EvolveError> {
+    let composed = compose(doc, task)?;
+    let view = View::new(&composed)?;
+    let graph = BodyGraph::build(&composed, &view)?;
+    Ok(GraphTensors::new(&graph, Aggregation::Mean))
 }
 
 /// Runs the jobs whose folders do not already hold their result (a generation interrupted while
@@ -494,12 +506,12 @@ fn run_unfinished(
     jobs: &[Job],
     done: &(dyn Fn(&JobResult) + Sync),
     status: &(dyn Fn(&str) + Sync),
-) -> Result<Vec<JobResult>, String> {
+) -> Result<Vec<JobResult>, EvolveError> {
     let kept: Vec<Option<JobResult>> = jobs.iter().map(Job::finished).collect();
     kept.iter().flatten().for_each(done);
     let todo: Vec<Job> = jobs.iter().zip(&kept).filter(|(_, k)| k.is_none()).map(|(j, _)| j.clone()).collect();
     let mut ran = exec.run(&todo, done, status)?.into_iter();
-    kept.into_iter().map(|k| k.or_else(|| ran.next()).ok_or_else(|| "the executor lost a job".to_string())).collect()
+    kept.into_iter().zip(jobs).map(|(k, j)| k.or_else(|| ran.next()).ok_or_else(|| lost_job(&j.id))).collect()
 }
 
 /// Removes species folders of an interrupted generation that the population does not have.

@@ -13,9 +13,99 @@
 //! on resume from the generation folders.
 
 use super::config::RunConfig;
+use super::error::{EvolveError, file_error};
+use crate::mjcf::{Mutation, Op};
 use serde::{Deserialize, Serialize};
 use std::io::Write;
 use std::path::{Path, PathBuf};
+
+/// How a species came to be.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case", from = "LineageRepr")]
+pub enum Lineage {
+    /// A random graph grown from the template's root.
+    Random,
+    /// The start robot itself (fine-tuning).
+    Start,
+    /// An unchanged copy of its parent or of the start (no operator applied).
+    Copy,
+    /// One mutation of its parent (or of the start).
+    Mutated {
+        /// The operator.
+        op: Op,
+        /// The body it acted on.
+        target: String,
+        /// Whether Add-Graph mirrored its copy.
+        mirrored: bool,
+    },
+}
+
+impl From<&Mutation> for Lineage {
+    fn from(m: &Mutation) -> Lineage {
+        Lineage::Mutated { op: m.op, target: m.target.clone(), mirrored: m.mirrored }
+    }
+}
+
+impl std::fmt::Display for Lineage {
+    fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        match self {
+            Lineage::Random => write!(f, "random"),
+            Lineage::Start => write!(f, "start"),
+            Lineage::Copy => write!(f, "copy"),
+            Lineage::Mutated { op, target, mirrored } => {
+                let op = serde_json::to_value(op).ok().and_then(|v| v.as_str().map(str::to_string)).unwrap_or_default();
+                let mirrored = if *mirrored { " (mirrored)" } else { "" };
+                write!(f, "{op}{mirrored} on {target}")
+            }
+        }
+    }
+}
+
+/// What `generation.json` holds for a lineage: the typed form, or the text runs of nge before
+/// 2026-12-14 wrote (`start`, `add-graph (mirrored) on thigh`), read once and typed.
+#[derive(Deserialize)]
+#[serde(untagged)]
+enum LineageRepr {
+    Typed(TypedLineage),
+    Text(String),
+}
+
+#[derive(Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case")]
+enum TypedLineage {
+    Random,
+    Start,
+    Copy,
+    Mutated { op: Op, target: String, mirrored: bool },
+}
+
+impl From<LineageRepr> for Lineage {
+    fn from(r: LineageRepr) -> Lineage {
+        match r {
+            LineageRepr::Typed(TypedLineage::Random) => Lineage::Random,
+            LineageRepr::Typed(TypedLineage::Start) => Lineage::Start,
+            LineageRepr::Typed(TypedLineage::Copy) => Lineage::Copy,
+            LineageRepr::Typed(TypedLineage::Mutated { op, target, mirrored }) => {
+                Lineage::Mutated { op, target, mirrored }
+            }
+            LineageRepr::Text(t) => Lineage::from_text(&t),
+        }
+    }
+}
+
+impl Lineage {
+    fn from_text(t: &str) -> Lineage {
+        match t {
+            "random" => return Lineage::Random,
+            "start" => return Lineage::Start,
+            _ => {}
+        }
+        let Some((head, target)) = t.split_once(" on ") else { return Lineage::Copy };
+        let mirrored = head.ends_with(" (mirrored)");
+        let op = serde_json::from_value(head.trim_end_matches(" (mirrored)").into());
+        op.map_or(Lineage::Copy, |op| Lineage::Mutated { op, target: target.to_string(), mirrored })
+    }
+}
 
 /// One species' result in one generation.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -24,8 +114,8 @@ pub struct SpeciesRecord {
     pub id: String,
     /// The species it was mutated from.
     pub parent: Option<String>,
-    /// What made it (a mutation, `random`, `start`).
-    pub mutation: String,
+    /// What made it.
+    pub mutation: Lineage,
     /// Generation it was born in.
     pub born: usize,
     /// Generation of this evaluation.
@@ -129,8 +219,8 @@ pub struct FolderLock {
 
 /// Takes the lock `name` on `folder` (created if missing); refused, naming the holder's pid, while
 /// another process holds it.
-pub fn lock_folder(folder: &Path, name: &str) -> Result<FolderLock, String> {
-    std::fs::create_dir_all(folder).map_err(|e| err(folder, e))?;
+pub fn lock_folder(folder: &Path, name: &str) -> Result<FolderLock, EvolveError> {
+    std::fs::create_dir_all(folder).map_err(|e| file_error(folder, e))?;
     let path = folder.join(format!("{name}.lock"));
     let mut file = std::fs::OpenOptions::new()
         .create(true)
@@ -138,23 +228,20 @@ pub fn lock_folder(folder: &Path, name: &str) -> Result<FolderLock, String> {
         .read(true)
         .write(true)
         .open(&path)
-        .map_err(|e| err(&path, e))?;
+        .map_err(|e| file_error(&path, e))?;
     match file.try_lock() {
         Ok(()) => {}
         Err(std::fs::TryLockError::WouldBlock) => {
             let holder = std::fs::read_to_string(&path).unwrap_or_default();
             let holder = holder.trim();
             let who = if holder.is_empty() { "another process".to_string() } else { format!("process {holder}") };
-            return Err(format!(
-                "{} is in use by {who} (another nge on the same folder): wait for it or stop it",
-                folder.display()
-            ));
+            return Err(EvolveError::Locked { path: folder.to_path_buf(), holder: who });
         }
-        Err(std::fs::TryLockError::Error(e)) => return Err(err(&path, e)),
+        Err(std::fs::TryLockError::Error(e)) => return Err(file_error(&path, e)),
     }
     use std::io::Seek;
-    file.set_len(0).and_then(|_| file.seek(std::io::SeekFrom::Start(0))).map_err(|e| err(&path, e))?;
-    write!(file, "{}", std::process::id()).and_then(|_| file.sync_data()).map_err(|e| err(&path, e))?;
+    file.set_len(0).and_then(|_| file.seek(std::io::SeekFrom::Start(0))).map_err(|e| file_error(&path, e))?;
+    write!(file, "{}", std::process::id()).and_then(|_| file.sync_data()).map_err(|e| file_error(&path, e))?;
     Ok(FolderLock { _file: file })
 }
 
@@ -165,6 +252,11 @@ pub struct RunDir {
     pub root: PathBuf,
 }
 
+/// [`write_atomic`], its error naming the file.
+pub fn save(path: &Path, bytes: &[u8]) -> Result<(), EvolveError> {
+    write_atomic(path, bytes).map_err(|e| file_error(path, e))
+}
+
 /// Writes a file atomically (temporary file, then rename).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     let dir = path.parent().unwrap_or(Path::new("."));
@@ -173,10 +265,6 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     std::fs::write(&tmp, bytes).and_then(|_| std::fs::rename(&tmp, path)).inspect_err(|_| {
         let _ = std::fs::remove_file(&tmp);
     })
-}
-
-fn err(path: &Path, e: impl std::fmt::Display) -> String {
-    format!("{}: {e}", path.display())
 }
 
 impl RunDir {
@@ -211,17 +299,17 @@ impl RunDir {
     }
 
     /// Reads `run.toml`.
-    pub fn read_config(&self) -> Result<RunConfig, String> {
+    pub fn read_config(&self) -> Result<RunConfig, EvolveError> {
         let p = self.config_path();
-        let text = std::fs::read_to_string(&p).map_err(|e| err(&p, e))?;
-        toml::from_str(&text).map_err(|e| err(&p, e))
+        let text = std::fs::read_to_string(&p).map_err(|e| file_error(&p, e))?;
+        toml::from_str(&text).map_err(|e| file_error(&p, e))
     }
 
     /// Writes `run.toml`.
-    pub fn write_config(&self, cfg: &RunConfig) -> Result<(), String> {
+    pub fn write_config(&self, cfg: &RunConfig) -> Result<(), EvolveError> {
         let p = self.config_path();
-        let text = toml::to_string(cfg).map_err(|e| err(&p, e))?;
-        write_atomic(&p, text.as_bytes()).map_err(|e| err(&p, e))
+        let text = toml::to_string(cfg).map_err(|e| file_error(&p, e))?;
+        write_atomic(&p, text.as_bytes()).map_err(|e| file_error(&p, e))
     }
 
     /// The complete generations, in order.
@@ -237,31 +325,31 @@ impl RunDir {
     }
 
     /// Reads a complete generation's record.
-    pub fn read_generation(&self, g: usize) -> Result<GenerationRecord, String> {
+    pub fn read_generation(&self, g: usize) -> Result<GenerationRecord, EvolveError> {
         let p = self.generation(g).join("generation.json");
-        let text = std::fs::read_to_string(&p).map_err(|e| err(&p, e))?;
-        serde_json::from_str(&text).map_err(|e| err(&p, e))
+        let text = std::fs::read_to_string(&p).map_err(|e| file_error(&p, e))?;
+        serde_json::from_str(&text).map_err(|e| file_error(&p, e))
     }
 
     /// Makes generation `g`'s temporary folder complete: writes its record and renames it.
-    pub fn commit_generation(&self, rec: &GenerationRecord) -> Result<(), String> {
+    pub fn commit_generation(&self, rec: &GenerationRecord) -> Result<(), EvolveError> {
         let tmp = self.generation_tmp(rec.generation);
         let p = tmp.join("generation.json");
-        let text = serde_json::to_string_pretty(rec).map_err(|e| err(&p, e))?;
-        write_atomic(&p, text.as_bytes()).map_err(|e| err(&p, e))?;
+        let text = serde_json::to_string_pretty(rec).map_err(|e| file_error(&p, e))?;
+        write_atomic(&p, text.as_bytes()).map_err(|e| file_error(&p, e))?;
         let dst = self.generation(rec.generation);
-        std::fs::rename(&tmp, &dst).map_err(|e| err(&dst, e))
+        std::fs::rename(&tmp, &dst).map_err(|e| file_error(&dst, e))
     }
 
     /// Removes unfinished generation folders (left by a killed run), except generation `keep`'s:
     /// the one to continue, whose finished jobs are reused.
-    pub fn remove_unfinished(&self, keep: usize) -> Result<(), String> {
+    pub fn remove_unfinished(&self, keep: usize) -> Result<(), EvolveError> {
         let Ok(rd) = std::fs::read_dir(self.root.join("generations")) else { return Ok(()) };
         let kept = self.generation_tmp(keep);
         for e in rd.flatten() {
             let name = e.file_name().to_string_lossy().to_string();
             if name.starts_with('.') && name.ends_with(".tmp") && e.path() != kept {
-                std::fs::remove_dir_all(e.path()).map_err(|x| err(&e.path(), x))?;
+                std::fs::remove_dir_all(e.path()).map_err(|x| file_error(&e.path(), x))?;
             }
         }
         Ok(())
@@ -269,11 +357,11 @@ impl RunDir {
 
     /// Appends a complete generation to `genealogy.jsonl` and `metrics.jsonl` (its PPO updates
     /// from each species' `train.jsonl`, then the generation line).
-    pub fn append_logs(&self, rec: &GenerationRecord) -> Result<(), String> {
+    pub fn append_logs(&self, rec: &GenerationRecord) -> Result<(), EvolveError> {
         let mut gen_lines = String::new();
         let mut met_lines = String::new();
         for s in &rec.species {
-            gen_lines += &(serde_json::to_string(s).map_err(|e| e.to_string())? + "\n");
+            gen_lines += &(serde_json::to_string(s).map_err(|e| file_error(&self.genealogy(), e))? + "\n");
             let train = self.generation(rec.generation).join(&s.id).join("train.jsonl");
             for line in std::fs::read_to_string(&train).unwrap_or_default().lines() {
                 let Ok(mut v) = serde_json::from_str::<serde_json::Value>(line) else { continue };
@@ -290,7 +378,7 @@ impl RunDir {
 
     /// Repairs the logs after a kill: keeps the lines of generations before `last` and appends
     /// generation `last` again from its folder.
-    pub fn repair_logs(&self, last: usize) -> Result<(), String> {
+    pub fn repair_logs(&self, last: usize) -> Result<(), EvolveError> {
         for p in [self.genealogy(), self.metrics()] {
             let text = std::fs::read_to_string(&p).unwrap_or_default();
             let kept: String = text
@@ -303,13 +391,13 @@ impl RunDir {
                 })
                 .map(|l| format!("{l}\n"))
                 .collect();
-            write_atomic(&p, kept.as_bytes()).map_err(|e| err(&p, e))?;
+            write_atomic(&p, kept.as_bytes()).map_err(|e| file_error(&p, e))?;
         }
         self.append_logs(&self.read_generation(last)?)
     }
 }
 
-fn append(path: &Path, text: &str) -> Result<(), String> {
-    let mut f = std::fs::OpenOptions::new().create(true).append(true).open(path).map_err(|e| err(path, e))?;
-    f.write_all(text.as_bytes()).and_then(|_| f.sync_data()).map_err(|e| err(path, e))
+fn append(path: &Path, text: &str) -> Result<(), EvolveError> {
+    let mut f = std::fs::OpenOptions::new().create(true).append(true).open(path).map_err(|e| file_error(path, e))?;
+    f.write_all(text.as_bytes()).and_then(|_| f.sync_data()).map_err(|e| file_error(path, e))
 }

@@ -5,6 +5,7 @@
 //! the species is invalid with the reason. Ctrl-C cancels the arrays (`scancel`) and leaves the
 //! finished jobs for `--resume`.
 
+use super::error::{EvolveError, executor_error, file_error};
 use super::job::{Executor, Job, JobResult, read_result};
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
@@ -73,28 +74,34 @@ impl Drop for Arrays {
 
 impl SlurmExecutor {
     /// An executor; checks that `sbatch` and the binary the nodes run exist.
-    pub fn new(cfg: SlurmConfig) -> Result<SlurmExecutor, String> {
-        which("sbatch").ok_or(
-            "sbatch not found: is this a Slurm login node? (scripts/cluster/slurm-local.sh starts a local one)",
-        )?;
+    pub fn new(cfg: SlurmConfig) -> Result<SlurmExecutor, EvolveError> {
+        which("sbatch").ok_or_else(|| {
+            executor_error(
+                "slurm",
+                "sbatch not found: is this a Slurm login node? (scripts/cluster/slurm-local.sh starts a local one)",
+            )
+        })?;
         let nge = &cfg.nge;
         let runnable = std::fs::metadata(nge)
             .is_ok_and(|m| m.is_file() && std::os::unix::fs::PermissionsExt::mode(&m.permissions()) & 0o111 != 0);
         if !nge.is_absolute() || !runnable {
-            return Err(format!(
-                "--nge-binary {}: not an executable file at an absolute path the nodes can reach",
-                nge.display()
+            return Err(executor_error(
+                "slurm",
+                format!(
+                    "--nge-binary {}: not an executable file at an absolute path the nodes can reach",
+                    nge.display()
+                ),
             ));
         }
         Ok(SlurmExecutor { cfg })
     }
 
     /// Writes the array's script and submits it; returns the array's job id.
-    fn submit(&self, folder: &Path, jobs: &[PathBuf], attempt: usize) -> Result<String, String> {
-        std::fs::create_dir_all(folder).map_err(|e| format!("{}: {e}", folder.display()))?;
+    fn submit(&self, folder: &Path, jobs: &[PathBuf], attempt: usize) -> Result<String, EvolveError> {
+        std::fs::create_dir_all(folder).map_err(|e| file_error(folder, e))?;
         let list = folder.join(format!("jobs-{attempt}.txt"));
         let lines: String = jobs.iter().map(|p| format!("{}\n", p.display())).collect();
-        std::fs::write(&list, lines).map_err(|e| format!("{}: {e}", list.display()))?;
+        std::fs::write(&list, lines).map_err(|e| file_error(&list, e))?;
         let script = folder.join(format!("array-{attempt}.sh"));
         let text = format!(
             "#!/bin/bash\n# nge: {n} species jobs, attempt {attempt}\nJOB=$(sed -n \"$((SLURM_ARRAY_TASK_ID + 1))p\" '{list}')\nexec '{nge}' job run \"$JOB\"\n",
@@ -102,7 +109,7 @@ impl SlurmExecutor {
             list = list.display(),
             nge = self.cfg.nge.display()
         );
-        std::fs::write(&script, text).map_err(|e| format!("{}: {e}", script.display()))?;
+        std::fs::write(&script, text).map_err(|e| file_error(&script, e))?;
         let throttle = self.cfg.max_jobs.map_or(String::new(), |m| format!("%{m}"));
         let mut cmd = Command::new("sbatch");
         cmd.arg("--parsable")
@@ -113,13 +120,20 @@ impl SlurmExecutor {
         if let Some(p) = &self.cfg.partition {
             cmd.arg(format!("--partition={p}"));
         }
-        let out = cmd.args(&self.cfg.extra).arg(&script).output().map_err(|e| format!("cannot run sbatch: {e}"))?;
+        let out = cmd
+            .args(&self.cfg.extra)
+            .arg(&script)
+            .output()
+            .map_err(|e| executor_error("slurm", format!("cannot run sbatch: {e}")))?;
         if !out.status.success() {
-            return Err(format!("sbatch refused the array: {}", String::from_utf8_lossy(&out.stderr).trim()));
+            return Err(executor_error(
+                "slurm",
+                format!("sbatch refused the array: {}", String::from_utf8_lossy(&out.stderr).trim()),
+            ));
         }
         let id = String::from_utf8_lossy(&out.stdout).trim().split(';').next().unwrap_or("").to_string();
         if id.is_empty() {
-            return Err("sbatch gave no job id".into());
+            return Err(executor_error("slurm", "sbatch gave no job id"));
         }
         Ok(id)
     }
@@ -196,14 +210,13 @@ impl Executor for SlurmExecutor {
         jobs: &[Job],
         done: &(dyn Fn(&JobResult) + Sync),
         status: &(dyn Fn(&str) + Sync),
-    ) -> Result<Vec<JobResult>, String> {
+    ) -> Result<Vec<JobResult>, EvolveError> {
         if jobs.is_empty() {
             return Ok(Vec::new());
         }
         let folder = slurm_folder(jobs);
         cancel_left_over(&folder);
-        let files: Vec<PathBuf> =
-            jobs.iter().map(|j| j.write().map_err(|e| e.to_string())).collect::<Result<_, _>>()?;
+        let files: Vec<PathBuf> = jobs.iter().map(|j| j.write()).collect::<Result<_, _>>()?;
         let mut results: Vec<Option<JobResult>> = vec![None; jobs.len()];
         let mut failures = vec![0usize; jobs.len()];
         let _catch = CatchInterrupt::new();
@@ -219,8 +232,11 @@ impl Executor for SlurmExecutor {
             let t0 = Instant::now();
             loop {
                 if INTERRUPTED.load(Ordering::SeqCst) {
-                    return Err(format!(
-                        "interrupted: Slurm array {id} cancelled; finished species are kept and `--resume` runs the rest"
+                    return Err(executor_error(
+                        "slurm",
+                        format!(
+                            "interrupted: Slurm array {id} cancelled; finished species are kept and `--resume` runs the rest"
+                        ),
                     ));
                 }
                 collect(jobs, &batch, &mut results, done);
@@ -252,9 +268,9 @@ impl Executor for SlurmExecutor {
                 let log = folder.join(format!("slurm-{id}_0.out"));
                 let text = std::fs::read_to_string(&log).unwrap_or_default();
                 let why = text.lines().last().unwrap_or("the task wrote nothing");
-                return Err(format!(
-                    "the cluster could not run `nge job run` for any species: {why} ({})",
-                    log.display()
+                return Err(executor_error(
+                    "slurm",
+                    format!("the cluster could not run `nge job run` for any species: {why} ({})", log.display()),
                 ));
             }
             attempt += 1;

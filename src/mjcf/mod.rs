@@ -1,7 +1,19 @@
 //! MJCF documents: reading (roxmltree, with file:line:col in every error and limits against hostile
 //! input), `<include>` resolution, the computed view of defaults and compiler settings, writing
-//! (quick-xml), file references (meshes, textures) resolved as MuJoCo does, the body graph, the design space and the four mutation operators. Knows nothing of
-//! MuJoCo or torch: MuJoCo compiles what this module writes, in `sim`.
+//! (quick-xml), file references (meshes, textures) resolved as MuJoCo does, the body graph, the
+//! design space and the four mutation operators.
+//!
+//! The module depends on neither MuJoCo nor clap nor torch (its own crate could be cut from it):
+//! MuJoCo compiles what this module writes, in `sim`; the command line lives in `cli`.
+//!
+//! What it supports (the README's MJCF table has the details): bodies and the primitive geoms with
+//! every orientation form and `fromto`; mesh, plane, hfield and SDF geoms kept but opaque to the
+//! design space; hinge, slide, ball and free joints; every actuator type on joints, tendons, sites
+//! and bodies; fixed and spatial tendons; nested `<default>` classes and `childclass`; `<frame>`;
+//! `<include>` (inside the model's folder); several `<worldbody>` sections and top-level bodies;
+//! sensors, contacts, equalities and keyframes repaired after mutations; unknown elements and
+//! attributes kept as written. Refused with a hint: `<replicate>`, `<attach>`, `<composite>`,
+//! `<flexcomp>` inside bodies, `coordinate="global"`, DTDs and entities.
 
 pub mod assets;
 pub mod doc;

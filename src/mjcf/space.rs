@@ -197,7 +197,7 @@ impl DesignSpace {
             })
         });
         let n = graph.body_count();
-        Ok(DesignSpace {
+        let space = DesignSpace {
             limb: Limb {
                 geom: shape.name().to_string(),
                 joint_axes,
@@ -212,7 +212,13 @@ impl DesignSpace {
             max_bodies: (2 * n).max(n + 4),
             symmetry_normal: symmetry_normal(doc, view, graph, planar)?,
             mutation: MutationMix::default(),
-        })
+        };
+        // Absurd sizes (1e308, a zero-length limb) give bounds no mutation can draw from.
+        space.check().map_err(|message| MjcfError::Invalid {
+            pos: doc.path.as_ref().map_or("<model>".into(), |p| p.display().to_string()),
+            message: format!("cannot infer a design space from this robot's limbs: {message}"),
+        })?;
+        Ok(space)
     }
 }
 

@@ -55,7 +55,15 @@ const NUMERIC: &[&str] = &[
     "act",
     "mpos",
     "mquat",
+    "anchor",
+    "relpose",
+    "polycoef",
+    "torquescale",
 ];
+
+/// Attributes that may not be empty where given: MuJoCo 3.17's compiler crashes the process (an
+/// uncaught `std::bad_optional_access`, found by `nge-fuzz`) instead of reporting an error.
+const NOT_EMPTY: &[(&str, &str)] = &[("connect", "anchor")];
 
 /// Attributes that may not be negative.
 const NON_NEGATIVE: &[&str] =
@@ -75,6 +83,9 @@ fn check_element(e: &Element) -> Result<()> {
             continue;
         }
         let nums = parse_nums(v).map_err(|m| bad(e, k, v, &m))?;
+        if nums.is_empty() && NOT_EMPTY.contains(&(e.tag.as_str(), k.as_str())) {
+            return Err(bad(e, k, v, "needs numbers"));
+        }
         if NON_NEGATIVE.contains(&k.as_str()) && nums.iter().any(|&x| x < 0.0) && !signed_here(e, k) {
             return Err(bad(e, k, v, "must not be negative"));
         }

@@ -102,6 +102,11 @@ impl Defaults {
     }
 
     fn add_class(&mut self, e: &Element, name: String, parent: Option<String>) -> Result<()> {
+        // Top-level `<default>` sections all add to `main`; any other class is defined once (as
+        // MuJoCo requires: a repeated name would make a class its own parent).
+        if parent.is_some() && self.classes.contains_key(&name) {
+            return Err(MjcfError::Invalid { pos: e.at(), message: format!("repeated default class name '{name}'") });
+        }
         let mut class = self.classes.remove(&name).unwrap_or_default();
         class.parent = parent;
         for c in e.elements().into_iter().filter(|c| c.tag != "default") {

@@ -187,10 +187,10 @@ impl Trainer {
             let std = step.log_std.exp();
             let action = &step.mean + step.mean.randn_like() * &std;
             let logp = log_prob(&action, &step.mean, &step.log_std);
-            let flat: Vec<f32> = Vec::try_from(action.flatten(0, -1)).unwrap_or_default();
+            let flat: Vec<f32> = floats(&action.flatten(0, -1));
             env.step(&flat);
             tr.rewards.extend_from_slice(&env.rewards);
-            tr.values.extend(Vec::<f32>::try_from(&step.value).unwrap_or_default());
+            tr.values.extend(floats(&step.value));
             tr.terminated.extend_from_slice(&env.terminated);
             tr.truncated.extend_from_slice(&env.truncated);
             tr.bootstrap.extend(self.bootstrap_values(&plan, g, env, &step.hidden));
@@ -205,7 +205,7 @@ impl Trainer {
             *hidden = step.hidden * keep;
         }
         let last = self.obs_tensors(&env.obs, env, false);
-        tr.last_values = Vec::try_from(self.net.step_planned(&plan, g, &last, hidden).value).unwrap_or_default();
+        tr.last_values = floats(&self.net.step_planned(&plan, g, &last, hidden).value);
         let (adv, ret) = gae(&tr, self.cfg.gae);
         let adv = Tensor::from_slice(&adv);
         let adv = (&adv - adv.mean(Kind::Float)) / (adv.std(true) + 1e-8);
@@ -228,7 +228,7 @@ impl Trainer {
             return vec![0.0; env.envs()];
         }
         let obs = self.obs_tensors(&env.terminal_obs, env, false);
-        Vec::try_from(self.net.step_planned(plan, g, &obs, hidden).value).unwrap_or_default()
+        floats(&self.net.step_planned(plan, g, &obs, hidden).value)
     }
 
     fn optimize(&mut self, g: &GraphTensors, batch: &Batch) -> (f64, f64, f64) {
@@ -320,7 +320,7 @@ impl Trainer {
         } else {
             step.mean.shallow_clone()
         };
-        (Vec::try_from(action.flatten(0, -1)).unwrap_or_default(), step.hidden)
+        (floats(&action.flatten(0, -1)), step.hidden)
     }
 }
 
@@ -387,4 +387,11 @@ fn evaluate_round(
     }
     let eps: Vec<_> = first.into_iter().flatten().collect();
     crate::sim::rollout::RolloutResult::from_episodes(&eps, env.invalid.clone())
+}
+
+/// A policy output as floats. The network makes every output an f32 CPU tensor, so a failed read
+/// is a bug in nge: it stops loudly here instead of stepping the robot with no actions or
+/// training on missing values.
+fn floats(t: &Tensor) -> Vec<f32> {
+    Vec::<f32>::try_from(t).unwrap_or_else(|e| panic!("a policy output is not an f32 CPU tensor (a bug in nge): {e}"))
 }

@@ -20,6 +20,47 @@ pub enum SimError {
     /// The document itself is invalid.
     #[error(transparent)]
     Mjcf(#[from] MjcfError),
+    /// The physics blew up under zero control.
+    #[error("after {steps} steps ({seconds:.3} s) under zero control: {reason}")]
+    Unstable {
+        /// Steps taken before it happened.
+        steps: usize,
+        /// Simulated seconds.
+        seconds: f64,
+        /// MuJoCo's warning or the runaway quantity.
+        reason: String,
+    },
+    /// The robot keeps moving under zero control after settling (something launches it).
+    #[error(
+        "it moves on its own: after {settle} s under zero control its root still moves at {speed:.3} m/s \
+         horizontally (the task allows {allowed} m/s)"
+    )]
+    MovesOnItsOwn {
+        /// Settling time, s.
+        settle: f64,
+        /// Measured horizontal speed, m/s.
+        speed: f64,
+        /// The task's limit, m/s.
+        allowed: f64,
+    },
+    /// The model's timestep is too small to simulate a few seconds in reasonable time.
+    #[error(
+        "the timestep {timestep:e} s needs more than {max} steps to simulate {seconds} s: use a timestep of \
+         at least 1e-4 s (MuJoCo's default is 0.002)",
+        max = super::stability::MAX_IDLE_STEPS
+    )]
+    TimestepTooSmall {
+        /// The model's timestep, s.
+        timestep: f64,
+        /// Simulated seconds asked for.
+        seconds: f64,
+    },
+    /// No task of this name.
+    #[error("unknown task '{name}': expected fish, walker, cheetah or forward")]
+    UnknownTask {
+        /// The name asked for.
+        name: String,
+    },
     /// No proposal of a mutation was physically plausible.
     #[error("no plausible mutation in {tries} proposals; the last: {last}")]
     Implausible {

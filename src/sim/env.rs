@@ -42,17 +42,13 @@ impl Species {
         Ok(Species { doc, model, graph, layout })
     }
 
-    /// `Err(reason)` when the robot, left alone with zero control, blows up or still moves faster
+    /// An error when the robot, left alone with zero control, blows up or still moves faster
     /// than the task's `max_idle_speed` after settling: it would collect reward without a policy.
-    pub fn check_idle(&self, task: &TaskConfig) -> Result<(), String> {
-        let v = super::stability::idle_speed(&self.model, self.layout.root_body)?;
-        if v > task.max_idle_speed {
-            return Err(format!(
-                "it moves on its own: after {} s under zero control its root still moves at {v:.3} m/s horizontally \
-                 (the task allows {} m/s)",
-                super::stability::SETTLE_SECONDS,
-                task.max_idle_speed
-            ));
+    pub fn check_idle(&self, task: &TaskConfig) -> Result<(), SimError> {
+        let speed = super::stability::idle_speed(&self.model, self.layout.root_body)?;
+        if speed > task.max_idle_speed {
+            let (settle, allowed) = (super::stability::SETTLE_SECONDS, task.max_idle_speed);
+            return Err(SimError::MovesOnItsOwn { settle, speed, allowed });
         }
         Ok(())
     }

@@ -258,7 +258,7 @@ pub fn judge(parent: &Document, child: &Document, task: &TaskConfig) -> Result<V
     if reasons.is_empty() {
         let species = super::Species::new(child, task)?;
         if let Err(why) = species.check_idle(task) {
-            reasons.push(why);
+            reasons.push(why.to_string());
         }
     }
     Ok(reasons)
@@ -303,7 +303,7 @@ pub fn inspect(doc: &Document, task: &TaskConfig) -> Result<Vec<String>, SimErro
     let mut p = pose(doc, task)?;
     let mut reasons: Vec<String> = p.violations(None).iter().map(|v| p.describe(v)).collect();
     if let Err(why) = super::Species::new(doc, task)?.check_idle(task) {
-        reasons.push(why);
+        reasons.push(why.to_string());
     }
     Ok(reasons)
 }

@@ -2,28 +2,38 @@
 //! bad-qpos/qvel/qacc warnings, non-finite state, runaway velocity), and a robot that keeps moving
 //! on its own after settling (something launches it: a limb born inside the floor, say).
 
+use super::SimError;
 use mujoco_rs::prelude::*;
 
 /// Velocities above this (m/s or rad/s) count as an explosion.
 pub const MAX_SPEED: f64 = 1e3;
 
-/// Steps `seconds` of simulated time with zero control; `Err(reason)` if the physics blew up.
-pub fn zero_control(model: &MjModel, seconds: f64) -> Result<(), String> {
+/// Steps `seconds` of simulated time with zero control; an error if the physics blew up.
+pub fn zero_control(model: &MjModel, seconds: f64) -> Result<(), SimError> {
     run_idle(&mut MjData::new(model), seconds)
 }
 
 /// Steps `data` for `seconds` of simulated time with its controls as they are (zero for a fresh
-/// `MjData`); `Err(reason)` at the first sign of unstable physics.
-fn run_idle(data: &mut MjData<&MjModel>, seconds: f64) -> Result<(), String> {
-    let steps = (seconds / data.model().opt().timestep).ceil() as usize;
+/// `MjData`); an error at the first sign of unstable physics.
+fn run_idle(data: &mut MjData<&MjModel>, seconds: f64) -> Result<(), SimError> {
+    let timestep = data.model().opt().timestep;
+    let steps = (seconds / timestep).ceil();
+    if steps.is_nan() || steps > MAX_IDLE_STEPS as f64 {
+        return Err(SimError::TimestepTooSmall { timestep, seconds });
+    }
+    let steps = steps as usize;
     for step in 0..steps {
         data.step();
         if let Some(reason) = instability(data) {
-            return Err(format!("after {step} steps ({:.3} s) under zero control: {reason}", data.time()));
+            return Err(SimError::Unstable { steps: step, seconds: data.time(), reason });
         }
     }
     Ok(())
 }
+
+/// Most physics steps one idle check may take: a timestep so small that a few simulated seconds
+/// take longer would also make training impossibly slow, so it is refused instead of hanging.
+pub const MAX_IDLE_STEPS: usize = 200_000;
 
 /// Seconds a robot settles under zero control before its idle speed is measured.
 pub const SETTLE_SECONDS: f64 = 3.0;
@@ -32,7 +42,7 @@ pub const IDLE_SECONDS: f64 = 1.0;
 
 /// The mean horizontal speed of body `root` over [`IDLE_SECONDS`] after [`SETTLE_SECONDS`] of zero
 /// control from the initial pose (`Err` when the physics blows up first).
-pub fn idle_speed(model: &MjModel, root: usize) -> Result<f64, String> {
+pub fn idle_speed(model: &MjModel, root: usize) -> Result<f64, SimError> {
     let mut data = MjData::new(model);
     run_idle(&mut data, SETTLE_SECONDS)?;
     let (a, t0) = (data.xpos()[root], data.time());

@@ -93,7 +93,7 @@ fn idle_speed() -> f64 {
 
 impl TaskConfig {
     /// The default configuration of a named task.
-    pub fn named(name: &str, axis: Option<Axis>) -> Result<TaskConfig, MjcfError> {
+    pub fn named(name: &str, axis: Option<Axis>) -> Result<TaskConfig, super::SimError> {
         let walk = |n: &str| TaskConfig {
             name: n.into(),
             axis: axis.unwrap_or(Axis::X),
@@ -140,10 +140,7 @@ impl TaskConfig {
                 ..walk("forward")
             },
             other => {
-                return Err(MjcfError::Invalid {
-                    pos: "--task".into(),
-                    message: format!("unknown task '{other}': expected fish, walker, cheetah or forward"),
-                });
+                return Err(super::SimError::UnknownTask { name: other.to_string() });
             }
         })
     }

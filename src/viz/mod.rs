@@ -3,13 +3,15 @@
 //! timeline, and training curves. Recordings go to an `.rrd` file or stream to a viewer. Also
 //! fitness plots (`plot`) and still images through MuJoCo's renderer (`render`).
 
+pub mod error;
 pub mod plot;
 pub mod render;
+
+pub use error::VizError;
 
 use crate::evolve::GenerationRecord;
 use crate::sim::{Species, TaskConfig, VecEnv};
 use mujoco_rs::wrappers::mj_model::MjModel;
-use std::path::Path;
 
 /// Where a recording goes.
 #[derive(Debug, Clone)]
@@ -27,7 +29,7 @@ pub fn open(
     app: &'static str,
     sink: &Sink,
     blueprint: Option<rerun::blueprint::Blueprint>,
-) -> Result<rerun::RecordingStream, String> {
+) -> Result<rerun::RecordingStream, VizError> {
     let b = rerun::RecordingStreamBuilder::new(app);
     let b = match blueprint {
         Some(bp) => b.with_blueprint(bp),
@@ -41,7 +43,7 @@ pub fn open(
         }
         Sink::Connect(url) => b.connect_grpc_opts(url.clone()),
     };
-    r.map_err(|e| format!("cannot open the recording: {e}"))
+    Ok(r?)
 }
 
 /// The entity a creature's 3D view follows: `<top>/follow`, moved with the root body along the
@@ -73,7 +75,7 @@ pub fn run_blueprint(top: &str) -> rerun::blueprint::Blueprint {
     rerun::blueprint::Blueprint::new(Horizontal::new([creature_view(top).into(), plots.into()]))
 }
 
-/// The `rerun` viewer executable: `$NGE_RERUN`, `rerun` on PATH, or the one set-up installed.
+/// The `rerun` viewer executable: `$NGE_RERUN`, `rerun` on PATH, or the set-up's venv's.
 pub fn viewer() -> Option<String> {
     if let Ok(p) = std::env::var("NGE_RERUN") {
         return Some(p);
@@ -81,9 +83,8 @@ pub fn viewer() -> Option<String> {
     let on_path = std::env::var_os("PATH")
         .map(|p| std::env::split_paths(&p).map(|d| d.join("rerun")).find(|f| f.is_file()))
         .unwrap_or(None);
-    let home = std::env::var("NGE_HOME").unwrap_or_else(|_| "/opt/nge".into());
     on_path
-        .or_else(|| Some(Path::new(&home).join("bin/rerun")).filter(|p| p.is_file()))
+        .or_else(|| render::venv().map(|v| v.join("bin/rerun")).filter(|p| p.is_file()))
         .map(|p| p.display().to_string())
 }
 
@@ -108,8 +109,7 @@ pub fn log_shapes(
     prefix: &str,
     model: &MjModel,
     floor: (&str, f32),
-) -> Result<Vec<usize>, String> {
-    let e = |x: rerun::RecordingStreamError| x.to_string();
+) -> Result<Vec<usize>, VizError> {
     let mut drawn = Vec::new();
     let (types, sizes, bodies, rgbas) = (model.geom_type(), model.geom_size(), model.geom_bodyid(), model.geom_rgba());
     for i in 0..sizes.len() {
@@ -123,46 +123,38 @@ pub fn log_shapes(
                 let plane = rerun::Boxes3D::from_half_sizes([half])
                     .with_centers([[0.0, 0.0, -0.001]])
                     .with_colors([rerun::Color::from_rgb(90, 90, 100)]);
-                rec.log(format!("{}/floor{i}", floor.0), &plane.with_fill_mode(rerun::FillMode::Solid)).map_err(e)?;
+                rec.log(format!("{}/floor{i}", floor.0), &plane.with_fill_mode(rerun::FillMode::Solid))?;
                 continue;
             }
-            2 => rec
-                .log(
-                    path.as_str(),
-                    &rerun::Ellipsoids3D::from_radii([s[0]]).with_colors([c]).with_fill_mode(rerun::FillMode::Solid),
-                )
-                .map_err(e)?,
+            2 => rec.log(
+                path.as_str(),
+                &rerun::Ellipsoids3D::from_radii([s[0]]).with_colors([c]).with_fill_mode(rerun::FillMode::Solid),
+            )?,
             3 => {
                 let caps = rerun::Capsules3D::from_lengths_and_radii([2.0 * s[1]], [s[0]])
                     .with_translations([[0.0, 0.0, -s[1]]]);
-                rec.log(path.as_str(), &caps.with_colors([c])).map_err(e)?
+                rec.log(path.as_str(), &caps.with_colors([c]))?
             }
-            4 => rec
-                .log(
-                    path.as_str(),
-                    &rerun::Ellipsoids3D::from_half_sizes([[s[0], s[1], s[2]]])
-                        .with_colors([c])
-                        .with_fill_mode(rerun::FillMode::Solid),
-                )
-                .map_err(e)?,
-            5 => rec
-                .log(
-                    path.as_str(),
-                    &rerun::Cylinders3D::from_lengths_and_radii([2.0 * s[1]], [s[0]])
-                        .with_colors([c])
-                        .with_fill_mode(rerun::FillMode::Solid),
-                )
-                .map_err(e)?,
-            6 => rec
-                .log(
-                    path.as_str(),
-                    &rerun::Boxes3D::from_half_sizes([[s[0], s[1], s[2]]])
-                        .with_colors([c])
-                        .with_fill_mode(rerun::FillMode::Solid),
-                )
-                .map_err(e)?,
+            4 => rec.log(
+                path.as_str(),
+                &rerun::Ellipsoids3D::from_half_sizes([[s[0], s[1], s[2]]])
+                    .with_colors([c])
+                    .with_fill_mode(rerun::FillMode::Solid),
+            )?,
+            5 => rec.log(
+                path.as_str(),
+                &rerun::Cylinders3D::from_lengths_and_radii([2.0 * s[1]], [s[0]])
+                    .with_colors([c])
+                    .with_fill_mode(rerun::FillMode::Solid),
+            )?,
+            6 => rec.log(
+                path.as_str(),
+                &rerun::Boxes3D::from_half_sizes([[s[0], s[1], s[2]]])
+                    .with_colors([c])
+                    .with_fill_mode(rerun::FillMode::Solid),
+            )?,
             7 => match mesh(model, model.geom_dataid()[i]) {
-                Some(m) => rec.log(path.as_str(), &m.with_albedo_factor(c.0)).map_err(e)?,
+                Some(m) => rec.log(path.as_str(), &m.with_albedo_factor(c.0))?,
                 None => continue,
             },
             _ => continue,
@@ -183,7 +175,7 @@ fn mesh(model: &MjModel, id: i32) -> Option<rerun::Mesh3D> {
 }
 
 /// Logs the poses of the drawn geoms of environment 0 at the current time.
-fn log_poses(rec: &rerun::RecordingStream, prefix: &str, env: &VecEnv, geoms: &[usize]) -> Result<(), String> {
+fn log_poses(rec: &rerun::RecordingStream, prefix: &str, env: &VecEnv, geoms: &[usize]) -> Result<(), VizError> {
     let d = env.data(0);
     let (pos, mat) = (d.geom_xpos(), d.geom_xmat());
     for &i in geoms {
@@ -191,8 +183,7 @@ fn log_poses(rec: &rerun::RecordingStream, prefix: &str, env: &VecEnv, geoms: &[
         let q = nalgebra::UnitQuaternion::from_matrix(&m);
         let t = [pos[i][0] as f32, pos[i][1] as f32, pos[i][2] as f32];
         let r = rerun::Quaternion::from_xyzw([q.i as f32, q.j as f32, q.k as f32, q.w as f32]);
-        rec.log(format!("{prefix}/geom{i}"), &rerun::Transform3D::from_translation_rotation(t, r))
-            .map_err(|x| x.to_string())?;
+        rec.log(format!("{prefix}/geom{i}"), &rerun::Transform3D::from_translation_rotation(t, r))?;
     }
     Ok(())
 }
@@ -209,7 +200,7 @@ fn robot_size(env: &VecEnv) -> f64 {
 
 /// In a fluid (density > 0), the water around the creature as the edges of a box three robot
 /// sizes across, travelling with it: it shows the medium without hiding the creature.
-fn log_fluid(rec: &rerun::RecordingStream, follow: &str, env: &VecEnv) -> Result<(), String> {
+fn log_fluid(rec: &rerun::RecordingStream, follow: &str, env: &VecEnv) -> Result<(), VizError> {
     if env.model().opt().density <= 0.0 {
         return Ok(());
     }
@@ -217,16 +208,15 @@ fn log_fluid(rec: &rerun::RecordingStream, follow: &str, env: &VecEnv) -> Result
     let water = rerun::Boxes3D::from_half_sizes([[half, half, half]])
         .with_colors([rerun::Color::from_unmultiplied_rgba(60, 120, 200, 120)])
         .with_fill_mode(rerun::FillMode::MajorWireframe);
-    rec.log(format!("{follow}/fluid"), &water).map_err(|e| e.to_string())
+    Ok(rec.log(format!("{follow}/fluid"), &water)?)
 }
 
 /// Moves the follow entity to the root body's place along the floor (z kept at 0 on land, the
 /// root's height in a fluid, where there is no floor).
-fn log_follow(rec: &rerun::RecordingStream, follow: &str, env: &VecEnv) -> Result<(), String> {
+fn log_follow(rec: &rerun::RecordingStream, follow: &str, env: &VecEnv) -> Result<(), VizError> {
     let p = env.data(0).xpos()[env.layout.root_body];
     let z = if env.model().opt().density > 0.0 { p[2] } else { 0.0 };
-    rec.log(follow, &rerun::Transform3D::from_translation([p[0] as f32, p[1] as f32, z as f32]))
-        .map_err(|e| e.to_string())
+    Ok(rec.log(follow, &rerun::Transform3D::from_translation([p[0] as f32, p[1] as f32, z as f32]))?)
 }
 
 /// Replays one episode of a species under `prefix` on the `sim_time` timeline (seconds); `act`
@@ -239,7 +229,7 @@ pub fn log_replay(
     task: &TaskConfig,
     seed: u64,
     act: &mut dyn FnMut(&VecEnv) -> Vec<f32>,
-) -> Result<f64, String> {
+) -> Result<f64, VizError> {
     let mut env = VecEnv::new(species, task, 1, seed);
     let dt = task.action_dt(species.model.opt().timestep);
     rec.set_duration_secs("sim_time", 0.0);
@@ -261,14 +251,13 @@ pub fn log_replay(
 
 /// Logs one generation: fitness scalars, the surrogate's predictions against the measured
 /// fitness of the children, and the genealogy so far as a graph.
-pub fn log_generation(rec: &rerun::RecordingStream, history: &[GenerationRecord]) -> Result<(), String> {
-    let e = |x: rerun::RecordingStreamError| x.to_string();
+pub fn log_generation(rec: &rerun::RecordingStream, history: &[GenerationRecord]) -> Result<(), VizError> {
     let Some(last) = history.last() else { return Ok(()) };
     rec.set_time_sequence("generation", last.generation as i64);
     rec.set_time_sequence("env_steps", last.steps_total as i64);
     if let Some((best, mean, worst)) = last.summary() {
         for (name, v) in [("best", best), ("mean", mean), ("worst", worst)] {
-            rec.log(format!("fitness/{name}"), &rerun::Scalars::new([v])).map_err(e)?;
+            rec.log(format!("fitness/{name}"), &rerun::Scalars::new([v]))?;
         }
     }
     let kids: Vec<_> = last.species.iter().filter(|s| s.predicted.is_some() && s.born == last.generation).collect();
@@ -276,10 +265,9 @@ pub fn log_generation(rec: &rerun::RecordingStream, history: &[GenerationRecord]
         let n = kids.len() as f64;
         let pred = kids.iter().filter_map(|s| s.predicted).sum::<f64>() / n;
         let meas: Vec<f64> = kids.iter().filter_map(|s| s.fitness).collect();
-        rec.log("surrogate/predicted", &rerun::Scalars::new([pred])).map_err(e)?;
+        rec.log("surrogate/predicted", &rerun::Scalars::new([pred]))?;
         if !meas.is_empty() {
-            rec.log("surrogate/measured", &rerun::Scalars::new([meas.iter().sum::<f64>() / meas.len() as f64]))
-                .map_err(e)?;
+            rec.log("surrogate/measured", &rerun::Scalars::new([meas.iter().sum::<f64>() / meas.len() as f64]))?;
         }
     }
     let mut latest = std::collections::BTreeMap::new();
@@ -296,19 +284,19 @@ pub fn log_generation(rec: &rerun::RecordingStream, history: &[GenerationRecord]
             None => format!("{} invalid", s.id),
         })
         .collect();
-    rec.log("genealogy", &rerun::GraphNodes::new(ids).with_labels(labels)).map_err(e)?;
+    rec.log("genealogy", &rerun::GraphNodes::new(ids).with_labels(labels))?;
     let edges: Vec<(String, String)> =
         latest.values().filter_map(|s| s.parent.clone().map(|p| (p, s.id.clone()))).collect();
-    rec.log("genealogy", &rerun::GraphEdges::new(edges).with_directed_edges()).map_err(e)?;
+    rec.log("genealogy", &rerun::GraphEdges::new(edges).with_directed_edges())?;
     Ok(())
 }
 
 /// Logs one PPO update's line of `metrics.jsonl` (return, KL, lr, speed) on an `env_steps` timeline.
-pub fn log_update(rec: &rerun::RecordingStream, line: &serde_json::Value) -> Result<(), String> {
+pub fn log_update(rec: &rerun::RecordingStream, line: &serde_json::Value) -> Result<(), VizError> {
     rec.set_time_sequence("env_steps", line["steps"].as_i64().unwrap_or(0));
     for key in ["mean_return", "kl", "lr", "steps_per_s", "value_loss"] {
         if let Some(v) = line[key].as_f64() {
-            rec.log(format!("train/{key}"), &rerun::Scalars::new([v])).map_err(|e| e.to_string())?;
+            rec.log(format!("train/{key}"), &rerun::Scalars::new([v]))?;
         }
     }
     Ok(())

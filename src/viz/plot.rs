@@ -4,6 +4,7 @@
 //! `-s<seed>` suffix share a color and a legend entry. Evolution runs and `nge train` folders can be mixed. Text uses the DejaVu
 //! Sans font of Debian's `fonts-dejavu-core` (installed by scripts/setup.sh).
 
+use super::error::{VizError, file_error};
 use crate::evolve::RunDir;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
@@ -44,7 +45,7 @@ fn running_max(raw: impl Iterator<Item = (f64, f64)>) -> Vec<(f64, f64)> {
 }
 
 /// The curve of a run directory or a `nge train` folder.
-pub fn curve(dir: &Path) -> Result<Curve, String> {
+pub fn curve(dir: &Path) -> Result<Curve, VizError> {
     let run = RunDir::new(dir);
     let mut eval = Vec::new();
     let points = if run.config_path().is_file() {
@@ -61,7 +62,7 @@ pub fn curve(dir: &Path) -> Result<Curve, String> {
     } else {
         let p = dir.join("metrics.jsonl");
         let text = std::fs::read_to_string(&p)
-            .map_err(|e| format!("{}: {e} (neither a run nor a train folder)", p.display()))?;
+            .map_err(|e| file_error(&p, format!("{e} (neither a run nor a train folder)")))?;
         running_max(
             text.lines()
                 .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
@@ -69,26 +70,27 @@ pub fn curve(dir: &Path) -> Result<Curve, String> {
         )
     };
     if points.is_empty() {
-        return Err(format!("{} has no fitness yet", dir.display()));
+        return Err(VizError::Nothing { path: dir.to_path_buf(), message: "no fitness yet".into() });
     }
     Ok(Curve { group: group_of(dir), points, eval })
 }
 
-fn load_font() -> Result<(), String> {
+fn load_font(output: &Path) -> Result<(), VizError> {
+    let fail = |message: String| VizError::Plot { path: output.to_path_buf(), message };
     for f in FONTS {
         if let Ok(bytes) = std::fs::read(f) {
             let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
             return plotters::style::register_font("sans-serif", FontStyle::Normal, bytes)
-                .map_err(|_| format!("{f} is not a usable font"));
+                .map_err(|_| fail(format!("{f} is not a usable font")));
         }
     }
-    Err("no font found: install fonts-dejavu-core (scripts/setup.sh does)".into())
+    Err(fail("no font found: install fonts-dejavu-core (scripts/setup.sh does)".into()))
 }
 
 /// Draws the curves into a PNG.
-pub fn plot(curves: &[Curve], title: &str, output: &PathBuf) -> Result<(), String> {
-    load_font()?;
-    let e = |x: &dyn std::fmt::Display| x.to_string();
+pub fn plot(curves: &[Curve], title: &str, output: &PathBuf) -> Result<(), VizError> {
+    load_font(output)?;
+    let e = |x: &dyn std::fmt::Display| VizError::Plot { path: output.clone(), message: x.to_string() };
     let xmax = curves.iter().flat_map(|c| c.points.iter().map(|p| p.0)).fold(1.0, f64::max);
     let ys: Vec<f64> = curves.iter().flat_map(|c| c.points.iter().chain(&c.eval).map(|p| p.1)).collect();
     let (lo, hi) =

@@ -3,6 +3,7 @@
 //! Python bindings of the set-up's virtual environment render it and write the PNG. No GPU and no
 //! display are needed.
 
+use super::error::{VizError, file_error};
 use crate::sim::{Species, VecEnv};
 use std::path::{Path, PathBuf};
 
@@ -48,13 +49,23 @@ pub struct Shot {
     pub zoom: f64,
 }
 
-/// The Python of the set-up's virtual environment (`$NGE_PYTHON`, else `$NGE_HOME/venv/bin/python`).
+/// The set-up's Python virtual environment: `$NGE_HOME/venv` when `NGE_HOME` is set, else the
+/// environment whose MuJoCo library this binary links (recorded by `build.rs`).
+pub fn venv() -> Option<PathBuf> {
+    if let Ok(home) = std::env::var("NGE_HOME") {
+        return Some(Path::new(&home).join("venv"));
+    }
+    let built = env!("NGE_VENV");
+    (!built.is_empty()).then(|| PathBuf::from(built))
+}
+
+/// The Python with `mujoco` (and `rerun`, `ray`): `$NGE_PYTHON`, else the [`venv`]'s, else
+/// `python3` from PATH.
 pub fn python() -> PathBuf {
     if let Ok(p) = std::env::var("NGE_PYTHON") {
         return PathBuf::from(p);
     }
-    let home = std::env::var("NGE_HOME").unwrap_or_else(|_| "/opt/nge".into());
-    Path::new(&home).join("venv/bin/python")
+    venv().map(|v| v.join("bin/python")).filter(|p| p.is_file()).unwrap_or_else(|| PathBuf::from("python3"))
 }
 
 /// The robot's centre and size (radius around its root body) in environment 0's current pose.
@@ -77,10 +88,10 @@ fn framing(env: &VecEnv) -> ([f64; 3], f64) {
 }
 
 /// Renders the species (composed in its task) in environment 0's current pose to `output`.
-pub fn render(species: &Species, env: &VecEnv, shot: &Shot, output: &Path) -> Result<(), String> {
+pub fn render(species: &Species, env: &VecEnv, shot: &Shot, output: &Path) -> Result<(), VizError> {
     let dir = tempfile_dir()?;
     let model = dir.join("model.xml");
-    std::fs::write(&model, species.doc.relocated(None).to_xml()).map_err(|e| e.to_string())?;
+    std::fs::write(&model, species.doc.relocated(None).to_xml()).map_err(|e| file_error(&model, e))?;
     let (lookat, size) = framing(env);
     let args = serde_json::json!({
         "model": model, "output": output, "width": shot.width, "height": shot.height,
@@ -88,23 +99,22 @@ pub fn render(species: &Species, env: &VecEnv, shot: &Shot, output: &Path) -> Re
         "azimuth": shot.azimuth, "elevation": shot.elevation,
     });
     let args_path = dir.join("args.json");
-    std::fs::write(&args_path, args.to_string()).map_err(|e| e.to_string())?;
+    std::fs::write(&args_path, args.to_string()).map_err(|e| file_error(&args_path, e))?;
     let py = python();
-    let out = std::process::Command::new(&py)
-        .args(["-c", SCRIPT])
-        .arg(&args_path)
-        .output()
-        .map_err(|e| format!("cannot run {} (run scripts/setup.sh): {e}", py.display()))?;
+    let out = std::process::Command::new(&py).args(["-c", SCRIPT]).arg(&args_path).output().map_err(|e| {
+        VizError::Render { message: format!("cannot run {} (run scripts/setup.sh): {e}", py.display()) }
+    })?;
     let _ = std::fs::remove_dir_all(&dir);
     if !out.status.success() || !output.is_file() {
         let err = String::from_utf8_lossy(&out.stderr);
-        return Err(format!("MuJoCo's renderer failed: {}", err.lines().last().unwrap_or("no message")));
+        let last = err.lines().last().unwrap_or("no message");
+        return Err(VizError::Render { message: format!("MuJoCo's renderer failed: {last}") });
     }
     Ok(())
 }
 
-fn tempfile_dir() -> Result<PathBuf, String> {
+fn tempfile_dir() -> Result<PathBuf, VizError> {
     let d = std::env::temp_dir().join(format!("nge-render-{}-{}", std::process::id(), rand::random::<u32>()));
-    std::fs::create_dir_all(&d).map_err(|e| e.to_string())?;
+    std::fs::create_dir_all(&d).map_err(|e| file_error(&d, e))?;
     Ok(d)
 }

@@ -82,3 +82,32 @@ pub fn nge() -> std::process::Command {
 pub const SLIDING_CART: &str = r#"<mujoco><worldbody><body name="cart"><joint name="s" type="slide" axis="1 0 0" damping="5"/>
   <geom type="box" size="0.1 0.1 0.1" mass="1"/></body></worldbody>
   <actuator><motor joint="s" gear="5" ctrlrange="-1 1"/></actuator></mujoco>"#;
+
+/// A process started in its own process group, ended with the whole group when dropped: a
+/// launcher (`rerun`, `nge view --web`) and the servers it starts end together, and nothing the
+/// test did not start is touched (the group's id is the child's pid).
+pub struct Group(pub std::process::Child);
+
+impl Group {
+    /// Spawns `cmd` as the leader of a new process group.
+    pub fn spawn(cmd: &mut std::process::Command) -> Group {
+        use std::os::unix::process::CommandExt;
+        Group(cmd.process_group(0).spawn().expect("cannot start the process"))
+    }
+}
+
+impl Drop for Group {
+    fn drop(&mut self) {
+        let pgid = self.0.id();
+        assert!(pgid > 1);
+        // `pkill -g` takes the group id as a positive number, so nothing else can be hit (Debian's
+        // `kill -TERM -PGID` reaches every process).
+        let _ = std::process::Command::new("pkill").args(["-TERM", "-g", &pgid.to_string()]).status();
+        let _ = self.0.wait();
+    }
+}
+
+/// The `rerun` CLI of the set-up (the same one `nge view` starts).
+pub fn rerun_exe() -> PathBuf {
+    PathBuf::from(nge::viz::viewer().expect("the rerun CLI from scripts/setup.sh"))
+}
