@@ -125,3 +125,21 @@ fn not_utf8_and_not_a_file() {
     refused(&f, &["bin.xml:1:1"]);
     refused(&dir.path().join("absent.xml"), &["absent.xml", "cannot read"]);
 }
+
+#[test]
+fn found_by_fuzzing_repeated_default_classes_and_an_empty_connect_anchor() {
+    // A class defined twice made itself its own parent (lookups never ended).
+    case(
+        "dup.xml",
+        r#"<mujoco><default><default class="a"><default class="a"/></default></default>
+        <worldbody><body><freejoint/><geom size="0.1"/></body></worldbody></mujoco>"#,
+        &["FILE:1:", "repeated default class name 'a'"],
+    );
+    // MuJoCo 3.17 aborts the whole process on this one instead of reporting an error.
+    case(
+        "anchor.xml",
+        r#"<mujoco><worldbody><body name="b"><freejoint/><geom size="0.1"/></body></worldbody>
+        <equality><connect body1="b" anchor=" "/></equality></mujoco>"#,
+        &["FILE:2:", "anchor", "needs numbers"],
+    );
+}

@@ -469,7 +469,8 @@ impl Evolution {
             ids.iter().filter_map(|(id, _, f)| self.graphs.get(id).map(|t| (t, *f))).collect();
         tch::manual_seed(rng.random::<i64>());
         let mut s = Surrogate::new();
-        let steps = 200 + 2 * data.len().min(400);
+        // Each step sees at most FIT_BATCH graphs: the fit's cost is bounded however long the run.
+        let steps = 200 + 2 * data.len().min(150);
         self.surrogate_loss = Some(s.fit(&data, steps));
         let graphs: Vec<GraphTensors> =
             cands.iter().map(|c| graph_tensors(&c.doc, &self.cfg.task)).collect::<Result<_, _>>()?;

@@ -103,12 +103,12 @@ impl Surrogate {
         self.mean = ys.iter().sum::<f64>() / ys.len() as f64;
         let var = ys.iter().map(|y| (y - self.mean).powi(2)).sum::<f64>() / ys.len() as f64;
         self.std = var.sqrt().max(1e-6);
-        let batch = GraphBatch::new(&data.iter().map(|d| d.0).collect::<Vec<_>>());
         let target: Vec<f32> = ys.iter().map(|y| ((y - self.mean) / self.std) as f32).collect();
-        let target = Tensor::from_slice(&target);
+        let mut batches = Minibatches::new(data, &target);
         let mut last = f64::NAN;
         for _ in 0..steps {
-            let loss = (self.predict_std(&batch, None, true) - &target).square().mean(Kind::Float);
+            let (batch, target) = batches.next();
+            let loss = (self.predict_std(batch, None, true) - target).square().mean(Kind::Float);
             self.opt.backward_step(&loss);
             last = loss.double_value(&[]);
         }
@@ -122,9 +122,64 @@ impl Surrogate {
         }
         let batch = GraphBatch::new(&graphs.iter().collect::<Vec<_>>());
         let out = tch::no_grad(|| self.predict_std(&batch, mask, false));
-        let out: Vec<f32> = Vec::try_from(&out).unwrap_or_default();
+        let out = Vec::<f32>::try_from(&out)
+            .unwrap_or_else(|e| panic!("the surrogate's output is not f32 (a bug in nge): {e}"));
         out.iter().map(|&y| y as f64 * self.std + self.mean).collect()
     }
+}
+
+/// Graphs in one step of the fit. Beyond this many evaluations each step takes a random minibatch,
+/// so that a generation's fit costs the same however long the run's history grows (a full batch
+/// made the driver's time grow with every generation: 12 s per generation after 14 of a 5M run).
+pub const FIT_BATCH: usize = 64;
+
+/// The fit's batches: the whole data set when it is small, else shuffled minibatches of
+/// [`FIT_BATCH`] graphs (reshuffled, with libtorch's seeded RNG, once all were used).
+struct Minibatches<'a> {
+    data: &'a [(&'a GraphTensors, f64)],
+    target: &'a [f32],
+    ready: Vec<(GraphBatch, Tensor)>,
+    next: usize,
+}
+
+impl<'a> Minibatches<'a> {
+    fn new(data: &'a [(&'a GraphTensors, f64)], target: &'a [f32]) -> Minibatches<'a> {
+        let mut m = Minibatches { data, target, ready: Vec::new(), next: 0 };
+        m.shuffle();
+        m
+    }
+
+    fn shuffle(&mut self) {
+        let n = self.data.len();
+        let order: Vec<i64> = if n <= FIT_BATCH {
+            (0..n as i64).collect()
+        } else {
+            ints(&Tensor::randperm(n as i64, (Kind::Int64, tch::Device::Cpu)))
+        };
+        self.ready = order
+            .chunks(FIT_BATCH)
+            .map(|idx| {
+                let gs: Vec<&GraphTensors> = idx.iter().map(|&i| self.data[i as usize].0).collect();
+                let ys: Vec<f32> = idx.iter().map(|&i| self.target[i as usize]).collect();
+                (GraphBatch::new(&gs), Tensor::from_slice(&ys))
+            })
+            .collect();
+        self.next = 0;
+    }
+
+    fn next(&mut self) -> (&GraphBatch, &Tensor) {
+        if self.next == self.ready.len() {
+            self.shuffle();
+        }
+        self.next += 1;
+        let (b, t) = &self.ready[self.next - 1];
+        (b, t)
+    }
+}
+
+/// An index tensor's values (a failed read is a bug in nge, not a default).
+fn ints(t: &Tensor) -> Vec<i64> {
+    Vec::<i64>::try_from(t).unwrap_or_else(|e| panic!("an index tensor is not i64 (a bug in nge): {e}"))
 }
 
 /// Many graphs as one disjoint graph: nodes kind-major across graphs, edges renumbered.
@@ -155,13 +210,14 @@ impl GraphBatch {
                 map.extend((0..g.counts[k]).map(|r| kind_start[k] + seen[k] + r));
                 seen[k] += g.counts[k];
             }
-            let local_scale: Vec<f32> = Vec::try_from(g.scale.flatten(0, -1)).unwrap_or_default();
+            let local_scale = Vec::<f32>::try_from(g.scale.flatten(0, -1))
+                .unwrap_or_else(|e| panic!("a graph's scale is not f32 (a bug in nge): {e}"));
             for (i, &m) in map.iter().enumerate() {
                 scale[m as usize] = local_scale.get(i).copied().unwrap_or(1.0);
                 graph_of[m as usize] = gi as i64;
             }
-            let s: Vec<i64> = Vec::try_from(&g.src).unwrap_or_default();
-            let d: Vec<i64> = Vec::try_from(&g.dst).unwrap_or_default();
+            let s = ints(&g.src);
+            let d = ints(&g.dst);
             src.extend(s.iter().map(|&i| map[i as usize]));
             dst.extend(d.iter().map(|&i| map[i as usize]));
         }

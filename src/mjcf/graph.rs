@@ -480,12 +480,9 @@ impl<'a> Builder<'a> {
     }
 
     fn actuator_node(&mut self, a: &Element, tendons: &[(usize, &'a Element)]) -> Result<usize> {
-        let (attr, value) = ["joint", "jointinparent", "tendon", "site", "cranksite", "body"]
-            .into_iter()
-            .find_map(|t| a.attr(t).map(|v| (t, v)))
-            .ok_or_else(|| MjcfError::Invalid {
-                pos: a.at(),
-                message: format!("<{}> has no transmission target", a.tag),
+        let (attr, value) =
+            super::schema::TRANSMISSION.iter().copied().find_map(|t| a.attr(t).map(|v| (t, v))).ok_or_else(|| {
+                MjcfError::Invalid { pos: a.at(), message: format!("<{}> has no transmission target", a.tag) }
             })?;
         let found = match attr {
             "joint" | "jointinparent" => self.joint_by_name.get(value).copied(),

@@ -22,6 +22,7 @@ pub mod geom;
 pub mod graph;
 pub mod mutate;
 pub mod refs;
+pub mod schema;
 pub mod space;
 pub mod validate;
 pub mod view;

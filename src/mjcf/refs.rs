@@ -1,39 +1,11 @@
-//! Bookkeeping after an edit of the body tree: which attributes refer to which kind of named
-//! element, removing what refers to deleted elements (actuators, sensors, tendons, contact pairs
+//! Bookkeeping after an edit of the body tree (which attributes refer to which kind of named
+//! element is [`super::schema`]'s): removing what refers to deleted elements (actuators, sensors, tendons, contact pairs
 //! and excludes, equality constraints, camera targets), unique names, and keyframe repair.
 
 use super::doc::{Document, Element, Node};
+pub use super::schema::Kind;
+use super::schema::reference;
 use std::collections::{HashMap, HashSet};
-
-/// The kinds of named element that other elements refer to.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum Kind {
-    /// `<body>`.
-    Body,
-    /// `<joint>`, `<freejoint>`.
-    Joint,
-    /// `<geom>`.
-    Geom,
-    /// `<site>`.
-    Site,
-    /// `<fixed>`, `<spatial>` tendons.
-    Tendon,
-    /// Any actuator.
-    Actuator,
-}
-
-impl Kind {
-    /// The kind a body-tree tag defines.
-    pub fn of_tag(tag: &str) -> Option<Kind> {
-        Some(match tag {
-            "body" => Kind::Body,
-            "joint" | "freejoint" => Kind::Joint,
-            "geom" => Kind::Geom,
-            "site" => Kind::Site,
-            _ => return None,
-        })
-    }
-}
 
 /// Names of removed elements, per kind.
 #[derive(Debug, Default, Clone)]
@@ -64,37 +36,8 @@ impl Removed {
     }
 }
 
-/// The kind an attribute refers to, for an element with this tag inside a section.
-pub fn reference(section: &str, tag: &str, attr: &str, e: &Element) -> Option<Kind> {
-    let k = match (section, attr) {
-        (_, "joint" | "jointinparent" | "joint1" | "joint2") => Kind::Joint,
-        (_, "tendon" | "tendon1" | "tendon2") => Kind::Tendon,
-        (_, "site" | "refsite" | "cranksite" | "slidersite" | "sidesite" | "site1" | "site2") => Kind::Site,
-        (_, "body" | "body1" | "body2" | "target") => Kind::Body,
-        (_, "geom" | "geom1" | "geom2") => Kind::Geom,
-        ("sensor", "actuator") => Kind::Actuator,
-        ("sensor", "objname") => objtype_kind(e.attr("objtype"))?,
-        ("sensor", "refname") => objtype_kind(e.attr("reftype"))?,
-        _ => return None,
-    };
-    let _ = tag;
-    Some(k)
-}
-
-fn objtype_kind(t: Option<&str>) -> Option<Kind> {
-    Some(match t? {
-        "body" | "xbody" => Kind::Body,
-        "joint" => Kind::Joint,
-        "geom" => Kind::Geom,
-        "site" => Kind::Site,
-        "tendon" => Kind::Tendon,
-        "actuator" => Kind::Actuator,
-        _ => return None,
-    })
-}
-
 fn refers_to_removed(section: &str, e: &Element, removed: &Removed) -> bool {
-    e.attrs.iter().any(|(k, v)| reference(section, &e.tag, k, e).is_some_and(|kind| removed.has(kind, v)))
+    e.attrs.iter().any(|(k, v)| reference(section, e, k).is_some_and(|kind| removed.has(kind, v)))
 }
 
 /// Removes or repairs everything that refers to removed elements, until nothing more goes.

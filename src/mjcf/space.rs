@@ -381,8 +381,9 @@ fn joint_prototype(doc: &Document, view: &View, graph: &BodyGraph, planar: bool)
 }
 
 fn prototype_of(a: &Element) -> ActuatorSpec {
-    let skip = ["name", "joint", "jointinparent", "tendon", "site", "body", "cranksite", "slidersite", "refsite"];
-    let attrs = a.attrs.iter().filter(|(k, _)| !skip.contains(&k.as_str())).cloned().collect();
+    use super::schema::{TRANSMISSION, TRANSMISSION_AUX};
+    let skip = |k: &str| k == "name" || TRANSMISSION.contains(&k) || TRANSMISSION_AUX.contains(&k);
+    let attrs = a.attrs.iter().filter(|(k, _)| !skip(k)).cloned().collect();
     ActuatorSpec { tag: a.tag.clone(), attrs }
 }
 

@@ -11,6 +11,7 @@ pub use error::VizError;
 
 use crate::evolve::GenerationRecord;
 use crate::sim::{Species, TaskConfig, VecEnv};
+use mujoco_rs::prelude::MjtGeomBase;
 use mujoco_rs::wrappers::mj_model::MjModel;
 
 /// Where a recording goes.
@@ -116,8 +117,8 @@ pub fn log_shapes(
         let s = sizes[i].map(|x| x as f32);
         let c = color(bodies[i] as usize, rgbas[i]);
         let path = format!("{prefix}/geom{i}");
-        match types[i] as i32 {
-            0 => {
+        match types[i] {
+            MjtGeomBase::mjGEOM_PLANE => {
                 let side = |x: f32| if x > 0.0 { x.min(floor.1) } else { floor.1 };
                 let half = [side(s[0]), side(s[1]), 0.001];
                 let plane = rerun::Boxes3D::from_half_sizes([half])
@@ -126,34 +127,34 @@ pub fn log_shapes(
                 rec.log(format!("{}/floor{i}", floor.0), &plane.with_fill_mode(rerun::FillMode::Solid))?;
                 continue;
             }
-            2 => rec.log(
+            MjtGeomBase::mjGEOM_SPHERE => rec.log(
                 path.as_str(),
                 &rerun::Ellipsoids3D::from_radii([s[0]]).with_colors([c]).with_fill_mode(rerun::FillMode::Solid),
             )?,
-            3 => {
+            MjtGeomBase::mjGEOM_CAPSULE => {
                 let caps = rerun::Capsules3D::from_lengths_and_radii([2.0 * s[1]], [s[0]])
                     .with_translations([[0.0, 0.0, -s[1]]]);
                 rec.log(path.as_str(), &caps.with_colors([c]))?
             }
-            4 => rec.log(
+            MjtGeomBase::mjGEOM_ELLIPSOID => rec.log(
                 path.as_str(),
                 &rerun::Ellipsoids3D::from_half_sizes([[s[0], s[1], s[2]]])
                     .with_colors([c])
                     .with_fill_mode(rerun::FillMode::Solid),
             )?,
-            5 => rec.log(
+            MjtGeomBase::mjGEOM_CYLINDER => rec.log(
                 path.as_str(),
                 &rerun::Cylinders3D::from_lengths_and_radii([2.0 * s[1]], [s[0]])
                     .with_colors([c])
                     .with_fill_mode(rerun::FillMode::Solid),
             )?,
-            6 => rec.log(
+            MjtGeomBase::mjGEOM_BOX => rec.log(
                 path.as_str(),
                 &rerun::Boxes3D::from_half_sizes([[s[0], s[1], s[2]]])
                     .with_colors([c])
                     .with_fill_mode(rerun::FillMode::Solid),
             )?,
-            7 => match mesh(model, model.geom_dataid()[i]) {
+            MjtGeomBase::mjGEOM_MESH => match mesh(model, model.geom_dataid()[i]) {
                 Some(m) => rec.log(path.as_str(), &m.with_albedo_factor(c.0))?,
                 None => continue,
             },

@@ -5,6 +5,7 @@
 
 use super::error::{VizError, file_error};
 use crate::sim::{Species, VecEnv};
+use mujoco_rs::prelude::MjtGeomBase;
 use std::path::{Path, PathBuf};
 
 /// The renderer script: reads the model, the pose and the camera, writes a PNG (zlib, no PIL).
@@ -78,7 +79,7 @@ fn framing(env: &VecEnv) -> ([f64; 3], f64) {
     let types = m.geom_type();
     let mut size: f64 = 0.05;
     for i in 0..pos.len() {
-        if types[i] as i32 == 0 {
+        if types[i] == MjtGeomBase::mjGEOM_PLANE {
             continue;
         }
         let r = ((pos[i][0] - c[0]).powi(2) + (pos[i][1] - c[1]).powi(2) + (pos[i][2] - c[2]).powi(2)).sqrt();
