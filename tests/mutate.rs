@@ -343,3 +343,15 @@ fn a_copy_of_unnamed_bodies_names_them_and_reports_each() {
         assert!(graph.nodes.iter().any(|n| &n.name == name), "{name} is a body of the result");
     }
 }
+
+#[test]
+fn a_robot_with_absurd_sizes_gets_an_error_not_a_design_space_of_infinities() {
+    let text = r#"<mujoco><worldbody><body name="t" pos="0 0 1"><freejoint/><geom size="0.1"/>
+        <body name="leg"><joint name="h" axis="0 1 0"/><geom type="capsule" fromto="0 0 0 0 0 -0.4" size="1e308"/>
+        </body></body></worldbody><actuator><motor joint="h"/></actuator></mujoco>"#;
+    let doc = Document::parse_str(text, "absurd.xml").unwrap();
+    let view = View::new(&doc).unwrap();
+    let graph = BodyGraph::build(&doc, &view).unwrap();
+    let err = DesignSpace::infer(&doc, &view, &graph).unwrap_err().to_string();
+    assert!(err.contains("cannot infer a design space"), "{err}");
+}

@@ -332,3 +332,16 @@ fn the_alive_bonus_pays_each_step_that_does_not_end_in_a_fall() {
         a.returns[0]
     );
 }
+
+#[test]
+fn a_timestep_too_small_to_simulate_is_refused_at_once_not_a_hang() {
+    let dir = tempdir();
+    let tiny = r#"<mujoco><option timestep="1e-9"/><worldbody><body name="b"><joint name="h" axis="0 0 1"/>
+        <geom size="0.1"/></body></worldbody><actuator><motor joint="h"/></actuator></mujoco>"#;
+    let f = write(dir.path(), "tiny.xml", tiny);
+    let task = TaskConfig::named("forward", None).unwrap();
+    let t0 = std::time::Instant::now();
+    let err = species(&f, &task).check_idle(&task).unwrap_err();
+    assert!(matches!(err, nge::sim::SimError::TimestepTooSmall { .. }), "{err}");
+    assert!(t0.elapsed().as_secs() < 5, "refused before simulating");
+}
