@@ -97,7 +97,7 @@ fn export_writes_mjcf_that_mujoco_3_and_2_load_and_a_policy_manifest() {
         .args(["--policy-out", pol.to_str().unwrap()]));
     let text = std::fs::read_to_string(&xml).unwrap();
     assert!(!text.contains("nge:") && !text.contains("nge-uid"), "no nge-only markup");
-    let py = nge::viz::render::python();
+    let py = nge::install::python();
     let script = "import mujoco,sys; m=mujoco.MjModel.from_xml_path(sys.argv[1]); d=mujoco.MjData(m); \
                   mujoco.mj_step(m,d); print(mujoco.__version__, m.nu)";
     let o = Command::new(py).args(["-c", script]).arg(&xml).output().unwrap();

@@ -46,7 +46,7 @@ impl RayExecutor {
                 format!("--nge-binary {}: not a file at an absolute path", cfg.nge.display()),
             ));
         }
-        let py = crate::viz::render::python();
+        let py = crate::install::python();
         let mut cmd = Command::new(&py);
         cmd.arg("-c").arg(DRIVER).arg("--nge").arg(&cfg.nge).arg("--retries").arg(cfg.retries.to_string());
         if let Some(a) = &cfg.address {

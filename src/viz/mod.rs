@@ -85,7 +85,7 @@ pub fn viewer() -> Option<String> {
         .map(|p| std::env::split_paths(&p).map(|d| d.join("rerun")).find(|f| f.is_file()))
         .unwrap_or(None);
     on_path
-        .or_else(|| render::venv().map(|v| v.join("bin/rerun")).filter(|p| p.is_file()))
+        .or_else(|| crate::install::venv().map(|v| v.join("bin/rerun")).filter(|p| p.is_file()))
         .map(|p| p.display().to_string())
 }
 

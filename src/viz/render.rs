@@ -50,25 +50,6 @@ pub struct Shot {
     pub zoom: f64,
 }
 
-/// The set-up's Python virtual environment: `$NGE_HOME/venv` when `NGE_HOME` is set, else the
-/// environment whose MuJoCo library this binary links (recorded by `build.rs`).
-pub fn venv() -> Option<PathBuf> {
-    if let Ok(home) = std::env::var("NGE_HOME") {
-        return Some(Path::new(&home).join("venv"));
-    }
-    let built = env!("NGE_VENV");
-    (!built.is_empty()).then(|| PathBuf::from(built))
-}
-
-/// The Python with `mujoco` (and `rerun`, `ray`): `$NGE_PYTHON`, else the [`venv`]'s, else
-/// `python3` from PATH.
-pub fn python() -> PathBuf {
-    if let Ok(p) = std::env::var("NGE_PYTHON") {
-        return PathBuf::from(p);
-    }
-    venv().map(|v| v.join("bin/python")).filter(|p| p.is_file()).unwrap_or_else(|| PathBuf::from("python3"))
-}
-
 /// The robot's centre and size (radius around its root body) in environment 0's current pose.
 fn framing(env: &VecEnv) -> ([f64; 3], f64) {
     let m = env.model();
@@ -101,7 +82,7 @@ pub fn render(species: &Species, env: &VecEnv, shot: &Shot, output: &Path) -> Re
     });
     let args_path = dir.join("args.json");
     std::fs::write(&args_path, args.to_string()).map_err(|e| file_error(&args_path, e))?;
-    let py = python();
+    let py = crate::install::python();
     let out = std::process::Command::new(&py).args(["-c", SCRIPT]).arg(&args_path).output().map_err(|e| {
         VizError::Render { message: format!("cannot run {} (run scripts/setup.sh): {e}", py.display()) }
     })?;
