@@ -1,5 +1,5 @@
 //! Structure-aware damage to MJCF text: attribute values swapped for hostile numbers, attributes
-//! renamed, elements deleted, duplicated, moved, retagged or transplanted from other files, hostile
+//! renamed, numbers scaled (mild damage that keeps most models valid), elements deleted, duplicated, moved, retagged or transplanted from other files, hostile
 //! snippets injected, and byte-level damage (truncation, stray markup) for text that no longer
 //! parses.
 
@@ -227,7 +227,13 @@ fn splice(t: &str, r: std::ops::Range<usize>, with: &str) -> String {
 
 fn structure(doc: &roxmltree::Document, t: &str, others: &[String], rng: &mut impl Rng) -> Option<String> {
     let s = spans(doc);
-    Some(match rng.random_range(0..9) {
+    Some(match rng.random_range(0..12) {
+        // Mild damage keeps most models valid, so that cases reach the operators and MuJoCo.
+        9..=11 => {
+            let r = s.values.choose(rng)?.clone();
+            let scaled = scale_numbers(&t[r.clone()], rng);
+            splice(t, r, &scaled)
+        }
         0 | 1 => {
             let r = s.values.choose(rng)?.clone();
             let v = if rng.random_bool(0.2) { format!("{:e}", rng.random_range(-1e4..1e4)) } else { pick(VALUES, rng) };
@@ -257,6 +263,20 @@ fn structure(doc: &roxmltree::Document, t: &str, others: &[String], rng: &mut im
             splice(t, at..at, &pick(SNIPPETS, rng))
         }
     })
+}
+
+/// Each number of a value multiplied by a factor between 0.1 and 10 (or negated, now and then);
+/// words are kept.
+fn scale_numbers(value: &str, rng: &mut impl Rng) -> String {
+    let scale = |w: &str, rng: &mut dyn rand::RngCore| match w.parse::<f64>() {
+        Ok(x) => {
+            let f = 10f64.powf(rand::Rng::random_range(rng, -1.0..1.0));
+            let sign = if rand::Rng::random_bool(rng, 0.1) { -1.0 } else { 1.0 };
+            format!("{}", sign * x * f)
+        }
+        Err(_) => w.to_string(),
+    };
+    value.split_whitespace().map(|w| scale(w, rng)).collect::<Vec<_>>().join(" ")
 }
 
 /// A place just before some element or just before some closing tag.
