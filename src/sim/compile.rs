@@ -46,8 +46,9 @@ pub enum SimError {
     /// The model's timestep is too small to simulate a few seconds in reasonable time.
     #[error(
         "the timestep {timestep:e} s needs more than {max} steps to simulate {seconds} s: use a timestep of \
-         at least 1e-4 s (MuJoCo's default is 0.002)",
-        max = super::stability::MAX_IDLE_STEPS
+         at least {min:e} s (MuJoCo's default is 0.002)",
+        max = super::stability::MAX_IDLE_STEPS,
+        min = seconds / super::stability::MAX_IDLE_STEPS as f64
     )]
     TimestepTooSmall {
         /// The model's timestep, s.
