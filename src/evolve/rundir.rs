@@ -309,7 +309,7 @@ impl RunDir {
     pub fn write_config(&self, cfg: &RunConfig) -> Result<(), EvolveError> {
         let p = self.config_path();
         let text = toml::to_string(cfg).map_err(|e| file_error(&p, e))?;
-        write_atomic(&p, text.as_bytes()).map_err(|e| file_error(&p, e))
+        save(&p, text.as_bytes())
     }
 
     /// The complete generations, in order.
@@ -336,7 +336,7 @@ impl RunDir {
         let tmp = self.generation_tmp(rec.generation);
         let p = tmp.join("generation.json");
         let text = serde_json::to_string_pretty(rec).map_err(|e| file_error(&p, e))?;
-        write_atomic(&p, text.as_bytes()).map_err(|e| file_error(&p, e))?;
+        save(&p, text.as_bytes())?;
         let dst = self.generation(rec.generation);
         std::fs::rename(&tmp, &dst).map_err(|e| file_error(&dst, e))
     }
@@ -391,7 +391,7 @@ impl RunDir {
                 })
                 .map(|l| format!("{l}\n"))
                 .collect();
-            write_atomic(&p, kept.as_bytes()).map_err(|e| file_error(&p, e))?;
+            save(&p, kept.as_bytes())?;
         }
         self.append_logs(&self.read_generation(last)?)
     }

@@ -6,6 +6,7 @@
 //! network's uncertainty); `greedy` ranks without dropout.
 
 use crate::policy::gnn::{GraphTensors, GruCell, KINDS, attr_features};
+use crate::policy::{floats, ints};
 use tch::nn::{self, Module, OptimizerConfig};
 use tch::{Device, Kind, Tensor};
 
@@ -122,9 +123,7 @@ impl Surrogate {
         }
         let batch = GraphBatch::new(&graphs.iter().collect::<Vec<_>>());
         let out = tch::no_grad(|| self.predict_std(&batch, mask, false));
-        let out = Vec::<f32>::try_from(&out)
-            .unwrap_or_else(|e| panic!("the surrogate's output is not f32 (a bug in nge): {e}"));
-        out.iter().map(|&y| y as f64 * self.std + self.mean).collect()
+        floats(&out).iter().map(|&y| y as f64 * self.std + self.mean).collect()
     }
 }
 
@@ -154,7 +153,7 @@ impl<'a> Minibatches<'a> {
         let order: Vec<i64> = if n <= FIT_BATCH {
             (0..n as i64).collect()
         } else {
-            ints(&Tensor::randperm(n as i64, (Kind::Int64, tch::Device::Cpu)))
+            ints(&Tensor::randperm(n as i64, (Kind::Int64, Device::Cpu)))
         };
         self.ready = order
             .chunks(FIT_BATCH)
@@ -169,17 +168,17 @@ impl<'a> Minibatches<'a> {
 
     fn next(&mut self) -> (&GraphBatch, &Tensor) {
         if self.next == self.ready.len() {
-            self.shuffle();
+            // One full batch is built once; minibatches are drawn anew each pass over the data.
+            if self.data.len() > FIT_BATCH {
+                self.shuffle();
+            } else {
+                self.next = 0;
+            }
         }
         self.next += 1;
         let (b, t) = &self.ready[self.next - 1];
         (b, t)
     }
-}
-
-/// An index tensor's values (a failed read is a bug in nge, not a default).
-fn ints(t: &Tensor) -> Vec<i64> {
-    Vec::<i64>::try_from(t).unwrap_or_else(|e| panic!("an index tensor is not i64 (a bug in nge): {e}"))
 }
 
 /// Many graphs as one disjoint graph: nodes kind-major across graphs, edges renumbered.
@@ -210,8 +209,7 @@ impl GraphBatch {
                 map.extend((0..g.counts[k]).map(|r| kind_start[k] + seen[k] + r));
                 seen[k] += g.counts[k];
             }
-            let local_scale = Vec::<f32>::try_from(g.scale.flatten(0, -1))
-                .unwrap_or_else(|e| panic!("a graph's scale is not f32 (a bug in nge): {e}"));
+            let local_scale = floats(&g.scale.flatten(0, -1));
             for (i, &m) in map.iter().enumerate() {
                 scale[m as usize] = local_scale.get(i).copied().unwrap_or(1.0);
                 graph_of[m as usize] = gi as i64;

@@ -16,6 +16,18 @@ pub mod train;
 pub mod transformer;
 
 pub use gnn::{GnnConfig, GraphTensors, NerveNet};
+
+/// A tensor's values as f32. nge makes every tensor it reads an f32 (or, for [`ints`], i64) CPU
+/// tensor, so a failed read is a bug in nge: it stops loudly instead of going on with an empty
+/// vector (no actions, missing values).
+pub fn floats(t: &tch::Tensor) -> Vec<f32> {
+    Vec::<f32>::try_from(t).unwrap_or_else(|e| panic!("a tensor is not f32 on the CPU (a bug in nge): {e}"))
+}
+
+/// A tensor's values as i64 (indices); see [`floats`].
+pub fn ints(t: &tch::Tensor) -> Vec<i64> {
+    Vec::<i64>::try_from(t).unwrap_or_else(|e| panic!("a tensor is not i64 on the CPU (a bug in nge): {e}"))
+}
 pub use net::{Net, NetConfig};
 pub use normalize::RunningNorm;
 pub use transformer::{GraphTransformer, TransformerConfig};

@@ -4,6 +4,7 @@
 //! global grad-norm clip and the KL-adaptive learning rate.
 
 use super::adam::Adam;
+use super::floats;
 use super::gnn::{GraphTensors, KINDS, obs_tensors};
 use super::net::{Net, NetConfig, Plan};
 use super::normalize::RunningNorm;
@@ -387,11 +388,4 @@ fn evaluate_round(
     }
     let eps: Vec<_> = first.into_iter().flatten().collect();
     crate::sim::rollout::RolloutResult::from_episodes(&eps, env.invalid.clone())
-}
-
-/// A policy output as floats. The network makes every output an f32 CPU tensor, so a failed read
-/// is a bug in nge: it stops loudly here instead of stepping the robot with no actions or
-/// training on missing values.
-fn floats(t: &Tensor) -> Vec<f32> {
-    Vec::<f32>::try_from(t).unwrap_or_else(|e| panic!("a policy output is not an f32 CPU tensor (a bug in nge): {e}"))
 }
