@@ -250,7 +250,7 @@ fn finetune_starts_from_the_users_robot_and_keep_topology_only_perturbs() {
     assert_eq!(gens[0].species[0].mutation, Lineage::Start);
     let nodes = |g: usize, id: &str| {
         let d = Document::load(&out.join("generations").join(g.to_string()).join(id).join("species.xml")).unwrap();
-        d.root.descendants().into_iter().filter(|e| e.tag == "body").count()
+        d.root().descendants().into_iter().filter(|e| e.tag() == "body").count()
     };
     let start = nodes(0, &gens[0].species[0].id);
     for rec in &gens {

@@ -132,12 +132,12 @@ fn defaults_and_compiler_settings_are_resolved_in_the_view_only() {
       <worldbody><body name="b" childclass="big"><joint type="slide"/><geom euler="0 0 1.5707963"/></body></worldbody></mujoco>"#;
     let doc = Document::parse_str(src, "d.xml").unwrap();
     let view = View::new(&doc).unwrap();
-    let body = doc.root.child("worldbody").unwrap().child("body").unwrap();
+    let body = doc.root().child("worldbody").unwrap().child("body").unwrap();
     let geom = body.child("geom").unwrap();
-    assert_eq!(view.get(geom, Some("big"), "size"), Some("0.5 1"));
-    assert_eq!(view.get(geom, Some("big"), "type"), Some("capsule"));
+    assert_eq!(view.get(geom, "size"), Some("0.5 1"));
+    assert_eq!(view.get(geom, "type"), Some("capsule"));
     assert_eq!(geom.attr("size"), None, "the author's attributes are untouched");
-    let q = view.orientation(geom, None).unwrap();
+    let q = view.orientation(geom).unwrap();
     let x = q * nalgebra::Vector3::x();
     assert!((x - nalgebra::Vector3::x()).norm() < 1e-6, "euler with zyx: first angle about z ({x:?})");
     assert!(doc.to_xml().contains(r#"<geom euler="0 0 1.5707963"/>"#));
@@ -170,8 +170,8 @@ fn orientations_agree_with_mujoco() {
         );
         let doc = Document::parse_str(&src, "o.xml").unwrap();
         let view = View::new(&doc).unwrap();
-        let body = doc.root.child("worldbody").unwrap().child("body").unwrap();
-        let ours = view.orientation(body, None).unwrap();
+        let body = doc.root().child("worldbody").unwrap().child("body").unwrap();
+        let ours = view.orientation(body).unwrap();
         let model = nge::sim::compile_doc(&doc).unwrap();
         let q = nge::sim::stability::body_frames(&model)[1].1;
         let theirs = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[0], q[1], q[2], q[3]));

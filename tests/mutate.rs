@@ -125,12 +125,12 @@ fn deleting_a_subtree_repairs_actuators_sensors_tendons_contacts_equalities_and_
             assert!(!xml.contains("exclude") && !xml.contains("<pair"), "{xml}");
             assert!(xml.contains(r#"<joint joint="hip" coef="1"/>"#) && !xml.contains(r#"joint="ankle""#), "{xml}");
             let equality_joints = out
-                .root
+                .root()
                 .descendants()
                 .into_iter()
-                .filter(|e| e.tag == "equality")
+                .filter(|e| e.tag() == "equality")
                 .flat_map(|e| e.elements())
-                .filter(|e| e.tag == "joint")
+                .filter(|e| e.tag() == "joint")
                 .count();
             assert_eq!(equality_joints, 0, "the joint equality on the removed ankle is gone: {xml}");
             assert!(xml.contains("m_hip") && xml.contains("m_t") && !xml.contains("m_ankle"), "{xml}");
@@ -222,8 +222,8 @@ proptest! {
 
 /// Bodies of the worldbody that are not part of the robot.
 fn static_bodies(doc: &Document) -> usize {
-    let wb = doc.root.child("worldbody").unwrap();
-    wb.elements().iter().filter(|e| e.tag == "body").count() - 1
+    let wb = doc.root().child("worldbody").unwrap();
+    wb.elements().iter().filter(|e| e.tag() == "body").count() - 1
 }
 
 const MESH_ROBOT: &str = r#"<mujoco>

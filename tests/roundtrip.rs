@@ -14,7 +14,12 @@ fn every_bundled_model_round_trips_to_the_same_tree_and_model() {
         let text = doc.to_xml();
         let out = write(dir.path(), "rt.xml", &text);
         let again = Document::load(&out).unwrap();
-        assert_eq!(strip(&doc.root), strip(&again.root), "{}", path.display());
+        assert_eq!(
+            strip(&doc.extract(doc.root().id())),
+            strip(&again.extract(again.root().id())),
+            "{}",
+            path.display()
+        );
         assert_eq!(text, again.to_xml(), "writing is not byte-stable for {}", path.display());
         let a = sim::stats(&sim::compile_file(&path).unwrap());
         let b = sim::stats(&sim::compile_file(&out).unwrap());
@@ -45,9 +50,9 @@ fn comments_unknown_elements_and_attribute_order_survive() {
 fn special_characters_are_escaped_and_restored() {
     let src = r#"<mujoco model="a &amp; b &lt;c&gt;"><worldbody/></mujoco>"#;
     let doc = Document::parse_str(src, "m.xml").unwrap();
-    assert_eq!(doc.root.attr("model"), Some("a & b <c>"));
+    assert_eq!(doc.root().attr("model"), Some("a & b <c>"));
     let again = Document::parse_str(&doc.to_xml(), "m.xml").unwrap();
-    assert_eq!(again.root.attr("model"), Some("a & b <c>"));
+    assert_eq!(again.root().attr("model"), Some("a & b <c>"));
 }
 
 const ROBOT: &str = r#"<mujoco>

@@ -22,23 +22,34 @@ use rand_chacha::ChaCha8Rng;
 use std::collections::HashMap;
 use std::path::PathBuf;
 
-/// A species about to be evaluated.
+/// One species of a population, kept in memory from its birth to its selection: its robot, where
+/// it came from, and the policy it starts training from. Its record on disk
+/// ([`SpeciesRecord`]) is what a resumed run reads back.
 #[derive(Debug, Clone)]
-pub struct Member {
+pub struct Species {
     /// Species id.
     pub id: String,
     /// Its parent.
     pub parent: Option<String>,
     /// What made it.
-    pub mutation: Lineage,
+    pub lineage: Lineage,
     /// Generation of birth.
     pub born: usize,
     /// The surrogate's prediction.
     pub predicted: Option<f64>,
     /// The species' robot.
     pub doc: Document,
-    /// Policy to start from: (species id it belongs to, its folder).
-    pub policy: Option<(String, PathBuf)>,
+    /// The policy it starts from, if it inherits one.
+    pub policy: Option<PolicyRef>,
+}
+
+/// A trained policy a species starts from.
+#[derive(Debug, Clone)]
+pub struct PolicyRef {
+    /// The species it belongs to.
+    pub owner: String,
+    /// Its folder (a species folder of an earlier generation).
+    pub dir: PathBuf,
 }
 
 /// What the caller hears about while a run goes.
@@ -157,7 +168,7 @@ impl Evolution {
         }
         let t_pop = std::time::Instant::now();
         let mut pop = match history.last() {
-            Some(last) => self.next_population(&history, last.generation)?,
+            Some(last) => self.next_population(&history, last.generation, &[])?,
             None => self.initial_population()?,
         };
         let mut pop_secs = t_pop.elapsed().as_secs_f64();
@@ -172,7 +183,7 @@ impl Evolution {
                 break;
             }
             let t_pop = std::time::Instant::now();
-            pop = self.next_population(&history, g)?;
+            pop = self.next_population(&history, g, &pop)?;
             pop_secs = t_pop.elapsed().as_secs_f64();
         }
         self.train_final(&history, exec, on)?;
@@ -202,7 +213,7 @@ impl Evolution {
         Request { keep_topology: self.cfg.keep_topology, ..Default::default() }
     }
 
-    fn initial_population(&mut self) -> Result<Vec<Member>, EvolveError> {
+    fn initial_population(&mut self) -> Result<Vec<Species>, EvolveError> {
         let mut rng = ChaCha8Rng::seed_from_u64(seeded(self.cfg.seed, 0, 0));
         let mut pop = Vec::new();
         for i in 0..self.cfg.population {
@@ -216,10 +227,10 @@ impl Evolution {
                     None => (self.start.clone(), Lineage::Copy),
                 }
             };
-            pop.push(Member {
+            pop.push(Species {
                 id: species_id(i),
                 parent: None,
-                mutation: how,
+                lineage: how,
                 born: 0,
                 predicted: None,
                 doc,
@@ -233,7 +244,7 @@ impl Evolution {
     fn evaluate(
         &self,
         g: usize,
-        pop: &[Member],
+        pop: &[Species],
         history: &[GenerationRecord],
         exec: &dyn Executor,
         on: &(dyn Fn(Event) + Sync),
@@ -256,7 +267,7 @@ impl Evolution {
             jobs.push(Job {
                 id: m.id.clone(),
                 dir: d,
-                init_policy: m.policy.as_ref().map(|p| p.1.clone()),
+                init_policy: m.policy.as_ref().map(|p| p.dir.clone()),
                 net: self.cfg.net(),
                 task: self.cfg.task.clone(),
                 ppo: self.cfg.ppo.clone(),
@@ -274,13 +285,13 @@ impl Evolution {
             .map(|(m, r)| SpeciesRecord {
                 id: m.id.clone(),
                 parent: m.parent.clone(),
-                mutation: m.mutation.clone(),
+                mutation: m.lineage.clone(),
                 born: m.born,
                 generation: g,
                 fitness: r.fitness.is_finite().then_some(r.fitness),
                 invalid: r.invalid.clone(),
                 predicted: m.predicted,
-                policy_from: m.policy.as_ref().map(|p| p.0.clone()),
+                policy_from: m.policy.as_ref().map(|p| p.owner.clone()),
                 steps: r.steps,
                 secs: r.secs,
             })
@@ -330,13 +341,23 @@ impl Evolution {
         Some((BestEval { id, mean_return, returns: r.returns, seed }, used))
     }
 
-    /// The robot of species `id` as generation `g` evaluated it.
-    fn species_doc(&self, g: usize, id: &str) -> Result<Document, EvolveError> {
-        Ok(Document::load(&self.dir.generation(g).join(id).join("species.xml"))?)
+    /// The robot of species `id` as generation `g` evaluated it: from the population still in
+    /// memory, else (a resumed run) read from the generation's folder.
+    fn species_doc(&self, evaluated: &[Species], g: usize, id: &str) -> Result<Document, EvolveError> {
+        match evaluated.iter().find(|s| s.id == id) {
+            Some(s) => Ok(s.doc.clone()),
+            None => Ok(Document::load(&self.dir.generation(g).join(id).join("species.xml"))?),
+        }
     }
 
-    /// Survivors of generation `g` and the children chosen for generation `g + 1`.
-    fn next_population(&mut self, history: &[GenerationRecord], g: usize) -> Result<Vec<Member>, EvolveError> {
+    /// Survivors of generation `g` (its population `evaluated`, or empty when resuming) and the
+    /// children chosen for generation `g + 1`.
+    fn next_population(
+        &mut self,
+        history: &[GenerationRecord],
+        g: usize,
+        evaluated: &[Species],
+    ) -> Result<Vec<Species>, EvolveError> {
         let rec =
             history.last().ok_or_else(|| EvolveError::Records { message: "no generation to select from".into() })?;
         let mut rng = ChaCha8Rng::seed_from_u64(seeded(self.cfg.seed, g as u64 + 1, u64::MAX));
@@ -344,7 +365,9 @@ impl Evolution {
         let mut next_id = next_id.map_or(0, |n| n + 1);
         let reset = self.cfg.reset_every.is_some_and(|f| (g + 1).is_multiple_of(f));
         let gen_dir = self.dir.generation(g);
-        let policy_of = |s: &SpeciesRecord| (s.fitness.is_some()).then(|| (s.id.clone(), gen_dir.join(&s.id)));
+        let policy_of = |s: &SpeciesRecord| {
+            (s.fitness.is_some()).then(|| PolicyRef { owner: s.id.clone(), dir: gen_dir.join(&s.id) })
+        };
         let mut ranked: Vec<&SpeciesRecord> = rec.species.iter().filter(|s| s.fitness.is_some()).collect();
         ranked.sort_by(|a, b| b.fitness.partial_cmp(&a.fitness).unwrap());
         let keep = if self.cfg.method.random_graphs() { 0 } else { self.cfg.population - self.cfg.eliminated() };
@@ -352,13 +375,13 @@ impl Evolution {
         let mut pop = Vec::new();
         for s in &ranked {
             let policy = (self.cfg.method.survivors_keep_policy() && !reset).then(|| policy_of(s)).flatten();
-            pop.push(Member {
+            pop.push(Species {
                 id: s.id.clone(),
                 parent: s.parent.clone(),
-                mutation: s.mutation.clone(),
+                lineage: s.mutation.clone(),
                 born: s.born,
                 predicted: s.predicted,
-                doc: self.species_doc(g, &s.id)?,
+                doc: self.species_doc(evaluated, g, &s.id)?,
                 policy,
             });
         }
@@ -366,7 +389,9 @@ impl Evolution {
         let children = if ranked.is_empty() {
             self.random_children(wanted, &mut rng)?
         } else {
-            self.mutated_children(history, &ranked, wanted, &mut rng)?
+            // Every robot of the generation, for the parents and the surrogate's graphs.
+            let docs = evaluated.iter().chain(&pop).map(|s| (s.id.clone(), s.doc.clone())).collect();
+            self.mutated_children(history, &ranked, docs, wanted, &mut rng)?
         };
         for Child { doc, parent, lineage, predicted } in children {
             let policy = match &parent {
@@ -375,15 +400,7 @@ impl Evolution {
                 }
                 _ => None,
             };
-            pop.push(Member {
-                id: species_id(next_id),
-                parent,
-                mutation: lineage,
-                born: g + 1,
-                predicted,
-                doc,
-                policy,
-            });
+            pop.push(Species { id: species_id(next_id), parent, lineage, born: g + 1, predicted, doc, policy });
             next_id += 1;
         }
         Ok(pop)
@@ -403,21 +420,17 @@ impl Evolution {
         &mut self,
         history: &[GenerationRecord],
         parents: &[&SpeciesRecord],
+        docs: HashMap<String, Document>,
         n: usize,
         rng: &mut ChaCha8Rng,
     ) -> Result<Vec<Child>, EvolveError> {
-        let g = history.last().map_or(0, |r| r.generation);
         let count = if self.cfg.uses_surrogate() { self.cfg.candidates.max(n) } else { n };
         let mut cands: Vec<Child> = Vec::new();
-        let mut docs = HashMap::new();
-        for p in parents {
-            docs.insert(p.id.as_str(), self.species_doc(g, &p.id)?);
-        }
         let mut attempts = 0;
         while cands.len() < count {
             let p =
                 parents.choose(rng).ok_or_else(|| EvolveError::Records { message: "no parent to mutate".into() })?;
-            let doc = &docs[p.id.as_str()];
+            let doc = &docs[&p.id];
             let parent = Some(p.id.clone());
             attempts += 1;
             match self.mutate(doc, self.request(), rng) {
@@ -434,7 +447,7 @@ impl Evolution {
             cands.truncate(n);
             return Ok(cands);
         }
-        let predicted = self.rank(history, &cands, rng)?;
+        let predicted = self.rank(history, &docs, &cands, rng)?;
         let mut ranked: Vec<(f64, Child)> = predicted.into_iter().zip(cands).collect();
         ranked.sort_by(|a, b| b.0.partial_cmp(&a.0).unwrap_or(std::cmp::Ordering::Equal));
         Ok(ranked.into_iter().take(n).map(|(p, c)| Child { predicted: Some(p), ..c }).collect())
@@ -445,6 +458,7 @@ impl Evolution {
     fn rank(
         &mut self,
         history: &[GenerationRecord],
+        known: &HashMap<String, Document>,
         cands: &[Child],
         rng: &mut ChaCha8Rng,
     ) -> Result<Vec<f64>, EvolveError> {
@@ -459,9 +473,14 @@ impl Evolution {
         let mut ids: Vec<(String, usize, f64)> = latest.into_iter().map(|(id, (g, f))| (id, g, f)).collect();
         ids.sort_by(|a, b| a.0.cmp(&b.0));
         for (id, g, _) in &ids {
-            if !self.graphs.contains_key(id)
-                && let Ok(t) = graph_tensors(&self.species_doc(*g, id)?, &self.cfg.task)
-            {
+            if self.graphs.contains_key(id) {
+                continue;
+            }
+            let doc = match known.get(id) {
+                Some(d) => d.clone(),
+                None => self.species_doc(&[], *g, id)?,
+            };
+            if let Ok(t) = graph_tensors(&doc, &self.cfg.task) {
                 self.graphs.insert(id.clone(), t);
             }
         }
@@ -516,7 +535,7 @@ fn run_unfinished(
 }
 
 /// Removes species folders of an interrupted generation that the population does not have.
-fn remove_strangers(tmp: &std::path::Path, pop: &[Member]) {
+fn remove_strangers(tmp: &std::path::Path, pop: &[Species]) {
     let Ok(rd) = std::fs::read_dir(tmp) else { return };
     for e in rd.flatten().filter(|e| e.path().is_dir()) {
         if !pop.iter().any(|m| *m.id == *e.file_name().to_string_lossy()) {

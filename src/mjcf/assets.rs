@@ -11,7 +11,7 @@
 //! joined with the including file's folder relative to the main one; `strippath` keeps only the
 //! file name.
 
-use super::doc::{Document, Element, Node};
+use super::doc::{Document, ElementId, ElementRef};
 use super::error::{MjcfError, Result};
 use std::path::{Component, Path, PathBuf};
 
@@ -47,7 +47,7 @@ struct Dirs {
 impl Dirs {
     fn of(doc: &Document) -> Dirs {
         let mut d = Dirs::default();
-        for c in doc.root.descendants().into_iter().filter(|e| e.tag == "compiler") {
+        for c in doc.root().descendants().into_iter().filter(|e| e.tag() == "compiler") {
             let take = |slot: &mut Option<String>, a: &str| {
                 if let Some(v) = c.attr(a) {
                     *slot = Some(v.to_string());
@@ -119,27 +119,14 @@ fn absolute(p: &Path) -> PathBuf {
     std::fs::canonicalize(p).unwrap_or_else(|_| std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf()))
 }
 
-/// Applies `f` to every element below `e` (through includes), with the file it was read from.
-fn each_element_mut(e: &mut Element, f: &mut impl FnMut(&mut Element)) {
-    f(e);
-    for n in &mut e.children {
-        match n {
-            Node::Element(c) => each_element_mut(c, f),
-            Node::Include(inc) => {
-                for m in &mut inc.content {
-                    if let Node::Element(c) = m {
-                        each_element_mut(c, f);
-                    }
-                }
-            }
-            _ => {}
-        }
-    }
+/// Whether an element's file attributes are asset references (`<texture builtin>` has none).
+fn is_asset(e: &ElementRef) -> bool {
+    MESH_TAGS.contains(&e.tag()) || e.tag() == "texture"
 }
 
-/// Whether an element's file attributes are asset references (`<texture builtin>` has none).
-fn is_asset(e: &Element) -> bool {
-    MESH_TAGS.contains(&e.tag.as_str()) || e.tag == "texture"
+/// The file an element was read from.
+fn source<'a>(e: &ElementRef<'a>) -> Option<&'a Path> {
+    e.pos().map(|p| p.file.as_path())
 }
 
 impl Document {
@@ -152,12 +139,11 @@ impl Document {
     pub fn asset_files(&self) -> Vec<AssetFile> {
         let (dirs, main) = (Dirs::of(self), self.main_dir());
         let mut out = Vec::new();
-        for e in self.root.descendants().into_iter().filter(|e| is_asset(e)) {
-            let source = e.pos.as_ref().map(|p| p.file.as_path());
+        for e in self.root().descendants().into_iter().filter(is_asset) {
             for &attr in FILE_ATTRS {
                 if let Some(w) = e.attr(attr) {
-                    let resolved = resolve(&dirs, &e.tag, w, source, &main);
-                    out.push(AssetFile { tag: e.tag.clone(), attr: attr.into(), written: w.into(), resolved });
+                    let resolved = resolve(&dirs, e.tag(), w, source(&e), &main);
+                    out.push(AssetFile { tag: e.tag().into(), attr: attr.into(), written: w.into(), resolved });
                 }
             }
         }
@@ -173,11 +159,11 @@ impl Document {
         let to = to.map(absolute);
         let untouched = to.as_ref() == Some(&main)
             && self
-                .root
+                .root()
                 .descendants()
                 .iter()
                 .filter(|e| is_asset(e))
-                .all(|e| e.pos.as_ref().and_then(|p| p.file.parent().map(absolute)).is_none_or(|dir| dir == main));
+                .all(|e| source(e).and_then(|p| p.parent().map(absolute)).is_none_or(|dir| dir == main));
         if untouched {
             return self.flattened();
         }
@@ -219,29 +205,24 @@ impl Document {
     fn rewritten(&self, new: &mut impl FnMut(&AssetFile) -> Result<String>) -> Result<Document> {
         let (dirs, main) = (Dirs::of(self), self.main_dir());
         let mut doc = self.flattened();
-        let mut failure = None;
-        each_element_mut(&mut doc.root, &mut |e: &mut Element| {
-            if e.tag == "compiler" {
-                DIR_ATTRS.iter().for_each(|a| drop(e.remove_attr(a)));
-            }
-            if !is_asset(e) {
-                return;
-            }
-            let source = e.pos.as_ref().map(|p| p.file.to_path_buf());
-            for &attr in FILE_ATTRS {
-                let Some(w) = e.attr(attr).map(str::to_string) else { continue };
-                let resolved = resolve(&dirs, &e.tag, &w, source.as_deref(), &main);
-                let f = AssetFile { tag: e.tag.clone(), attr: attr.into(), written: w, resolved };
-                match new(&f) {
-                    Ok(v) => e.set_attr(attr, v),
-                    Err(err) => failure = failure.take().or(Some(err)),
-                }
-            }
-        });
-        match failure {
-            Some(e) => Err(e),
-            None => Ok(doc),
+        let compilers: Vec<ElementId> =
+            doc.root().descendants().iter().filter(|e| e.tag() == "compiler").map(|e| e.id()).collect();
+        for c in compilers {
+            DIR_ATTRS.iter().for_each(|a| drop(doc.remove_attr(c, a)));
         }
+        let mut edits = Vec::new();
+        for e in doc.root().descendants().into_iter().filter(is_asset) {
+            for &attr in FILE_ATTRS {
+                let Some(w) = e.attr(attr) else { continue };
+                let resolved = resolve(&dirs, e.tag(), w, source(&e), &main);
+                let f = AssetFile { tag: e.tag().into(), attr: attr.into(), written: w.into(), resolved };
+                edits.push((e.id(), attr, new(&f)?));
+            }
+        }
+        for (id, attr, value) in edits {
+            doc.set_attr(id, attr, value);
+        }
+        Ok(doc)
     }
 }
 
@@ -274,7 +255,7 @@ mod tests {
         assert_eq!(files[2].resolved, main.join("m/h.png"));
         let abs = doc.relocated(None);
         assert!(abs.asset_files().iter().all(|f| Path::new(&f.written).is_absolute()));
-        let compiler = abs.root.child("compiler").unwrap();
+        let compiler = abs.root().child("compiler").unwrap();
         assert!(compiler.attr("meshdir").is_none() && compiler.attr("strippath").is_none());
     }
 }

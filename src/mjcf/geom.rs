@@ -2,7 +2,7 @@
 //! center and orientation (from `pos`/`quat`/... or `fromto`), and mass. Used for the node
 //! attributes A(u) and for placing new limbs.
 
-use super::doc::Element;
+use super::doc::ElementRef;
 use super::error::Result;
 use super::view::{View, bad};
 use nalgebra::{UnitQuaternion, Vector3};
@@ -73,17 +73,17 @@ pub struct GeomInfo {
 
 impl GeomInfo {
     /// Reads a `<geom>` through the view (defaults applied).
-    pub fn read(view: &View, e: &Element, cc: Option<&str>) -> Result<GeomInfo> {
-        let shape = Shape::parse(view.get(e, cc, "type").unwrap_or("sphere"));
-        let size = view.nums(e, cc, "size")?.unwrap_or_default();
+    pub fn read(view: &View, e: ElementRef) -> Result<GeomInfo> {
+        let shape = Shape::parse(view.get(e, "type").unwrap_or("sphere"));
+        let size = view.nums(e, "size")?.unwrap_or_default();
         let s = |i: usize| size.get(i).copied().unwrap_or(0.0);
-        let fromto = view.nums(e, cc, "fromto")?.filter(|_| shape != Shape::Sphere);
+        let fromto = view.nums(e, "fromto")?.filter(|_| shape != Shape::Sphere);
         let has_fromto = fromto.is_some();
         let (pos, rot, half) = match fromto {
             Some(ft) => from_to(e, &ft)?,
             None => {
-                let p = view.vec(e, cc, "pos", [0.0; 3])?;
-                (Vector3::from(p), view.orientation(e, cc)?, s(1))
+                let p = view.vec(e, "pos", [0.0; 3])?;
+                (Vector3::from(p), view.orientation(e)?, s(1))
             }
         };
         let extents = match shape {
@@ -95,11 +95,18 @@ impl GeomInfo {
             Shape::Other => [s(0).max(0.01), s(1).max(0.01), s(2).max(0.01)],
         };
         let mut g = GeomInfo { shape, extents, pos, rot, mass: 0.0 };
-        g.mass = match view.nums(e, cc, "mass")? {
+        g.mass = match view.nums(e, "mass")? {
             Some(m) if !m.is_empty() => m[0],
-            _ => view.nums(e, cc, "density")?.and_then(|d| d.first().copied()).unwrap_or(1000.0) * g.volume(),
+            _ => view.nums(e, "density")?.and_then(|d| d.first().copied()).unwrap_or(1000.0) * g.volume(),
         };
         Ok(g)
+    }
+
+    /// A body's primary geom: the first whose shape the graph understands, else its first geom.
+    pub fn primary(view: &View, body: ElementRef) -> Result<Option<GeomInfo>> {
+        let geoms = body.elements().into_iter().filter(|e| e.tag() == "geom");
+        let geoms: Vec<GeomInfo> = geoms.map(|g| GeomInfo::read(view, g)).collect::<Result<_>>()?;
+        Ok(geoms.iter().find(|g| g.shape != Shape::Other).or(geoms.first()).cloned())
     }
 
     /// Volume of the shape.
@@ -167,7 +174,7 @@ impl GeomInfo {
     }
 }
 
-fn from_to(e: &Element, ft: &[f64]) -> Result<(Vector3<f64>, UnitQuaternion<f64>, f64)> {
+fn from_to(e: ElementRef, ft: &[f64]) -> Result<(Vector3<f64>, UnitQuaternion<f64>, f64)> {
     if ft.len() < 6 {
         return Err(bad(e, "fromto", e.attr("fromto").unwrap_or(""), "expected 6 numbers"));
     }

@@ -3,9 +3,10 @@
 //! attribute vector A(u) per node kind. Built from a flattened document through the [`View`], so
 //! defaults and compiler settings apply but nothing is rewritten.
 
-use super::doc::{Document, Element};
+use super::doc::{Document, ElementId, ElementRef};
 use super::error::{MjcfError, Result};
 use super::geom::{GeomInfo, Shape};
+use super::schema::{Kind, TRANSMISSION, reference};
 use super::view::{ACTUATOR_TAGS, View};
 use nalgebra::{UnitQuaternion, Vector3};
 use serde::Serialize;
@@ -75,9 +76,9 @@ pub struct GraphNode {
     pub name: String,
     /// The parent node along the kinematic tree.
     pub parent: Option<usize>,
-    /// Path of the element in the flattened document.
+    /// The element in the document the graph was built from.
     #[serde(skip)]
-    pub path: Vec<usize>,
+    pub element: ElementId,
     /// MuJoCo's id of the body (body, root) or joint (joint) or tendon (tendon).
     pub mj_id: usize,
     /// A(u), normalized to about [-1, 1].
@@ -157,9 +158,7 @@ impl Pose {
 
 /// Something found inside a body, with its frame relative to that body.
 struct Item<'a> {
-    elem: &'a Element,
-    path: Vec<usize>,
-    cc: Option<&'a str>,
+    elem: ElementRef<'a>,
     pose: Pose,
 }
 
@@ -173,30 +172,25 @@ struct Contents<'a> {
 }
 
 impl<'a> Contents<'a> {
-    fn collect(view: &View, e: &'a Element, path: &[usize], cc: Option<&'a str>, pose: Pose) -> Result<Contents<'a>> {
+    fn collect(view: &View, e: ElementRef<'a>, pose: Pose) -> Result<Contents<'a>> {
         let mut c = Contents::default();
-        c.add(view, e, path, cc, pose)?;
+        c.add(view, e, pose)?;
         Ok(c)
     }
 
-    fn add(&mut self, view: &View, e: &'a Element, path: &[usize], cc: Option<&'a str>, pose: Pose) -> Result<()> {
-        for (i, child) in e.indexed() {
-            let mut p = path.to_vec();
-            p.push(i);
-            let item = |pose| Item { elem: child, path: p.clone(), cc, pose };
-            match child.tag.as_str() {
-                "body" => self.bodies.push(item(pose.then(&local_pose(view, child, cc)?))),
+    fn add(&mut self, view: &View, e: ElementRef<'a>, pose: Pose) -> Result<()> {
+        for child in e.elements() {
+            let item = |pose| Item { elem: child, pose };
+            match child.tag() {
+                "body" => self.bodies.push(item(pose.then(&local_pose(view, child)?))),
                 "joint" | "freejoint" => self.joints.push(item(pose)),
                 "geom" => self.geoms.push(item(pose)),
                 "site" => self.sites.push(item(pose)),
-                "frame" => {
-                    let inner = pose.then(&local_pose(view, child, cc)?);
-                    self.add(view, child, &p, child.attr("childclass").or(cc), inner)?;
-                }
+                "frame" => self.add(view, child, pose.then(&local_pose(view, child)?))?,
                 "replicate" | "attach" | "composite" | "flexcomp" => {
                     return Err(MjcfError::Unsupported {
                         pos: child.at(),
-                        feature: format!("<{}> inside a body", child.tag),
+                        feature: format!("<{}> inside a body", child.tag()),
                         hint: "compile the model and save it with MuJoCo (mj_saveLastXML) to expand it".into(),
                     });
                 }
@@ -207,13 +201,13 @@ impl<'a> Contents<'a> {
     }
 }
 
-fn local_pose(view: &View, e: &Element, cc: Option<&str>) -> Result<Pose> {
-    let pos = view.vec(e, cc, "pos", [0.0; 3])?;
-    Ok(Pose { pos: Vector3::from(pos), rot: view.orientation(e, cc)? })
+fn local_pose(view: &View, e: ElementRef) -> Result<Pose> {
+    let pos = view.vec(e, "pos", [0.0; 3])?;
+    Ok(Pose { pos: Vector3::from(pos), rot: view.orientation(e)? })
 }
 
-/// A joint node's element, its childclass, its body's pose and its anchor in the root's frame.
-type JointElem<'a> = (usize, &'a Element, Option<&'a str>, Pose, Vector3<f64>);
+/// A joint node's element, its body's pose and its anchor in the root's frame.
+type JointElem<'a> = (usize, ElementRef<'a>, Pose, Vector3<f64>);
 
 /// Builds graphs; holds the running MuJoCo id counters.
 struct Builder<'a> {
@@ -225,8 +219,8 @@ struct Builder<'a> {
     body_by_name: HashMap<String, usize>,
     site_body: HashMap<String, usize>,
     /// `joint:NAME`, `body:NAME`, `site:NAME` of the top-level bodies that are not the robot.
-    elsewhere: std::collections::HashSet<String>,
-    /// Joint info needed for A(u): node -> (joint element, cc, body pose, anchor in the root's
+    elsewhere: std::collections::HashSet<(Kind, String)>,
+    /// Joint info needed for A(u): node -> (joint element, body pose, anchor in the root's
     /// frame).
     joint_elems: Vec<JointElem<'a>>,
     /// Each body node's pose in the root's frame.
@@ -235,26 +229,17 @@ struct Builder<'a> {
 
 impl BodyGraph {
     /// Builds the graph of a flattened document.
-    pub fn build(doc: &Document, view: &View) -> Result<BodyGraph> {
-        if doc.has_includes() {
-            return Err(MjcfError::Invalid {
-                pos: doc.root.at(),
-                message: "flatten includes before building the graph".into(),
-            });
-        }
+    pub fn build<'a>(doc: &'a Document, view: &'a View) -> Result<BodyGraph> {
         // A scene may have several <worldbody> sections (its own floor, the robot's include):
         // MuJoCo numbers their bodies in document order, as one.
-        let sections: Vec<(usize, &Element)> = doc.root.indexed().filter(|(_, e)| e.tag == "worldbody").collect();
-        let worldbody = sections
-            .first()
-            .map(|s| s.1)
-            .ok_or_else(|| MjcfError::Invalid { pos: doc.root.at(), message: "the model has no <worldbody>".into() })?;
+        let sections = doc.sections("worldbody");
+        let worldbody = sections.first().copied().ok_or_else(|| doc.invalid("the model has no <worldbody>"))?;
         let mut b = Builder::new(view);
         let mut top = Contents::default();
-        for &(i, wb) in &sections {
-            top.bodies.extend(Contents::collect(view, wb, &[i], None, Pose::identity())?.bodies);
+        for wb in sections {
+            top.bodies.extend(Contents::collect(view, wb, Pose::identity())?.bodies);
         }
-        let root_at = pick_root(&top);
+        let root_at = pick_root(&top.bodies.iter().map(|i| i.elem).collect::<Vec<_>>());
         for (i, item) in top.bodies.iter().enumerate() {
             if Some(i) == root_at {
                 b.root(item)?;
@@ -292,6 +277,42 @@ impl BodyGraph {
         self.edges.iter().filter_map(other).collect()
     }
 
+    /// The node made from an element, if any.
+    pub fn node_of(&self, element: ElementId) -> Option<usize> {
+        self.nodes.iter().find(|n| n.element == element).map(|n| n.id)
+    }
+
+    /// The pose of an element relative to the root body's frame (through the bodies and frames
+    /// between them); identity for elements outside the robot.
+    pub fn pose_in_root(
+        &self,
+        doc: &Document,
+        view: &View,
+        id: ElementId,
+    ) -> Result<(Vector3<f64>, UnitQuaternion<f64>)> {
+        let root = self.nodes[0].element;
+        let mut chain = Vec::new();
+        let mut cur = Some(doc.get(id));
+        while let Some(e) = cur.filter(|e| e.id() != root) {
+            chain.push(e);
+            cur = e.parent();
+        }
+        let mut pose = Pose::identity();
+        if cur.is_none() {
+            return Ok((pose.pos, pose.rot));
+        }
+        for e in chain.into_iter().rev().filter(|e| matches!(e.tag(), "body" | "frame")) {
+            pose = pose.then(&local_pose(view, e)?);
+        }
+        Ok((pose.pos, pose.rot))
+    }
+
+    /// Positions of all body nodes in the root frame.
+    pub fn body_positions_in_root(&self, doc: &Document, view: &View) -> Result<Vec<Vector3<f64>>> {
+        let bodies = self.nodes.iter().filter(|n| matches!(n.kind, NodeKind::Root | NodeKind::Body));
+        bodies.map(|n| self.pose_in_root(doc, view, n.element).map(|p| p.0)).collect()
+    }
+
     /// Number of body nodes, the root included.
     pub fn body_count(&self) -> usize {
         self.nodes.iter().filter(|n| matches!(n.kind, NodeKind::Root | NodeKind::Body)).count()
@@ -299,15 +320,38 @@ impl BodyGraph {
 }
 
 /// The first top-level body with a free joint, else with any joint, else the first.
-fn pick_root(top: &Contents) -> Option<usize> {
-    let has = |item: &Item, free: bool| {
-        item.elem
-            .elements()
+fn pick_root(top: &[ElementRef]) -> Option<usize> {
+    let has = |b: &ElementRef, free: bool| {
+        b.elements()
             .iter()
-            .any(|c| c.tag == "freejoint" || (c.tag == "joint" && (!free || c.attr("type") == Some("free"))))
+            .any(|c| c.tag() == "freejoint" || (c.tag() == "joint" && (!free || c.attr("type") == Some("free"))))
     };
-    let first = |free| top.bodies.iter().position(|b| has(b, free));
-    first(true).or_else(|| first(false)).or(if top.bodies.is_empty() { None } else { Some(0) })
+    let first = |free| top.iter().position(|b| has(b, free));
+    first(true).or_else(|| first(false)).or(if top.is_empty() { None } else { Some(0) })
+}
+
+/// The top-level bodies of every `<worldbody>`, looking through `<frame>`s, in MuJoCo's order.
+fn top_bodies(doc: &Document) -> Vec<ElementRef<'_>> {
+    fn walk<'a>(e: ElementRef<'a>, out: &mut Vec<ElementRef<'a>>) {
+        for c in e.elements() {
+            match c.tag() {
+                "body" => out.push(c),
+                "frame" => walk(c, out),
+                _ => {}
+            }
+        }
+    }
+    let mut out = Vec::new();
+    for wb in doc.sections("worldbody") {
+        walk(wb, &mut out);
+    }
+    out
+}
+
+/// The robot's root body, as [`BodyGraph::build`] picks it, without building the graph.
+pub fn root_body(doc: &Document) -> Option<ElementId> {
+    let top = top_bodies(doc);
+    pick_root(&top).map(|i| top[i].id())
 }
 
 impl<'a> Builder<'a> {
@@ -339,7 +383,7 @@ impl<'a> Builder<'a> {
         kind: NodeKind,
         name: Option<&str>,
         parent: Option<usize>,
-        path: Vec<usize>,
+        element: ElementId,
         mj_id: usize,
     ) -> usize {
         let id = self.graph.nodes.len();
@@ -349,22 +393,22 @@ impl<'a> Builder<'a> {
             NodeKind::Tendon => format!("tendon{mj_id}"),
         };
         let name = name.map(str::to_string).unwrap_or(fallback);
-        self.graph.nodes.push(GraphNode { id, kind, name, parent, path, mj_id, attributes: Vec::new() });
+        self.graph.nodes.push(GraphNode { id, kind, name, parent, element, mj_id, attributes: Vec::new() });
         id
     }
 
     /// Counts the bodies and joints of a top-level body that is not the robot.
     fn skip_static(&mut self, view: &View, item: &Item<'a>) -> Result<()> {
-        let c =
-            Contents::collect(view, item.elem, &item.path, item.elem.attr("childclass").or(item.cc), Pose::identity())?;
+        let c = Contents::collect(view, item.elem, Pose::identity())?;
         self.next_body += 1;
         self.next_joint += c.joints.len();
-        let named = |kind: &str, items: &[Item]| {
-            items.iter().filter_map(|i| i.elem.attr("name")).map(|n| format!("{kind}:{n}")).collect::<Vec<_>>()
+        let named = |items: &[Item]| {
+            let kinds = items.iter().filter_map(|i| Some((Kind::of_tag(i.elem.tag())?, i.elem.attr("name")?)));
+            kinds.map(|(k, n)| (k, n.to_string())).collect::<Vec<_>>()
         };
-        self.elsewhere.extend(item.elem.attr("name").map(|n| format!("body:{n}")));
-        self.elsewhere.extend(named("joint", &c.joints));
-        self.elsewhere.extend(named("site", &c.sites));
+        self.elsewhere.extend(item.elem.attr("name").map(|n| (Kind::Body, n.to_string())));
+        self.elsewhere.extend(named(&c.joints));
+        self.elsewhere.extend(named(&c.sites));
         for b in &c.bodies {
             self.skip_static(view, b)?;
         }
@@ -372,11 +416,10 @@ impl<'a> Builder<'a> {
     }
 
     fn root(&mut self, item: &Item<'a>) -> Result<()> {
-        let cc = item.elem.attr("childclass").or(item.cc);
-        let c = Contents::collect(self.view, item.elem, &item.path, cc, Pose::identity())?;
+        let c = Contents::collect(self.view, item.elem, Pose::identity())?;
         let mj = self.next_body;
         self.next_body += 1;
-        let id = self.add_node(NodeKind::Root, item.elem.attr("name"), None, item.path.clone(), mj);
+        let id = self.add_node(NodeKind::Root, item.elem.attr("name"), None, item.elem.id(), mj);
         self.register_body(id, item.elem, &c);
         for j in &c.joints {
             self.root_joint(id, j)?;
@@ -393,7 +436,7 @@ impl<'a> Builder<'a> {
         Ok(())
     }
 
-    fn register_body(&mut self, id: usize, e: &Element, c: &Contents) {
+    fn register_body(&mut self, id: usize, e: ElementRef, c: &Contents) {
         if let Some(n) = e.attr("name") {
             self.body_by_name.insert(n.to_string(), id);
         }
@@ -406,7 +449,7 @@ impl<'a> Builder<'a> {
         let mj_id = self.next_joint;
         self.next_joint += 1;
         let kind = joint_type(self.view, j)?;
-        let axis = self.view.vec(j.elem, j.cc, "axis", [0.0, 0.0, 1.0])?;
+        let axis = self.view.vec(j.elem, "axis", [0.0, 0.0, 1.0])?;
         let axis = (j.pose.rot * Vector3::from(axis)).into();
         let name = j.elem.attr("name").map(str::to_string);
         if let Some(n) = &name {
@@ -417,14 +460,13 @@ impl<'a> Builder<'a> {
     }
 
     fn body(&mut self, parent: usize, item: &Item<'a>) -> Result<()> {
-        let cc = item.elem.attr("childclass").or(item.cc);
-        let c = Contents::collect(self.view, item.elem, &item.path, cc, Pose::identity())?;
+        let c = Contents::collect(self.view, item.elem, Pose::identity())?;
         let mj = self.next_body;
         self.next_body += 1;
         let frame = self.frames.get(&parent).copied().unwrap_or_else(Pose::identity).then(&item.pose);
         let joint_ids: Vec<usize> = c.joints.iter().map(|j| self.joint(parent, j, item.pose, &frame)).collect();
         let graph_parent = joint_ids.last().copied().unwrap_or(parent);
-        let id = self.add_node(NodeKind::Body, item.elem.attr("name"), Some(graph_parent), item.path.clone(), mj);
+        let id = self.add_node(NodeKind::Body, item.elem.attr("name"), Some(graph_parent), item.elem.id(), mj);
         self.register_body(id, item.elem, &c);
         if joint_ids.is_empty() {
             self.graph.edges.push((parent, id, EdgeKind::BodyBody));
@@ -443,23 +485,22 @@ impl<'a> Builder<'a> {
     fn joint(&mut self, parent: usize, j: &Item<'a>, body_pose: Pose, frame: &Pose) -> usize {
         let mj = self.next_joint;
         self.next_joint += 1;
-        let id = self.add_node(NodeKind::Joint, j.elem.attr("name"), Some(parent), j.path.clone(), mj);
+        let id = self.add_node(NodeKind::Joint, j.elem.attr("name"), Some(parent), j.elem.id(), mj);
         if let Some(n) = j.elem.attr("name") {
             self.joint_by_name.insert(n.to_string(), id);
         }
         self.graph.edges.push((parent, id, EdgeKind::BodyJoint));
-        self.joint_elems.push((id, j.elem, j.cc, body_pose.then(&j.pose), frame.then(&j.pose).pos));
+        self.joint_elems.push((id, j.elem, body_pose.then(&j.pose), frame.then(&j.pose).pos));
         id
     }
 
     fn actuators(&mut self, doc: &'a Document) -> Result<()> {
-        let sections = doc.root.elements().into_iter().filter(|e| e.tag == "actuator");
-        let acts: Vec<&Element> = sections.flat_map(|s| s.elements()).collect();
+        let acts = doc.section_items("actuator");
         let tendons = tendon_elements(doc);
         for (index, a) in acts.into_iter().enumerate() {
             let name = a.attr("name").map(str::to_string);
             match self.actuator_node(a, &tendons) {
-                Ok(node) => self.graph.actuators.push(ActuatorOutput { index, name, tag: a.tag.clone(), node }),
+                Ok(node) => self.graph.actuators.push(ActuatorOutput { index, name, tag: a.tag().to_string(), node }),
                 Err(e) => match self.elsewhere_target(a) {
                     Some(target) => self.graph.held.push(HeldActuator { index, name, target }),
                     None => return Err(e),
@@ -470,20 +511,18 @@ impl<'a> Builder<'a> {
     }
 
     /// `attr="value"` when the actuator acts on a joint, body or site of another top-level body.
-    fn elsewhere_target(&self, a: &Element) -> Option<String> {
-        [("joint", "joint"), ("jointinparent", "joint"), ("body", "body"), ("site", "site"), ("cranksite", "site")]
-            .into_iter()
-            .find_map(|(attr, kind)| {
-                let v = a.attr(attr)?;
-                self.elsewhere.contains(&format!("{kind}:{v}")).then(|| format!("{attr}=\"{v}\""))
-            })
+    fn elsewhere_target(&self, a: ElementRef) -> Option<String> {
+        TRANSMISSION.iter().find_map(|&attr| {
+            let v = a.attr(attr)?;
+            let kind = reference("actuator", a, attr)?;
+            self.elsewhere.contains(&(kind, v.to_string())).then(|| format!("{attr}=\"{v}\""))
+        })
     }
 
-    fn actuator_node(&mut self, a: &Element, tendons: &[(usize, &'a Element)]) -> Result<usize> {
-        let (attr, value) =
-            super::schema::TRANSMISSION.iter().copied().find_map(|t| a.attr(t).map(|v| (t, v))).ok_or_else(|| {
-                MjcfError::Invalid { pos: a.at(), message: format!("<{}> has no transmission target", a.tag) }
-            })?;
+    fn actuator_node(&mut self, a: ElementRef, tendons: &[(usize, ElementRef<'a>)]) -> Result<usize> {
+        let (attr, value) = TRANSMISSION.iter().copied().find_map(|t| a.attr(t).map(|v| (t, v))).ok_or_else(|| {
+            MjcfError::Invalid { pos: a.at(), message: format!("<{}> has no transmission target", a.tag()) }
+        })?;
         let found = match attr {
             "joint" | "jointinparent" => self.joint_by_name.get(value).copied(),
             "site" | "cranksite" => self.site_body.get(value).copied(),
@@ -492,19 +531,19 @@ impl<'a> Builder<'a> {
         };
         found.ok_or_else(|| MjcfError::Invalid {
             pos: a.at(),
-            message: format!("<{} {attr}=\"{value}\">: no such {attr} on the robot", a.tag),
+            message: format!("<{} {attr}=\"{value}\">: no such {attr} on the robot", a.tag()),
         })
     }
 
-    fn tendon_node(&mut self, name: &str, tendons: &[(usize, &'a Element)]) -> Result<Option<usize>> {
+    fn tendon_node(&mut self, name: &str, tendons: &[(usize, ElementRef<'a>)]) -> Result<Option<usize>> {
         if let Some(n) = self.graph.nodes.iter().find(|n| n.kind == NodeKind::Tendon && n.name == name) {
             return Ok(Some(n.id));
         }
         let Some(&(mj, t)) = tendons.iter().find(|(_, t)| t.attr("name") == Some(name)) else { return Ok(None) };
-        let id = self.add_node(NodeKind::Tendon, Some(name), None, Vec::new(), mj);
+        let id = self.add_node(NodeKind::Tendon, Some(name), None, t.id(), mj);
         let mut count = 0;
         for part in t.elements() {
-            let link = match (part.tag.as_str(), part.attr("joint"), part.attr("site")) {
+            let link = match (part.tag(), part.attr("joint"), part.attr("site")) {
                 ("joint", Some(j), _) => self.joint_by_name.get(j).map(|&n| (n, EdgeKind::TendonJoint)),
                 ("site", _, Some(s)) => self.site_body.get(s).map(|&n| (n, EdgeKind::TendonBody)),
                 _ => None,
@@ -519,26 +558,24 @@ impl<'a> Builder<'a> {
     }
 
     fn finish_joint_attrs(&mut self, doc: &Document) -> Result<()> {
-        let acts: Vec<&Element> =
-            doc.root.elements().into_iter().filter(|e| e.tag == "actuator").flat_map(|s| s.elements()).collect();
-        for (id, e, cc, pose, at) in std::mem::take(&mut self.joint_elems) {
+        let acts = doc.section_items("actuator");
+        for (id, e, pose, at) in std::mem::take(&mut self.joint_elems) {
             let act = self.graph.actuators.iter().find(|a| a.node == id).map(|a| acts[a.index]);
-            self.graph.nodes[id].attributes = joint_attrs(self.view, e, cc, &pose, &at, act)?;
+            self.graph.nodes[id].attributes = joint_attrs(self.view, e, &pose, &at, act)?;
         }
         Ok(())
     }
 }
 
-fn tendon_elements(doc: &Document) -> Vec<(usize, &Element)> {
-    let sections = doc.root.elements().into_iter().filter(|e| e.tag == "tendon");
-    sections.flat_map(|s| s.elements()).filter(|t| matches!(t.tag.as_str(), "fixed" | "spatial")).enumerate().collect()
+fn tendon_elements(doc: &Document) -> Vec<(usize, ElementRef<'_>)> {
+    doc.section_items("tendon").into_iter().filter(|t| matches!(t.tag(), "fixed" | "spatial")).enumerate().collect()
 }
 
 fn joint_type(view: &View, j: &Item) -> Result<String> {
-    if j.elem.tag == "freejoint" {
+    if j.elem.tag() == "freejoint" {
         return Ok("free".into());
     }
-    let t = view.get(j.elem, j.cc, "type").unwrap_or("hinge");
+    let t = view.get(j.elem, "type").unwrap_or("hinge");
     match t {
         "hinge" | "slide" | "ball" | "free" => Ok(t.to_string()),
         _ => Err(super::view::bad(j.elem, "type", t, "expected hinge, slide, ball or free")),
@@ -577,7 +614,7 @@ fn place(v: &mut [f32], at: &Vector3<f64>) {
 }
 
 fn body_attrs(view: &View, c: &Contents, pose: &Pose, at: &Vector3<f64>) -> Result<Vec<f32>> {
-    let geoms: Vec<GeomInfo> = c.geoms.iter().map(|g| GeomInfo::read(view, g.elem, g.cc)).collect::<Result<_>>()?;
+    let geoms: Vec<GeomInfo> = c.geoms.iter().map(|g| GeomInfo::read(view, g.elem)).collect::<Result<_>>()?;
     let main = geoms.iter().find(|g| g.shape != Shape::Other).or(geoms.first());
     let mut v = vec![0.0f32; BODY_ATTRS];
     if let Some(g) = main {
@@ -598,49 +635,48 @@ fn body_attrs(view: &View, c: &Contents, pose: &Pose, at: &Vector3<f64>) -> Resu
 
 fn joint_attrs(
     view: &View,
-    e: &Element,
-    cc: Option<&str>,
+    e: ElementRef,
     pose: &Pose,
     at: &Vector3<f64>,
-    act: Option<&Element>,
+    act: Option<ElementRef>,
 ) -> Result<Vec<f32>> {
     let mut v = vec![0.0f32; JOINT_ATTRS];
-    let t = view.get(e, cc, "type").unwrap_or("hinge");
+    let t = view.get(e, "type").unwrap_or("hinge");
     v[match t {
         "slide" => 1,
         "ball" => 2,
         _ => 0,
     }] = 1.0;
-    let axis = pose.rot * Vector3::from(view.vec(e, cc, "axis", [0.0, 0.0, 1.0])?);
+    let axis = pose.rot * Vector3::from(view.vec(e, "axis", [0.0, 0.0, 1.0])?);
     let axis = axis.try_normalize(1e-12).unwrap_or(Vector3::z());
     for i in 0..3 {
         v[3 + i] = axis[i] as f32;
     }
-    let limited = view.get(e, cc, "limited").unwrap_or("auto") != "false";
-    if let (true, Some(r)) = (limited, view.nums(e, cc, "range")?) {
+    let limited = view.get(e, "limited").unwrap_or("auto") != "false";
+    if let (true, Some(r)) = (limited, view.nums(e, "range")?) {
         let scale = if t == "slide" { 1.0 } else { std::f64::consts::PI };
         let conv = |x: f64| if t == "slide" { x } else { view.compiler.angle(x) };
         v[6] = (conv(*r.first().unwrap_or(&0.0)) / scale).clamp(-2.0, 2.0) as f32;
         v[7] = (conv(*r.get(1).unwrap_or(&0.0)) / scale).clamp(-2.0, 2.0) as f32;
     }
     if let Some(a) = act {
-        let gear = view.nums(a, cc, "gear")?.and_then(|g| g.first().copied()).unwrap_or(1.0);
+        let gear = view.first(a, "gear")?.unwrap_or(1.0);
         v[8] = norm_log(gear.abs());
         v[11] = 1.0;
     }
-    let first = |attr| -> Result<f64> { Ok(view.nums(e, cc, attr)?.and_then(|x| x.first().copied()).unwrap_or(0.0)) };
+    let first = |attr| -> Result<f64> { Ok(view.first(e, attr)?.unwrap_or(0.0)) };
     v[9] = norm_log(first("damping")?);
     v[10] = norm_log(first("stiffness")?);
     place(&mut v[12..15], at);
     Ok(v)
 }
 
-fn tendon_attrs(view: &View, t: &Element, joints: usize) -> Result<Vec<f32>> {
-    let first = |attr| -> Result<f64> { Ok(view.nums(t, None, attr)?.and_then(|x| x.first().copied()).unwrap_or(0.0)) };
+fn tendon_attrs(view: &View, t: ElementRef, joints: usize) -> Result<Vec<f32>> {
+    let first = |attr| -> Result<f64> { Ok(view.first(t, attr)?.unwrap_or(0.0)) };
     Ok(vec![
         norm_log(first("stiffness")?),
         norm_log(first("damping")?),
-        (t.tag == "spatial") as u8 as f32,
+        (t.tag() == "spatial") as u8 as f32,
         joints as f32 / 10.0,
     ])
 }

@@ -1,7 +1,10 @@
-//! MJCF documents: reading (roxmltree, with file:line:col in every error and limits against hostile
-//! input), `<include>` resolution, the computed view of defaults and compiler settings, writing
-//! (quick-xml), file references (meshes, textures) resolved as MuJoCo does, the body graph, the
-//! design space and the four mutation operators.
+//! MJCF documents: an arena of elements with stable ids, each knowing its parent and its default
+//! class (`doc`), read with roxmltree with file:line:col in every error and limits against hostile
+//! input (`read`), `<include>` resolution, the computed view of defaults and compiler settings
+//! (`view`), writing (quick-xml), one table of what MuJoCo's attributes are (`schema`: numbers,
+//! references, transmissions, mirroring, strength), file references (meshes, textures) resolved as
+//! MuJoCo does, the body graph (nodes name their elements by id), the design space and the four
+//! mutation operators (edits by id).
 //!
 //! The module depends on neither MuJoCo nor clap nor torch (its own crate could be cut from it):
 //! MuJoCo compiles what this module writes, in `sim`; the command line lives in `cli`.
@@ -21,6 +24,7 @@ pub mod error;
 pub mod geom;
 pub mod graph;
 pub mod mutate;
+pub mod read;
 pub mod refs;
 pub mod schema;
 pub mod space;
@@ -28,7 +32,7 @@ pub mod validate;
 pub mod view;
 pub mod write;
 
-pub use doc::{Document, Element, Limits, Node};
+pub use doc::{Child, Document, Element, ElementId, ElementRef, Limits, Node};
 pub use error::{MjcfError, Result, SrcPos};
 pub use graph::{BodyGraph, NodeKind};
 pub use mutate::{Mutation, Op, Request};

@@ -4,11 +4,12 @@
 //! attributes, clipped to the bounds), each followed by the bookkeeping of [`super::refs`].
 //! Seeded and deterministic: the same document, space and seed give the same result.
 
-use super::doc::{Document, Element, Node};
+use super::doc::{Document, Element, ElementId, ElementRef, Node};
 use super::error::{MjcfError, Result};
 use super::geom::{GeomInfo, Shape};
 use super::graph::{BodyGraph, NodeKind};
 use super::refs::{self, Layout, Names, Removed};
+use super::schema::{self, Mirror};
 use super::space::{Attach, DesignSpace};
 use super::view::{View, fmt_num, fmt_nums};
 use nalgebra::{Matrix3, Quaternion, UnitQuaternion, Vector3};
@@ -62,25 +63,25 @@ pub struct Request {
 /// Applies one mutation to a copy of the document (flattened) and returns it. With no operator
 /// given, one is drawn from the space's mix; if it cannot apply, another is drawn.
 pub fn mutate(doc: &Document, space: &DesignSpace, req: Request, rng: &mut impl Rng) -> Result<(Document, Mutation)> {
-    let mut tagged = doc.flattened();
-    refs::tag_uids(&mut tagged);
-    let view = View::new(&tagged)?;
-    let graph = BodyGraph::build(&tagged, &view)?;
+    let mut flat = doc.flattened();
+    flat.clear_origins();
+    let view = View::new(&flat)?;
+    let graph = BodyGraph::build(&flat, &view)?;
     let Some(op) = req.op else {
         let mut excluded = Vec::new();
         loop {
             let op = sample_op(&graph, space, req.keep_topology, &excluded, rng)?;
-            match apply(&tagged, &view, &graph, space, op, req.mirror, rng) {
+            match apply(&flat, &view, &graph, space, op, req.mirror, rng) {
                 Err(MjcfError::Mutation { .. }) => excluded.push(op),
                 other => return other,
             }
         }
     };
-    apply(&tagged, &view, &graph, space, op, req.mirror, rng)
+    apply(&flat, &view, &graph, space, op, req.mirror, rng)
 }
 
 fn apply(
-    tagged: &Document,
+    flat: &Document,
     view: &View,
     graph: &BodyGraph,
     space: &DesignSpace,
@@ -88,7 +89,7 @@ fn apply(
     mirror: Option<bool>,
     rng: &mut impl Rng,
 ) -> Result<(Document, Mutation)> {
-    let mut doc = tagged.clone();
+    let mut doc = flat.clone();
     let old_layout = Layout::of(&doc, view);
     let mut ctx = Ctx { view, graph, space, names: Names::of(&doc) };
     let m = match op {
@@ -100,7 +101,7 @@ fn apply(
     let new_view = View::new(&doc)?;
     let new_layout = Layout::of(&doc, &new_view);
     refs::repair_keys(&mut doc, &old_layout, &new_layout);
-    refs::strip_uids(&mut doc.root);
+    doc.clear_origins();
     Ok((doc, m))
 }
 
@@ -110,10 +111,9 @@ pub fn raise_root(doc: &Document, dz: f64) -> Result<Document> {
     let mut out = doc.flattened();
     let view = View::new(&out)?;
     let graph = BodyGraph::build(&out, &view)?;
-    let path = graph.nodes[0].path.clone();
-    let pos = view.vec(out.root.at_path(&path).ok_or_else(|| fail("raise", "no root body"))?, None, "pos", [0.0; 3])?;
-    let root = out.root.at_path_mut(&path).ok_or_else(|| fail("raise", "no root body"))?;
-    root.set_attr("pos", fmt_nums(&[pos[0], pos[1], pos[2] + dz]));
+    let root = graph.nodes[0].element;
+    let pos = view.vec(out.get(root), "pos", [0.0; 3])?;
+    out.set_attr(root, "pos", fmt_nums(&[pos[0], pos[1], pos[2] + dz]));
     Ok(out)
 }
 
@@ -215,28 +215,22 @@ impl Ctx<'_> {
         self.graph.nodes[node].name.clone()
     }
 
-    /// Bodies in the sub-tree rooted at a body node (by path prefix).
-    fn subtree_size(&self, node: usize) -> usize {
-        let p = &self.graph.nodes[node].path;
-        self.body_nodes(true).iter().filter(|&&b| self.graph.nodes[b].path.starts_with(p)).count()
+    fn element(&self, node: usize) -> ElementId {
+        self.graph.nodes[node].element
     }
 
-    fn in_subtree(&self, node: usize, root: usize) -> bool {
-        self.graph.nodes[node].path.starts_with(&self.graph.nodes[root].path)
+    /// Bodies in the sub-tree rooted at a body node.
+    fn subtree_size(&self, doc: &Document, node: usize) -> usize {
+        self.body_nodes(true).into_iter().filter(|&b| self.in_subtree(doc, b, node)).count()
+    }
+
+    fn in_subtree(&self, doc: &Document, node: usize, root: usize) -> bool {
+        doc.get(self.element(node)).is_within(self.element(root))
     }
 
     /// The primary geom of a body, in its frame.
     fn primary_geom(&self, doc: &Document, node: usize) -> Result<Option<GeomInfo>> {
-        let path = &self.graph.nodes[node].path;
-        let Some(body) = doc.root.at_path(path) else { return Ok(None) };
-        let cc = childclass_at(doc, path);
-        let geoms: Vec<GeomInfo> = body
-            .elements()
-            .into_iter()
-            .filter(|e| e.tag == "geom")
-            .map(|g| GeomInfo::read(self.view, g, cc.as_deref()))
-            .collect::<Result<_>>()?;
-        Ok(geoms.iter().find(|g| g.shape != Shape::Other).or(geoms.first()).cloned())
+        GeomInfo::primary(self.view, doc.get(self.element(node)))
     }
 
     /// Where a new limb attaches on a body, and the direction it grows in (body frame).
@@ -270,13 +264,11 @@ impl Ctx<'_> {
         let (point, dir) = self.attach_point(doc, parent, rng)?;
         let name = self.names.fresh("limb");
         let (body, actuators) = self.new_limb(&name, point, dir, rng);
-        let path = self.graph.nodes[parent].path.clone();
-        doc.root
-            .at_path_mut(&path)
-            .ok_or_else(|| fail("add-node", "parent vanished"))?
-            .children
-            .push(Node::Element(body));
-        actuator_section(doc).children.extend(actuators.into_iter().map(Node::Element));
+        doc.append(self.element(parent), body);
+        let section = doc.section("actuator");
+        for a in actuators {
+            doc.append(section, a);
+        }
         Ok(Mutation {
             op: Op::AddNode,
             mirrored: false,
@@ -354,17 +346,18 @@ impl Ctx<'_> {
         let n = self.graph.body_count();
         let min = self.space.min_bodies;
         let cands: Vec<usize> =
-            self.body_nodes(false).into_iter().filter(|&b| n - self.subtree_size(b) >= min).collect();
+            self.body_nodes(false).into_iter().filter(|&b| n - self.subtree_size(doc, b) >= min).collect();
         let node = pick(&cands, rng)
             .ok_or_else(|| fail("del-graph", format!("no sub-tree can go without leaving fewer than {min} bodies")))?;
-        let path = self.graph.nodes[node].path.clone();
-        let (idx, parent_path) = path.split_last().ok_or_else(|| fail("del-graph", "cannot remove the model"))?;
-        let parent = doc.root.at_path_mut(parent_path).ok_or_else(|| fail("del-graph", "parent vanished"))?;
-        let Node::Element(gone) = parent.children.remove(*idx) else { return Err(fail("del-graph", "not an element")) };
-        let removed_bodies =
-            self.body_nodes(false).into_iter().filter(|&b| self.in_subtree(b, node)).map(|b| self.name_of(b)).collect();
+        let removed_bodies = self
+            .body_nodes(false)
+            .into_iter()
+            .filter(|&b| self.in_subtree(doc, b, node))
+            .map(|b| self.name_of(b))
+            .collect();
         let mut removed = Removed::default();
-        removed.add_subtree(&gone);
+        removed.add_subtree(doc.get(self.element(node)));
+        doc.remove(self.element(node));
         refs::purge(doc, &mut removed);
         Ok(Mutation {
             op: Op::DelGraph,
@@ -380,45 +373,41 @@ impl Ctx<'_> {
         let n = self.graph.body_count();
         let max = self.space.max_bodies;
         let cands: Vec<usize> =
-            self.body_nodes(false).into_iter().filter(|&b| n + self.subtree_size(b) <= max).collect();
+            self.body_nodes(false).into_iter().filter(|&b| n + self.subtree_size(doc, b) <= max).collect();
         let src =
             pick(&cands, rng).ok_or_else(|| fail("add-graph", format!("no sub-tree fits within {max} bodies")))?;
         let mirrored = mirror.unwrap_or_else(|| rng.random::<f64>() < self.space.mutation.mirror);
-        let src_path = self.graph.nodes[src].path.clone();
-        let original = doc.root.at_path(&src_path).ok_or_else(|| fail("add-graph", "source vanished"))?.clone();
-        let mut copy = original.clone();
-        let renames = rename_subtree(&mut copy, &mut self.names);
-        let target_path = if mirrored {
-            let parent_path = src_path[..src_path.len() - 1].to_vec();
-            let rot = pose_in_root(doc, self.view, self.graph, &parent_path)?.1;
-            let normal = rot.inverse() * self.space.normal();
-            let cc = childclass_at(doc, &parent_path);
-            mirror_subtree(&mut copy, &original, self.view, cc.as_deref(), &normal)?;
-            parent_path
+        let original = self.element(src);
+        let (target, at) = if mirrored {
+            let parent = doc.get(original).parent().ok_or_else(|| fail("add-graph", "the source has no parent"))?;
+            (parent.id(), None)
         } else {
-            let targets: Vec<usize> = self.body_nodes(true).into_iter().filter(|&b| !self.in_subtree(b, src)).collect();
+            let targets: Vec<usize> =
+                self.body_nodes(true).into_iter().filter(|&b| !self.in_subtree(doc, b, src)).collect();
             let t = pick(&targets, rng).ok_or_else(|| fail("add-graph", "no body to attach to"))?;
-            let (point, _) = self.attach_point(doc, t, rng)?;
-            copy.set_attr("pos", fmt_nums(point.as_slice()));
-            self.graph.nodes[t].path.clone()
+            (self.element(t), Some(self.attach_point(doc, t, rng)?.0))
         };
-        let (added, copied_from) = (body_names(&copy), body_names(&original));
-        let mut renames = renames;
+        let copy = doc.copy(original, target);
+        let mut renames = rename_subtree(doc, copy, &mut self.names);
+        match at {
+            Some(point) => doc.set_attr(copy, "pos", fmt_nums(point.as_slice())),
+            None => {
+                let rot = self.graph.pose_in_root(doc, self.view, target)?.1;
+                mirror_subtree(doc, copy, self.view, &(rot.inverse() * self.space.normal()))?;
+            }
+        }
+        let (added, copied_from) = (body_names(doc.get(copy)), body_names(doc.get(original)));
         renames.extend(duplicate_tendons(doc, &renames, &mut self.names));
         duplicate_actuators(doc, &renames, &mut self.names);
-        doc.root
-            .at_path_mut(&target_path)
-            .ok_or_else(|| fail("add-graph", "target vanished"))?
-            .children
-            .push(Node::Element(copy));
-        let target = doc.root.at_path(&target_path).and_then(|e| e.attr("name")).unwrap_or("world").to_string();
+        let target = doc.get(target).attr("name").unwrap_or("world").to_string();
         Ok(Mutation { op: Op::AddGraph, mirrored, target, added, removed: vec![], copied_from })
     }
 
     fn pert_graph(&mut self, doc: &mut Document, rng: &mut impl Rng) -> Result<Mutation> {
         let root =
             pick(&self.body_nodes(false), rng).ok_or_else(|| fail("pert-graph", "the robot has no limb to perturb"))?;
-        let bodies: Vec<usize> = self.body_nodes(false).into_iter().filter(|&b| self.in_subtree(b, root)).collect();
+        let bodies: Vec<usize> =
+            self.body_nodes(false).into_iter().filter(|&b| self.in_subtree(doc, b, root)).collect();
         for b in bodies {
             self.perturb_body(doc, b, rng)?;
         }
@@ -433,198 +422,138 @@ impl Ctx<'_> {
     }
 
     fn perturb_body(&mut self, doc: &mut Document, node: usize, rng: &mut impl Rng) -> Result<()> {
-        let path = self.graph.nodes[node].path.clone();
-        let cc = childclass_at(doc, &path);
         let sigma = self.space.mutation.pert_sigma;
         let b = self.space.bounds.clone();
-        let view = self.view;
-        let noise = Noise { view, cc: cc.as_deref(), bounds: &b, sigma };
-        let body = doc.root.at_path_mut(&path).ok_or_else(|| fail("pert-graph", "body vanished"))?;
+        let noise = Noise { view: self.view, bounds: &b, sigma };
+        let body = self.element(node);
         let mut moved_tip = None;
         let mut geom_done = false;
         let mut joint_names = Vec::new();
-        for (i, child) in body.indexed().map(|(i, e)| (i, e.tag.clone())).collect::<Vec<_>>() {
-            let Some(Node::Element(e)) = body.children.get_mut(i) else { continue };
-            match child.as_str() {
+        let parts: Vec<(ElementId, String)> =
+            doc.get(body).elements().iter().map(|e| (e.id(), e.tag().to_string())).collect();
+        for (id, tag) in parts {
+            match tag.as_str() {
                 "geom" if !geom_done => {
-                    geom_done = GeomInfo::read(view, e, cc.as_deref())?.shape != Shape::Other;
-                    moved_tip = noise.geom(e, rng)?;
+                    geom_done = GeomInfo::read(self.view, doc.get(id))?.shape != Shape::Other;
+                    moved_tip = noise.geom(doc, id, rng)?;
                 }
                 "joint" => {
-                    noise.range(e, rng)?;
-                    joint_names.extend(e.attr("name").map(str::to_string));
+                    noise.range(doc, id, rng)?;
+                    joint_names.extend(doc.get(id).attr("name").map(str::to_string));
                 }
                 _ => {}
             }
         }
         if let Some((old_tip, new_tip)) = moved_tip {
-            move_children_at(body, &old_tip, &new_tip);
+            move_children_at(doc, body, &old_tip, &new_tip);
         }
-        if let Some(g) = b.gear {
-            perturb_strength(doc, &joint_names, "gear", g, sigma, rng);
-        }
-        if let Some(k) = b.kp {
-            perturb_strength(doc, &joint_names, "kp", k, sigma, rng);
+        for &(attr, _) in schema::STRENGTH {
+            let bounds = if attr == "gear" { b.gear } else { b.kp };
+            if let Some(bounds) = bounds {
+                perturb_strength(doc, &joint_names, attr, bounds, sigma, rng);
+            }
         }
         Ok(())
     }
 }
 
 /// Names of the bodies in a sub-tree, in `descendants` order (the same for a tree and its copy).
-fn body_names(e: &Element) -> Vec<String> {
-    e.descendants().iter().filter(|e| e.tag == "body").filter_map(|e| e.attr("name")).map(str::to_string).collect()
-}
-
-/// The childclass in effect for the children of the element at `path`.
-pub fn childclass_at(doc: &Document, path: &[usize]) -> Option<String> {
-    let mut cur = &doc.root;
-    let mut cc = None;
-    for &i in path {
-        let Some(Node::Element(e)) = cur.children.get(i) else { break };
-        if let Some(c) = e.attr("childclass") {
-            cc = Some(c.to_string());
-        }
-        cur = e;
-    }
-    cc
-}
-
-/// The pose of the element at `path` relative to the root body's frame.
-pub fn pose_in_root(
-    doc: &Document,
-    view: &View,
-    graph: &BodyGraph,
-    path: &[usize],
-) -> Result<(Vector3<f64>, UnitQuaternion<f64>)> {
-    let root_path = &graph.nodes[0].path;
-    let mut pos = Vector3::zeros();
-    let mut rot = UnitQuaternion::identity();
-    if !path.starts_with(root_path) {
-        return Ok((pos, rot));
-    }
-    for depth in root_path.len() + 1..=path.len() {
-        let Some(e) = doc.root.at_path(&path[..depth]) else { break };
-        if matches!(e.tag.as_str(), "body" | "frame") {
-            let cc = childclass_at(doc, &path[..depth - 1]);
-            let p = Vector3::from(view.vec(e, cc.as_deref(), "pos", [0.0; 3])?);
-            pos += rot * p;
-            rot *= view.orientation(e, cc.as_deref())?;
-        }
-    }
-    Ok((pos, rot))
-}
-
-/// Positions of all body nodes in the root frame.
-pub fn body_positions_in_root(doc: &Document, view: &View, graph: &BodyGraph) -> Result<Vec<Vector3<f64>>> {
-    let bodies = graph.nodes.iter().filter(|n| matches!(n.kind, NodeKind::Root | NodeKind::Body));
-    bodies.map(|n| pose_in_root(doc, view, graph, &n.path).map(|p| p.0)).collect()
-}
-
-/// The `<actuator>` section, created at the end of the model if missing.
-fn actuator_section(doc: &mut Document) -> &mut Element {
-    let idx = doc.root.indexed().find(|(_, e)| e.tag == "actuator").map(|(i, _)| i);
-    let idx = idx.unwrap_or_else(|| {
-        doc.root.children.push(Node::Element(Element::new("actuator")));
-        doc.root.children.len() - 1
-    });
-    match &mut doc.root.children[idx] {
-        Node::Element(e) => e,
-        _ => unreachable!("index found among elements"),
-    }
+fn body_names(e: ElementRef) -> Vec<String> {
+    e.descendants().iter().filter(|e| e.tag() == "body").filter_map(|e| e.attr("name")).map(str::to_string).collect()
 }
 
 /// Old and new names of renamed elements, by kind (MuJoCo names are unique per kind only).
 type Renames = Vec<(refs::Kind, String, String)>;
 
-/// Gives every named element of a copied sub-tree a fresh name; returns what was renamed.
-fn rename_subtree(e: &mut Element, names: &mut Names) -> Renames {
-    let mut map = Vec::new();
-    rename_walk(e, names, &mut map);
-    map
+fn renamed(renames: &Renames, kind: refs::Kind, old: &str) -> Option<String> {
+    renames.iter().find(|(k, o, _)| *k == kind && o == old).map(|(_, _, n)| n.clone())
 }
 
-fn rename_walk(e: &mut Element, names: &mut Names, map: &mut Renames) {
-    // A copied body the author left unnamed gets a name, so that what was added can be reported.
-    if e.tag == "body" && e.attr("name").is_none() {
-        e.set_attr("name", names.fresh("body"));
-    } else if let Some(old) = e.attr("name").map(str::to_string) {
-        let new = names.fresh(&old);
-        e.set_attr("name", new.clone());
-        if let Some(kind) = refs::Kind::of_tag(&e.tag) {
-            map.push((kind, old, new));
+/// Gives every named element of a copied sub-tree a fresh name; returns what was renamed.
+fn rename_subtree(doc: &mut Document, copy: ElementId, names: &mut Names) -> Renames {
+    let mut map = Vec::new();
+    let elements: Vec<(ElementId, String, Option<String>)> = doc
+        .get(copy)
+        .descendants()
+        .iter()
+        .map(|e| (e.id(), e.tag().to_string(), e.attr("name").map(str::to_string)))
+        .collect();
+    for (id, tag, name) in elements {
+        match name {
+            // A copied body the author left unnamed gets a name, so that what was added can be
+            // reported.
+            None if tag == "body" => doc.set_attr(id, "name", names.fresh("body")),
+            None => {}
+            Some(old) => {
+                let new = names.fresh(&old);
+                doc.set_attr(id, "name", new.clone());
+                if let Some(kind) = refs::Kind::of_tag(&tag) {
+                    map.push((kind, old, new));
+                }
+            }
         }
     }
-    for c in e.elements_mut() {
-        rename_walk(c, names, map);
-    }
+    map
 }
 
 /// Each fixed or spatial tendon that spans only copied joints and sites gets a twin spanning the
 /// copies (so a tendon-driven limb keeps its drive); returns the tendons' renames.
 fn duplicate_tendons(doc: &mut Document, renames: &Renames, names: &mut Names) -> Renames {
-    let lookup =
-        |kind: refs::Kind, v: &str| renames.iter().find(|(k, o, _)| *k == kind && o == v).map(|(_, _, n)| n.clone());
     let mut out = Vec::new();
-    for s in doc.root.elements_mut().filter(|e| e.tag == "tendon") {
-        let mut twins = Vec::new();
-        for t in s.elements().into_iter().filter(|t| matches!(t.tag.as_str(), "fixed" | "spatial")) {
-            let mut twin = t.clone();
-            twin.pos = None;
-            let mut parts = 0;
-            let all_copied = twin.elements_mut().all(|part| {
-                let refs = [("joint", refs::Kind::Joint), ("site", refs::Kind::Site), ("geom", refs::Kind::Geom)];
-                let mut ok = true;
-                for (attr, kind) in refs.into_iter().chain([("sidesite", refs::Kind::Site)]) {
-                    let Some(v) = part.attr(attr).map(str::to_string) else { continue };
-                    match lookup(kind, &v) {
-                        Some(new) => {
-                            part.set_attr(attr, new);
-                            parts += 1;
-                        }
-                        // A wrapping geom (and its side site) outside the copy may stay shared.
-                        None => ok &= part.tag == "geom",
-                    }
-                }
-                ok
-            });
-            let Some(old) = t.attr("name").map(str::to_string) else { continue };
-            if all_copied && parts > 0 {
-                let new = names.fresh(&old);
-                twin.set_attr("name", new.clone());
-                out.push((refs::Kind::Tendon, old, new));
-                twins.push(Node::Element(twin));
-            }
+    let tendons = doc.section_items("tendon").into_iter().filter(|t| matches!(t.tag(), "fixed" | "spatial"));
+    let tendons: Vec<(ElementId, String)> =
+        tendons.filter_map(|t| Some((t.id(), t.attr("name")?.to_string()))).collect();
+    for (t, old) in tendons {
+        let Some(edits) = twin_parts(doc.get(t), renames) else { continue };
+        let parent = doc.get(t).parent().map(|p| p.id()).unwrap_or(t);
+        let twin = doc.copy(t, parent);
+        let parts: Vec<ElementId> = doc.get(twin).elements().iter().map(|p| p.id()).collect();
+        for (i, attr, new) in edits {
+            doc.set_attr(parts[i], attr, new);
         }
-        s.children.extend(twins);
+        let new = names.fresh(&old);
+        doc.set_attr(twin, "name", new.clone());
+        out.push((refs::Kind::Tendon, old, new));
     }
     out
 }
 
+/// The renamed references of a tendon's parts (part index, attribute, new name) when every part
+/// refers to copied elements (a wrapping geom and its side site outside the copy may stay shared).
+fn twin_parts(t: ElementRef, renames: &Renames) -> Option<Vec<(usize, &'static str, String)>> {
+    let mut edits = Vec::new();
+    for (i, part) in t.elements().into_iter().enumerate() {
+        for attr in ["joint", "site", "geom", "sidesite"] {
+            let Some(v) = part.attr(attr) else { continue };
+            let kind = schema::reference("tendon", part, attr)?;
+            match renamed(renames, kind, v) {
+                Some(new) => edits.push((i, attr, new)),
+                None if part.tag() == "geom" => {}
+                None => return None,
+            }
+        }
+    }
+    (!edits.is_empty()).then_some(edits)
+}
+
 /// Each actuator of a copied joint, site, body or tendon gets a twin driving the copy.
 fn duplicate_actuators(doc: &mut Document, renames: &Renames, names: &mut Names) {
-    let lookup =
-        |kind: refs::Kind, v: &str| renames.iter().find(|(k, o, _)| *k == kind && o == v).map(|(_, _, n)| n.clone());
-    let targets = [
-        ("joint", refs::Kind::Joint),
-        ("jointinparent", refs::Kind::Joint),
-        ("site", refs::Kind::Site),
-        ("body", refs::Kind::Body),
-        ("tendon", refs::Kind::Tendon),
-    ];
-    for s in doc.root.elements_mut().filter(|e| e.tag == "actuator") {
-        let mut twins = Vec::new();
-        for a in s.elements_mut() {
-            let target = targets.into_iter().find_map(|(t, k)| a.attr(t).map(|v| (t, k, v.to_string())));
-            let Some((attr, new)) = target.and_then(|(t, k, v)| lookup(k, &v).map(|n| (t, n))) else { continue };
-            let mut twin = a.clone();
-            twin.pos = None;
-            twin.set_attr(attr, new);
-            if let Some(n) = a.attr("name") {
-                twin.set_attr("name", names.fresh(n));
-            }
-            twins.push(Node::Element(twin));
+    let mut twins = Vec::new();
+    for a in doc.section_items("actuator") {
+        let target = schema::TRANSMISSION.iter().find_map(|&t| a.attr(t).map(|v| (t, v)));
+        let Some((attr, v)) = target else { continue };
+        let Some(new) = schema::reference("actuator", a, attr).and_then(|kind| renamed(renames, kind, v)) else {
+            continue;
+        };
+        twins.push((a.id(), attr, new, a.attr("name").map(str::to_string)));
+    }
+    for (a, attr, new, name) in twins {
+        let parent = doc.get(a).parent().map(|p| p.id()).unwrap_or(a);
+        let twin = doc.copy(a, parent);
+        doc.set_attr(twin, attr, new);
+        if let Some(n) = name {
+            doc.set_attr(twin, "name", names.fresh(&n));
         }
-        s.children.extend(twins);
     }
 }
 
@@ -640,71 +569,63 @@ pub fn mirror_quat(q: &UnitQuaternion<f64>, n: &Vector3<f64>) -> UnitQuaternion<
     UnitQuaternion::from_quaternion(Quaternion::from_parts(q.w, u2))
 }
 
-/// Reflects every frame of a copied sub-tree in its parent's coordinates: positions and
-/// `fromto` points reflect, orientations conjugate, hinge axes flip as pseudo-vectors.
-fn mirror_subtree(
-    copy: &mut Element,
-    original: &Element,
-    view: &View,
-    cc: Option<&str>,
-    n: &Vector3<f64>,
-) -> Result<()> {
+/// Reflects every frame of a copied sub-tree in its parent's coordinates, reading each element's
+/// original through the view: what reflects how is [`schema::MIRROR`]'s.
+fn mirror_subtree(doc: &mut Document, copy: ElementId, view: &View, n: &Vector3<f64>) -> Result<()> {
     let m = reflection(n);
-    let cc_here = original.attr("childclass").or(cc);
-    mirror_element(copy, original, view, if original.tag == "body" { cc } else { cc_here }, &m, n)?;
-    let pairs: Vec<(usize, usize)> = copy.indexed().map(|(i, _)| i).zip(original.indexed().map(|(i, _)| i)).collect();
-    for (ci, oi) in pairs {
-        if let (Some(Node::Element(c)), Some(Node::Element(o))) = (copy.children.get_mut(ci), original.children.get(oi))
-        {
-            mirror_subtree(c, o, view, cc_here, n)?;
+    let pairs: Vec<(ElementId, ElementId)> =
+        doc.get(copy).descendants().iter().filter_map(|c| Some((c.id(), c.origin()?))).collect();
+    for (c, o) in pairs {
+        for (attr, value) in mirror_element(doc.get(o), view, &m, n)? {
+            match value {
+                Some(v) => doc.set_attr(c, attr, v),
+                None => drop(doc.remove_attr(c, attr)),
+            }
         }
     }
     Ok(())
 }
 
-const ORIENTATION: &[&str] = &["quat", "axisangle", "euler", "xyaxes", "zaxis"];
-
+/// The attribute edits that mirror one element (`None`: remove the attribute).
 fn mirror_element(
-    c: &mut Element,
-    o: &Element,
+    o: ElementRef,
     view: &View,
-    cc: Option<&str>,
     m: &Matrix3<f64>,
     n: &Vector3<f64>,
-) -> Result<()> {
-    if !matches!(o.tag.as_str(), "body" | "frame" | "geom" | "site" | "joint" | "camera" | "light" | "inertial") {
-        return Ok(());
-    }
-    if let Some(p) = view.nums(o, cc, "pos")?.filter(|p| p.len() >= 3) {
-        c.set_attr("pos", fmt_nums((m * Vector3::new(p[0], p[1], p[2])).as_slice()));
-    }
-    if o.tag != "joint" && ORIENTATION.iter().any(|a| view.get(o, cc, a).is_some()) {
-        let q = mirror_quat(&view.orientation(o, cc)?, n);
-        for a in ORIENTATION {
-            c.remove_attr(a);
+) -> Result<Vec<(&'static str, Option<String>)>> {
+    let point = |v: &[f64], i: usize| m * Vector3::new(v[i], v[i + 1], v[i + 2]);
+    let mut edits = Vec::new();
+    for &(attr, rule, _) in schema::MIRROR.iter().filter(|(_, _, tags)| tags.contains(&o.tag())) {
+        if rule == Mirror::Orientation {
+            if schema::ORIENTATION.iter().any(|a| view.get(o, a).is_some()) {
+                let q = mirror_quat(&view.orientation(o)?, n);
+                edits.extend(schema::ORIENTATION.iter().map(|&a| (a, None)));
+                edits.push((attr, Some(fmt_nums(&[q.w, q.i, q.j, q.k]))));
+            }
+            continue;
         }
-        c.set_attr("quat", fmt_nums(&[q.w, q.i, q.j, q.k]));
+        let Some(v) = view.nums(o, attr)? else { continue };
+        let value = match rule {
+            Mirror::Vector if v.len() >= 3 => fmt_nums(point(&v, 0).as_slice()),
+            Mirror::Segment if v.len() >= 6 => {
+                let (a, b) = (point(&v, 0), point(&v, 3));
+                fmt_nums(&[a.x, a.y, a.z, b.x, b.y, b.z])
+            }
+            Mirror::Axis if v.len() >= 3 => {
+                let slide = view.get(o, "type") == Some("slide");
+                let axis = point(&v, 0);
+                fmt_nums((if slide { axis } else { -axis }).as_slice())
+            }
+            Mirror::Inertia if v.len() >= 6 => {
+                let i = Matrix3::new(v[0], v[3], v[4], v[3], v[1], v[5], v[4], v[5], v[2]);
+                let r = m * i * m;
+                fmt_nums(&[r[(0, 0)], r[(1, 1)], r[(2, 2)], r[(0, 1)], r[(0, 2)], r[(1, 2)]])
+            }
+            _ => continue,
+        };
+        edits.push((attr, Some(value)));
     }
-    if let Some(ft) = view.nums(o, cc, "fromto")?.filter(|f| f.len() >= 6 && o.tag != "joint") {
-        let a = m * Vector3::new(ft[0], ft[1], ft[2]);
-        let b = m * Vector3::new(ft[3], ft[4], ft[5]);
-        c.set_attr("fromto", fmt_nums(&[a.x, a.y, a.z, b.x, b.y, b.z]));
-    }
-    if o.tag == "joint" {
-        let axis = Vector3::from(view.vec(o, cc, "axis", [0.0, 0.0, 1.0])?);
-        let slide = view.get(o, cc, "type") == Some("slide");
-        let mirrored = if slide { m * axis } else { -(m * axis) };
-        c.set_attr("axis", fmt_nums(mirrored.as_slice()));
-    }
-    if let Some(d) = view.nums(o, cc, "dir")?.filter(|d| d.len() >= 3 && o.tag == "light") {
-        c.set_attr("dir", fmt_nums((m * Vector3::new(d[0], d[1], d[2])).as_slice()));
-    }
-    if let Some(fi) = view.nums(o, cc, "fullinertia")?.filter(|f| f.len() >= 6 && o.tag == "inertial") {
-        let i = Matrix3::new(fi[0], fi[3], fi[4], fi[3], fi[1], fi[5], fi[4], fi[5], fi[2]);
-        let r = m * i * m;
-        c.set_attr("fullinertia", fmt_nums(&[r[(0, 0)], r[(1, 1)], r[(2, 2)], r[(0, 1)], r[(0, 2)], r[(1, 2)]]));
-    }
-    Ok(())
+    Ok(edits)
 }
 
 fn noisy(x: f64, sigma: f64, b: [f64; 2], rng: &mut impl Rng) -> f64 {
@@ -714,36 +635,43 @@ fn noisy(x: f64, sigma: f64, b: [f64; 2], rng: &mut impl Rng) -> f64 {
 /// Pert-Graph's noise: the view to read attributes through, the bounds to clip to, the scale.
 struct Noise<'a> {
     view: &'a View,
-    cc: Option<&'a str>,
     bounds: &'a super::space::Bounds,
     sigma: f64,
 }
 
 impl Noise<'_> {
     /// Perturbs a geom's sizes; returns (old tip, new tip) when its far end moved.
-    fn geom(&self, e: &mut Element, rng: &mut impl Rng) -> Result<Option<(Vector3<f64>, Vector3<f64>)>> {
-        let (view, cc, b, sigma) = (self.view, self.cc, self.bounds, self.sigma);
-        let g = GeomInfo::read(view, e, cc)?;
-        let size = view.nums(e, cc, "size")?.unwrap_or_default();
+    fn geom(
+        &self,
+        doc: &mut Document,
+        id: ElementId,
+        rng: &mut impl Rng,
+    ) -> Result<Option<(Vector3<f64>, Vector3<f64>)>> {
+        let (view, b, sigma) = (self.view, self.bounds, self.sigma);
+        let e = doc.get(id);
+        let g = GeomInfo::read(view, e)?;
+        let size = view.nums(e, "size")?.unwrap_or_default();
         let s = |i: usize| size.get(i).copied().unwrap_or(0.0);
+        let fromto = view.nums(e, "fromto")?.filter(|f| f.len() >= 6);
+        let has_fromto = view.get(e, "fromto").is_some();
         match g.shape {
             Shape::Capsule | Shape::Cylinder => {
                 let r = noisy(s(0).max(b.radius[0]), sigma, b.radius, rng);
                 let h_old = g.limb_length();
                 let h = noisy(h_old.max(b.length[0]), sigma, b.length, rng);
-                if let Some(ft) = view.nums(e, cc, "fromto")?.filter(|f| f.len() >= 6) {
+                if let Some(ft) = fromto {
                     let a = Vector3::new(ft[0], ft[1], ft[2]);
                     let end = Vector3::new(ft[3], ft[4], ft[5]);
                     let new_end = a + (end - a) * (h / h_old.max(1e-9));
-                    e.set_attr("fromto", fmt_nums(&[a.x, a.y, a.z, new_end.x, new_end.y, new_end.z]));
-                    e.set_attr("size", fmt_num(r));
+                    doc.set_attr(id, "fromto", fmt_nums(&[a.x, a.y, a.z, new_end.x, new_end.y, new_end.z]));
+                    doc.set_attr(id, "size", fmt_num(r));
                     return Ok(Some((end, new_end)));
                 }
-                e.set_attr("size", fmt_nums(&[r, h]));
+                doc.set_attr(id, "size", fmt_nums(&[r, h]));
                 Ok(None)
             }
             Shape::Sphere => {
-                e.set_attr("size", fmt_num(noisy(s(0), sigma, b.radius, rng)));
+                doc.set_attr(id, "size", fmt_num(noisy(s(0), sigma, b.radius, rng)));
                 Ok(None)
             }
             Shape::Ellipsoid | Shape::Box => {
@@ -752,14 +680,14 @@ impl Noise<'_> {
                 for (i, x) in ext.iter_mut().enumerate() {
                     *x = noisy(*x, sigma, if i == main { b.length } else { b.radius }, rng);
                 }
-                if view.get(e, cc, "fromto").is_some() {
+                if has_fromto {
                     return Ok(None);
                 }
                 let old_tip = g.tip();
                 let scale = ext[main] / g.extents[main].max(1e-9);
                 let center = g.pos * scale;
-                e.set_attr("size", fmt_nums(&ext));
-                e.set_attr("pos", fmt_nums(center.as_slice()));
+                doc.set_attr(id, "size", fmt_nums(&ext));
+                doc.set_attr(id, "pos", fmt_nums(center.as_slice()));
                 let new_tip = center + (old_tip - g.pos) * scale;
                 Ok(Some((old_tip, new_tip)))
             }
@@ -768,36 +696,37 @@ impl Noise<'_> {
     }
 
     /// Perturbs a hinge's range width around its centre.
-    fn range(&self, e: &mut Element, rng: &mut impl Rng) -> Result<()> {
-        let (view, cc, b, sigma) = (self.view, self.cc, self.bounds, self.sigma);
-        if view.get(e, cc, "type").unwrap_or("hinge") != "hinge" {
+    fn range(&self, doc: &mut Document, id: ElementId, rng: &mut impl Rng) -> Result<()> {
+        let (view, b, sigma) = (self.view, self.bounds, self.sigma);
+        let e = doc.get(id);
+        if view.get(e, "type").unwrap_or("hinge") != "hinge" {
             return Ok(());
         }
-        let Some(r) = view.nums(e, cc, "range")?.filter(|r| r.len() >= 2 && r[1] > r[0]) else { return Ok(()) };
+        let Some(r) = view.nums(e, "range")?.filter(|r| r.len() >= 2 && r[1] > r[0]) else { return Ok(()) };
         let to_deg = |x: f64| if view.compiler.degrees { x } else { x.to_degrees() };
         let from_deg = |x: f64| if view.compiler.degrees { x } else { x.to_radians() };
         let center = (r[0] + r[1]) / 2.0;
         let width = from_deg(noisy(to_deg(r[1] - r[0]), sigma, b.joint_range_deg, rng));
-        e.set_attr("range", fmt_nums(&[center - width / 2.0, center + width / 2.0]));
+        doc.set_attr(id, "range", fmt_nums(&[center - width / 2.0, center + width / 2.0]));
         Ok(())
     }
 }
 
 /// Child bodies that sat at the old far end of a geom move to its new far end.
-fn move_children_at(body: &mut Element, old: &Vector3<f64>, new: &Vector3<f64>) {
-    for c in body.elements_mut().filter(|c| c.tag == "body") {
-        let Some(p) = c.attr("pos").and_then(|p| super::view::parse_nums(p).ok()).filter(|p| p.len() >= 3) else {
-            continue;
-        };
-        let p = Vector3::new(p[0], p[1], p[2]);
-        if (p - old).norm() < 1e-4 + 1e-3 * old.norm() {
-            c.set_attr("pos", fmt_nums(new.as_slice()));
-        }
+fn move_children_at(doc: &mut Document, body: ElementId, old: &Vector3<f64>, new: &Vector3<f64>) {
+    let at_tip = |c: &ElementRef| {
+        let p = c.attr("pos").and_then(|p| super::view::parse_nums(p).ok()).filter(|p| p.len() >= 3);
+        p.is_some_and(|p| (Vector3::new(p[0], p[1], p[2]) - old).norm() < 1e-4 + 1e-3 * old.norm())
+    };
+    let moved: Vec<ElementId> =
+        doc.get(body).elements().iter().filter(|c| c.tag() == "body" && at_tip(c)).map(|c| c.id()).collect();
+    for c in moved {
+        doc.set_attr(c, "pos", fmt_nums(new.as_slice()));
     }
 }
 
-/// Multiplicative noise on an actuator strength attribute (`gear`, or `kp` of position servos)
-/// of the actuators driving `joints`, clipped to the bounds; the sign is kept.
+/// Multiplicative noise on an actuator strength attribute ([`schema::STRENGTH`]) of the
+/// actuators driving `joints`, clipped to the bounds; the sign is kept.
 fn perturb_strength(
     doc: &mut Document,
     joints: &[String],
@@ -806,21 +735,22 @@ fn perturb_strength(
     sigma: f64,
     rng: &mut impl Rng,
 ) {
-    for s in doc.root.elements_mut().filter(|e| e.tag == "actuator") {
-        for a in s.elements_mut() {
-            if !a.attr("joint").is_some_and(|j| joints.iter().any(|n| n == j)) || (attr == "kp" && a.tag != "position")
-            {
-                continue;
+    let driving = |a: &ElementRef| a.attr("joint").is_some_and(|j| joints.iter().any(|n| n == j));
+    let acts: Vec<(ElementId, Option<f64>)> = doc
+        .section_items("actuator")
+        .into_iter()
+        .filter(|a| driving(a) && schema::strength_applies(a.tag(), attr))
+        .map(|a| (a.id(), a.attr(attr).and_then(|g| super::view::parse_nums(g).ok()).and_then(|g| g.first().copied())))
+        .collect();
+    for (a, value) in acts {
+        match value {
+            Some(v) => {
+                let sign = if v < 0.0 { -1.0 } else { 1.0 };
+                doc.set_attr(a, attr, fmt_num(sign * noisy(v.abs(), sigma, bounds, rng)));
             }
-            let Some(v) = a.attr(attr).and_then(|g| super::view::parse_nums(g).ok()).and_then(|g| g.first().copied())
-            else {
-                if attr == "gear" {
-                    a.set_attr("gear", fmt_num(noisy(1.0, sigma, bounds, rng)));
-                }
-                continue;
-            };
-            let sign = if v < 0.0 { -1.0 } else { 1.0 };
-            a.set_attr(attr, fmt_num(sign * noisy(v.abs(), sigma, bounds, rng)));
+            // MuJoCo's default gear is 1; an unset kp stays the class's.
+            None if attr == "gear" => doc.set_attr(a, "gear", fmt_num(noisy(1.0, sigma, bounds, rng))),
+            None => {}
         }
     }
 }

@@ -1,8 +1,10 @@
 //! Bookkeeping after an edit of the body tree (which attributes refer to which kind of named
-//! element is [`super::schema`]'s): removing what refers to deleted elements (actuators, sensors, tendons, contact pairs
-//! and excludes, equality constraints, camera targets), unique names, and keyframe repair.
+//! element is [`super::schema`]'s): removing what refers to deleted elements (actuators, sensors,
+//! tendons, contact pairs and excludes, equality constraints, camera targets), unique names, and
+//! keyframe repair (values follow their joints and actuators by element id; a copy's by its
+//! original's).
 
-use super::doc::{Document, Element, Node};
+use super::doc::{Document, ElementId, ElementRef};
 pub use super::schema::Kind;
 use super::schema::reference;
 use std::collections::{HashMap, HashSet};
@@ -12,10 +14,10 @@ use std::collections::{HashMap, HashSet};
 pub struct Removed(HashMap<Kind, HashSet<String>>);
 
 impl Removed {
-    /// Records every named element of a removed subtree.
-    pub fn add_subtree(&mut self, e: &Element) {
+    /// Records every named element of a subtree about to be removed.
+    pub fn add_subtree(&mut self, e: ElementRef) {
         for d in e.descendants() {
-            if let (Some(kind), Some(name)) = (Kind::of_tag(&d.tag), d.attr("name")) {
+            if let (Some(kind), Some(name)) = (Kind::of_tag(d.tag()), d.attr("name")) {
                 self.insert(kind, name);
             }
         }
@@ -30,73 +32,84 @@ impl Removed {
         self.0.get(&kind).is_some_and(|s| s.contains(name))
     }
 
+    fn count(&self) -> usize {
+        self.0.values().map(HashSet::len).sum()
+    }
+
     /// Whether nothing was removed.
     pub fn is_empty(&self) -> bool {
-        self.0.values().all(HashSet::is_empty)
+        self.count() == 0
     }
 }
 
-fn refers_to_removed(section: &str, e: &Element, removed: &Removed) -> bool {
-    e.attrs.iter().any(|(k, v)| reference(section, e, k).is_some_and(|kind| removed.has(kind, v)))
+fn refers_to_removed(section: &str, e: ElementRef, removed: &Removed) -> bool {
+    e.attrs().iter().any(|(k, v)| reference(section, e, k).is_some_and(|kind| removed.has(kind, v)))
 }
 
 /// Removes or repairs everything that refers to removed elements, until nothing more goes.
 pub fn purge(doc: &mut Document, removed: &mut Removed) {
     loop {
-        let before = removed.clone().0.values().map(HashSet::len).sum::<usize>();
-        purge_tendons(&mut doc.root, removed);
+        let before = removed.count();
+        purge_tendons(doc, removed);
         for section in ["actuator", "sensor", "contact", "equality"] {
-            purge_section(&mut doc.root, section, removed);
+            purge_section(doc, section, removed);
         }
-        let after = removed.0.values().map(HashSet::len).sum::<usize>();
-        if after == before {
+        if removed.count() == before {
             break;
         }
     }
-    clear_targets(&mut doc.root, removed);
+    clear_targets(doc, removed);
 }
 
-fn purge_section(root: &mut Element, section: &str, removed: &mut Removed) {
-    for s in root.elements_mut().filter(|e| e.tag == section) {
-        s.children.retain(|n| {
-            let Node::Element(e) = n else { return true };
-            let gone = refers_to_removed(section, e, removed);
-            if let Some(name) = e.attr("name").filter(|_| gone && section == "actuator") {
-                removed.insert(Kind::Actuator, name);
-            }
-            !gone
-        });
-    }
-}
-
-fn purge_tendons(root: &mut Element, removed: &mut Removed) {
-    let mut dead = Vec::new();
-    for s in root.elements_mut().filter(|e| e.tag == "tendon") {
-        for t in s.elements_mut() {
-            let spatial = t.tag == "spatial";
-            let before = t.elements().len();
-            t.children.retain(|n| !matches!(n, Node::Element(p) if refers_to_removed("tendon", p, removed)));
-            let broken = spatial && t.elements().len() != before;
-            if broken || t.elements().is_empty() {
-                dead.push(t.attr("name").unwrap_or("").to_string());
-                t.tag = "__nge_dead".into();
-            }
+fn purge_section(doc: &mut Document, section: &str, removed: &mut Removed) {
+    let gone: Vec<(ElementId, Option<String>)> = doc
+        .section_items(section)
+        .into_iter()
+        .filter(|e| refers_to_removed(section, *e, removed))
+        .map(|e| (e.id(), e.attr("name").map(str::to_string)))
+        .collect();
+    for (id, name) in gone {
+        if let Some(name) = name.filter(|_| section == "actuator") {
+            removed.insert(Kind::Actuator, &name);
         }
-        s.children.retain(|n| !matches!(n, Node::Element(t) if t.tag == "__nge_dead"));
+        doc.remove(id);
     }
-    for name in dead.into_iter().filter(|n| !n.is_empty()) {
-        removed.insert(Kind::Tendon, &name);
+}
+
+fn purge_tendons(doc: &mut Document, removed: &mut Removed) {
+    let tendons: Vec<ElementId> = doc.section_items("tendon").iter().map(|t| t.id()).collect();
+    for t in tendons {
+        let parts = doc.get(t).elements();
+        let broken: Vec<ElementId> =
+            parts.iter().filter(|p| refers_to_removed("tendon", **p, removed)).map(|p| p.id()).collect();
+        let (spatial, left) = (doc.get(t).tag() == "spatial", parts.len() - broken.len());
+        let name = doc.get(t).attr("name").unwrap_or("").to_string();
+        if (spatial && !broken.is_empty()) || left == 0 {
+            doc.remove(t);
+            if !name.is_empty() {
+                removed.insert(Kind::Tendon, &name);
+            }
+            continue;
+        }
+        for p in broken {
+            doc.remove(p);
+        }
     }
 }
 
 /// Cameras and lights that track a removed body stop tracking it.
-fn clear_targets(e: &mut Element, removed: &Removed) {
-    if matches!(e.tag.as_str(), "camera" | "light") && e.attr("target").is_some_and(|t| removed.has(Kind::Body, t)) {
-        e.remove_attr("target");
-        e.set_attr("mode", "fixed");
-    }
-    for c in e.elements_mut() {
-        clear_targets(c, removed);
+fn clear_targets(doc: &mut Document, removed: &Removed) {
+    let tracking: Vec<ElementId> = doc
+        .root()
+        .descendants()
+        .into_iter()
+        .filter(|e| matches!(e.tag(), "camera" | "light"))
+        .filter(|e| e.attr("target").is_some_and(|t| removed.has(Kind::Body, t)))
+        .map(|e| e.id())
+        .collect();
+    for id in tracking {
+        doc.remove_attr(id, "target");
+        doc.set_attr(id, "mode", "fixed");
     }
 }
 
@@ -107,7 +120,7 @@ pub struct Names(HashSet<String>);
 impl Names {
     /// Collects the names of a document.
     pub fn of(doc: &Document) -> Names {
-        Names(doc.root.descendants().iter().filter_map(|e| e.attr("name")).map(str::to_string).collect())
+        Names(doc.root().descendants().iter().filter_map(|e| e.attr("name")).map(str::to_string).collect())
     }
 
     /// A name not used yet, based on `base`; it is reserved.
@@ -125,80 +138,51 @@ impl Names {
     }
 }
 
-/// The attribute that tags joints and actuators during an edit, for keyframe repair.
-pub const UID: &str = "nge-uid";
-
-/// Tags every joint and actuator with a temporary id.
-pub fn tag_uids(doc: &mut Document) {
-    let mut next = 0usize;
-    tag(&mut doc.root, &mut next, false);
-}
-
-fn tag(e: &mut Element, next: &mut usize, in_actuator: bool) {
-    if in_actuator || matches!(e.tag.as_str(), "joint" | "freejoint") {
-        e.set_attr(UID, next.to_string());
-        *next += 1;
-    }
-    let section = e.tag == "actuator";
-    let in_tendon = e.tag == "tendon";
-    for c in e.elements_mut() {
-        if !in_tendon && !matches!(c.tag.as_str(), "default" | "equality") {
-            tag(c, next, section);
-        }
-    }
-}
-
-/// Removes the temporary ids.
-pub fn strip_uids(e: &mut Element) {
-    e.remove_attr(UID);
-    for c in e.elements_mut() {
-        strip_uids(c);
-    }
-}
-
-/// One joint's place in qpos/qvel.
+/// One joint's place in qpos/qvel, keyed by the element it was (or was copied from).
 #[derive(Debug, Clone)]
 pub struct Slot {
-    uid: Option<String>,
+    key: ElementId,
     nq: usize,
     nv: usize,
     qpos0: Vec<f64>,
 }
 
-/// Joints of the worldbody in MuJoCo's order, and actuators in order.
+/// Joints of the worldbody in MuJoCo's order, and actuators in order, each keyed by its element
+/// (a copy by its original's), so that a keyframe's values follow the elements through an edit.
 #[derive(Debug, Clone, Default)]
 pub struct Layout {
     joints: Vec<Slot>,
-    actuators: Vec<Option<String>>,
+    actuators: Vec<ElementId>,
+}
+
+fn key(e: ElementRef) -> ElementId {
+    e.origin().unwrap_or(e.id())
 }
 
 impl Layout {
-    /// Reads the layout of a (flattened, tagged) document.
+    /// Reads the layout of a (flattened) document.
     pub fn of(doc: &Document, view: &super::view::View) -> Layout {
         let mut l = Layout::default();
-        if let Some(wb) = doc.root.elements().into_iter().find(|e| e.tag == "worldbody") {
-            l.collect_joints(wb, view, None);
+        for wb in doc.sections("worldbody") {
+            l.collect_joints(wb, view);
         }
-        for s in doc.root.elements().into_iter().filter(|e| e.tag == "actuator") {
-            l.actuators.extend(s.elements().iter().map(|a| a.attr(UID).map(str::to_string)));
-        }
+        l.actuators = doc.section_items("actuator").into_iter().map(key).collect();
         l
     }
 
-    fn collect_joints(&mut self, e: &Element, view: &super::view::View, cc: Option<&str>) {
+    fn collect_joints(&mut self, e: ElementRef, view: &super::view::View) {
         for c in e.elements() {
-            let cc2 = c.attr("childclass").or(cc);
-            match c.tag.as_str() {
+            match c.tag() {
                 "joint" | "freejoint" => {
-                    let t = if c.tag == "freejoint" { "free" } else { view.get(c, cc, "type").unwrap_or("hinge") };
+                    let t = if c.tag() == "freejoint" { "free" } else { view.get(c, "type").unwrap_or("hinge") };
                     let (nq, nv, qpos0) = match t {
                         "free" => (7, 6, vec![0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]),
                         "ball" => (4, 3, vec![1.0, 0.0, 0.0, 0.0]),
                         _ => (1, 1, vec![0.0]),
                     };
-                    self.joints.push(Slot { uid: c.attr(UID).map(str::to_string), nq, nv, qpos0 });
+                    self.joints.push(Slot { key: key(c), nq, nv, qpos0 });
                 }
-                "body" | "frame" => self.collect_joints(c, view, cc2),
+                "body" | "frame" => self.collect_joints(c, view),
                 _ => {}
             }
         }
@@ -215,72 +199,71 @@ impl Layout {
 /// Rewrites every `<key>` for the new layout: values of kept (or copied) joints and actuators
 /// move with them, new ones get their defaults; a key that does not fit the old layout is dropped.
 pub fn repair_keys(doc: &mut Document, old: &Layout, new: &Layout) {
-    for s in doc.root.elements_mut().filter(|e| e.tag == "keyframe") {
-        s.children.retain_mut(|n| match n {
-            Node::Element(k) if k.tag == "key" => repair_key(k, old, new),
-            _ => true,
-        });
+    let keys: Vec<ElementId> =
+        doc.section_items("keyframe").into_iter().filter(|k| k.tag() == "key").map(|k| k.id()).collect();
+    for k in keys {
+        match repaired(doc.get(k), old, new) {
+            Some(edits) => {
+                for (attr, value) in edits {
+                    match value {
+                        Some(v) => doc.set_attr(k, attr, v),
+                        None => drop(doc.remove_attr(k, attr)),
+                    }
+                }
+            }
+            None => doc.remove(k),
+        }
     }
 }
 
-fn repair_key(k: &mut Element, old: &Layout, new: &Layout) -> bool {
-    let ok = remap(
-        k,
-        "qpos",
-        old.nq(),
-        |l| l.joints.iter().map(|s| (s.uid.clone(), s.nq, s.qpos0.clone())).collect(),
-        old,
-        new,
-    ) && remap(
-        k,
-        "qvel",
-        old.nv(),
-        |l| l.joints.iter().map(|s| (s.uid.clone(), s.nv, vec![0.0; s.nv])).collect(),
-        old,
-        new,
-    ) && remap(
-        k,
-        "ctrl",
-        old.actuators.len(),
-        |l| l.actuators.iter().map(|u| (u.clone(), 1, vec![0.0])).collect(),
-        old,
-        new,
-    );
+/// The attribute edits that fit a key to the new layout; `None` when it does not fit the old one.
+fn repaired(k: ElementRef, old: &Layout, new: &Layout) -> Option<Vec<(&'static str, Option<String>)>> {
+    let joints = |l: &Layout| l.joints.iter().map(|s| (s.key, s.nq, s.qpos0.clone())).collect();
+    let vels = |l: &Layout| l.joints.iter().map(|s| (s.key, s.nv, vec![0.0; s.nv])).collect();
+    let ctrls = |l: &Layout| l.actuators.iter().map(|u| (*u, 1, vec![0.0])).collect();
+    let mut edits = Vec::new();
+    for (attr, old_len, slots) in [
+        ("qpos", old.nq(), &joints as &dyn Fn(&Layout) -> Slots),
+        ("qvel", old.nv(), &vels),
+        ("ctrl", old.actuators.len(), &ctrls),
+    ] {
+        if let Some(v) = remap(k, attr, old_len, slots, old, new)? {
+            edits.push((attr, Some(v)));
+        }
+    }
     if old.actuators != new.actuators {
-        k.remove_attr("act");
+        edits.push(("act", None));
     }
-    ok
+    Some(edits)
 }
 
-type Slots = Vec<(Option<String>, usize, Vec<f64>)>;
+type Slots = Vec<(ElementId, usize, Vec<f64>)>;
 
+/// The new value of one attribute of a key (`Some(None)`: not given), `None` if it does not fit.
 fn remap(
-    k: &mut Element,
+    k: ElementRef,
     attr: &str,
     old_len: usize,
-    slots: impl Fn(&Layout) -> Slots,
+    slots: &dyn Fn(&Layout) -> Slots,
     old: &Layout,
     new: &Layout,
-) -> bool {
-    let Some(raw) = k.attr(attr) else { return true };
-    let Ok(vals) = super::view::parse_nums(raw) else { return false };
+) -> Option<Option<String>> {
+    let Some(raw) = k.attr(attr) else { return Some(None) };
+    let vals = super::view::parse_nums(raw).ok()?;
     if vals.len() != old_len {
-        return false;
+        return None;
     }
-    let mut by_uid: HashMap<String, Vec<f64>> = HashMap::new();
+    let mut by_key: HashMap<ElementId, Vec<f64>> = HashMap::new();
     let mut at = 0;
-    for (uid, n, _) in slots(old) {
-        if let Some(u) = uid {
-            by_uid.insert(u, vals[at..at + n].to_vec());
-        }
+    for (key, n, _) in slots(old) {
+        by_key.insert(key, vals[at..at + n].to_vec());
         at += n;
     }
     let mut out = Vec::new();
-    for (uid, _, default) in slots(new) {
-        out.extend(uid.and_then(|u| by_uid.get(&u).cloned()).unwrap_or(default));
+    for (key, _, default) in slots(new) {
+        out.extend(by_key.get(&key).cloned().unwrap_or(default));
     }
-    k.set_attr(attr, super::view::fmt_nums(&out));
-    true
+    Some(Some(super::view::fmt_nums(&out)))
 }
 
 #[cfg(test)]

@@ -4,7 +4,7 @@
 //! the body graph, the design space and the copying of limbs read). Everything not listed is
 //! left alone and written back as it was: MuJoCo is the judge of it.
 
-use super::doc::Element;
+use super::doc::ElementRef;
 
 /// The kinds of named element that other elements refer to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -110,6 +110,50 @@ pub const TRANSMISSION: &[&str] = &["joint", "jointinparent", "tendon", "site", 
 /// Attributes of an actuator that name further parts of its transmission.
 pub const TRANSMISSION_AUX: &[&str] = &["slidersite", "refsite"];
 
+/// How an attribute changes when its element's frame is reflected (a mirrored copy of a limb).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Mirror {
+    /// A point or direction (`pos`, a light's `dir`): reflected.
+    Vector,
+    /// The orientation (`quat`, `axisangle`, `euler`, `xyaxes`, `zaxis`, whichever is given):
+    /// conjugated by the reflection, written as `quat`.
+    Orientation,
+    /// Two points (`fromto`): both reflected.
+    Segment,
+    /// A joint axis: a hinge's is a pseudo-vector (reflected and negated), a slide's a vector.
+    Axis,
+    /// A full inertia matrix (`fullinertia`): `M I M`.
+    Inertia,
+}
+
+/// The elements of the body tree that have a frame of their own.
+const FRAMED: &[&str] = &["body", "frame", "geom", "site", "joint", "camera", "light", "inertial"];
+/// Those with an orientation and end points of their own (a joint has neither).
+const ORIENTED: &[&str] = &["body", "frame", "geom", "site", "camera", "light", "inertial"];
+
+/// What mirroring changes, in the order it is written: the attribute (for `Orientation`, the one
+/// written), the rule, and the tags it applies to.
+pub const MIRROR: &[(&str, Mirror, &[&str])] = &[
+    ("pos", Mirror::Vector, FRAMED),
+    ("quat", Mirror::Orientation, ORIENTED),
+    ("fromto", Mirror::Segment, ORIENTED),
+    ("axis", Mirror::Axis, &["joint"]),
+    ("dir", Mirror::Vector, &["light"]),
+    ("fullinertia", Mirror::Inertia, &["inertial"]),
+];
+
+/// The attributes that give an orientation, any one of which MuJoCo reads.
+pub const ORIENTATION: &[&str] = &["quat", "axisangle", "euler", "xyaxes", "zaxis"];
+
+/// Actuator attributes that say how strong it is, and the actuator tags each applies to (`None`:
+/// every actuator): what the design space bounds and Pert-Graph perturbs.
+pub const STRENGTH: &[(&str, Option<&str>)] = &[("gear", None), ("kp", Some("position"))];
+
+/// Whether a strength attribute of [`STRENGTH`] applies to an actuator with this tag.
+pub fn strength_applies(tag: &str, attr: &str) -> bool {
+    STRENGTH.iter().any(|&(a, only)| a == attr && only.is_none_or(|t| t == tag))
+}
+
 /// How an attribute's value must read, if it is a number attribute of this element.
 pub fn numbers(tag: &str, attr: &str, value: &str) -> Option<Sign> {
     if is_keyword(tag, attr, value) {
@@ -136,7 +180,7 @@ pub fn signed_here(tag: &str, attr: &str) -> bool {
 
 /// The kind of element an attribute of `e` names, for an element inside `section` (`actuator`,
 /// `sensor`, `tendon`, `contact`, `equality`, ...).
-pub fn reference(section: &str, e: &Element, attr: &str) -> Option<Kind> {
+pub fn reference(section: &str, e: ElementRef, attr: &str) -> Option<Kind> {
     Some(match (section, attr) {
         (_, "joint" | "jointinparent" | "joint1" | "joint2") => Kind::Joint,
         (_, "tendon" | "tendon1" | "tendon2") => Kind::Tendon,

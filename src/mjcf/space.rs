@@ -2,7 +2,7 @@
 //! bounds, body-count limits, the symmetry plane used by mirroring, and the mutation mix. Templates
 //! ship one as `design.toml`; for an imported robot it is inferred from the robot's own limbs.
 
-use super::doc::{Document, Element};
+use super::doc::{Document, Element, ElementRef};
 use super::error::{MjcfError, Result};
 use super::geom::{GeomInfo, Shape};
 use super::graph::{BodyGraph, NodeKind, RootKind};
@@ -255,12 +255,10 @@ impl DesignSpace {
 
     fn joint_violations(&self, doc: &Document, view: &View, graph: &BodyGraph) -> Result<Vec<String>> {
         let mut out = Vec::new();
-        let acts: Vec<&Element> =
-            doc.root.elements().into_iter().filter(|e| e.tag == "actuator").flat_map(|s| s.elements()).collect();
+        let acts = doc.section_items("actuator");
         for n in graph.nodes.iter().filter(|n| n.kind == NodeKind::Joint) {
-            let Some(j) = doc.root.at_path(&n.path) else { continue };
-            let cc = super::mutate::childclass_at(doc, &n.path);
-            if let Some(r) = view.nums(j, cc.as_deref(), "range")?.filter(|r| r.len() >= 2) {
+            let j = doc.get(n.element);
+            if let Some(r) = view.nums(j, "range")?.filter(|r| r.len() >= 2) {
                 let w = if view.compiler.degrees { r[1] - r[0] } else { (r[1] - r[0]).to_degrees() };
                 let b = self.bounds.joint_range_deg;
                 if w < b[0] - 1e-6 || w > b[1] + 1e-6 {
@@ -272,9 +270,9 @@ impl DesignSpace {
                 continue;
             };
             for (attr, bounds) in [("gear", self.bounds.gear), ("kp", self.bounds.kp)] {
-                let Some(b) = bounds.filter(|_| attr == "gear" || a.tag == "position") else { continue };
+                let Some(b) = bounds.filter(|_| super::schema::strength_applies(a.tag(), attr)) else { continue };
                 // MuJoCo's default of both is 1.
-                let v = view.nums(a, cc.as_deref(), attr)?.and_then(|g| g.first().copied()).unwrap_or(1.0).abs();
+                let v = view.first(a, attr)?.unwrap_or(1.0).abs();
                 if v < b[0] * (1.0 - 1e-9) || v > b[1] * (1.0 + 1e-9) {
                     out.push(format!("{}: {attr} {v} outside {b:?}", n.name));
                 }
@@ -284,28 +282,17 @@ impl DesignSpace {
     }
 }
 
-/// The root body's primary geom (the first with a shape the graph understands), if any.
+/// The root body's primary geom, if any.
 fn root_geom(doc: &Document, view: &View, graph: &BodyGraph) -> Result<Option<GeomInfo>> {
-    let n = &graph.nodes[0];
-    let Some(body) = doc.root.at_path(&n.path) else { return Ok(None) };
-    let cc = super::mutate::childclass_at(doc, &n.path);
-    let geoms: Vec<GeomInfo> = body
-        .elements()
-        .into_iter()
-        .filter(|e| e.tag == "geom")
-        .map(|g| GeomInfo::read(view, g, cc.as_deref()))
-        .collect::<Result<_>>()?;
-    Ok(geoms.iter().find(|g| g.shape != Shape::Other).or(geoms.first()).cloned())
+    GeomInfo::primary(view, doc.get(graph.nodes[0].element))
 }
 
 /// The primary geom of every non-root body that has one, with the body's node id.
 fn limb_geoms(doc: &Document, view: &View, graph: &BodyGraph) -> Result<Vec<(usize, GeomInfo)>> {
     let mut out = Vec::new();
     for n in graph.nodes.iter().filter(|n| n.kind == NodeKind::Body) {
-        let Some(body) = doc.root.at_path(&n.path) else { continue };
-        if let Some(g) = body.elements().into_iter().find(|e| e.tag == "geom") {
-            let cc = super::mutate::childclass_at(doc, &n.path);
-            out.push((n.id, GeomInfo::read(view, g, cc.as_deref())?));
+        if let Some(g) = GeomInfo::primary(view, doc.get(n.element))? {
+            out.push((n.id, g));
         }
     }
     Ok(out)
@@ -326,36 +313,29 @@ type JointPrototype = (Vec<[f64; 3]>, ActuatorSpec, [f64; 2], Option<[f64; 2]>, 
 
 /// Joint axes, actuator, range width and gear bounds copied from the robot's actuated joints.
 fn joint_prototype(doc: &Document, view: &View, graph: &BodyGraph, planar: bool) -> Result<JointPrototype> {
-    let acts: Vec<&Element> =
-        doc.root.elements().into_iter().filter(|e| e.tag == "actuator").flat_map(|s| s.elements()).collect();
+    let acts = doc.section_items("actuator");
     let mut widths = Vec::new();
     let mut gears = Vec::new();
     let mut kps = Vec::new();
     let mut axes: Option<Vec<[f64; 3]>> = None;
     let mut spec = None;
     for n in graph.nodes.iter().filter(|n| n.kind == NodeKind::Joint) {
-        let Some(j) = doc.root.at_path(&n.path) else { continue };
-        let cc = super::mutate::childclass_at(doc, &n.path);
-        if let Some(r) = view.nums(j, cc.as_deref(), "range")?.filter(|r| r.len() >= 2 && r[1] > r[0]) {
+        let j = doc.get(n.element);
+        if let Some(r) = view.nums(j, "range")?.filter(|r| r.len() >= 2 && r[1] > r[0]) {
             let w = if view.compiler.degrees { r[1] - r[0] } else { (r[1] - r[0]).to_degrees() };
             widths.push(w);
         }
         if axes.is_none() {
-            let body = &n.path[..n.path.len() - 1];
-            let siblings = doc.root.at_path(body).map(|b| b.elements()).unwrap_or_default();
-            let hinges = siblings
-                .iter()
-                .filter(|e| e.tag == "joint")
-                .map(|e| view.vec(e, cc.as_deref(), "axis", [0.0, 0.0, 1.0]));
+            let siblings = j.parent().map(ElementRef::elements).unwrap_or_default();
+            let hinges =
+                siblings.into_iter().filter(|e| e.tag() == "joint").map(|e| view.vec(e, "axis", [0.0, 0.0, 1.0]));
             axes = Some(hinges.collect::<Result<Vec<_>>>()?);
         }
         if let Some(a) = graph.actuators.iter().find(|a| a.node == n.id).map(|a| acts[a.index]) {
-            if let Some(g) = view.nums(a, cc.as_deref(), "gear")?.and_then(|g| g.first().copied()) {
+            if let Some(g) = view.first(a, "gear")? {
                 gears.push(g.abs());
             }
-            if let Some(k) =
-                view.nums(a, cc.as_deref(), "kp")?.and_then(|k| k.first().copied()).filter(|_| a.tag == "position")
-            {
+            if let Some(k) = view.first(a, "kp")?.filter(|_| super::schema::strength_applies(a.tag(), "kp")) {
                 kps.push(k.abs());
             }
             spec.get_or_insert_with(|| prototype_of(a));
@@ -380,16 +360,16 @@ fn joint_prototype(doc: &Document, view: &View, graph: &BodyGraph, planar: bool)
     Ok((axes, spec, range, span(&gears), span(&kps)))
 }
 
-fn prototype_of(a: &Element) -> ActuatorSpec {
+fn prototype_of(a: ElementRef) -> ActuatorSpec {
     use super::schema::{TRANSMISSION, TRANSMISSION_AUX};
     let skip = |k: &str| k == "name" || TRANSMISSION.contains(&k) || TRANSMISSION_AUX.contains(&k);
-    let attrs = a.attrs.iter().filter(|(k, _)| !skip(k)).cloned().collect();
-    ActuatorSpec { tag: a.tag.clone(), attrs }
+    let attrs = a.attrs().iter().filter(|(k, _)| !skip(k)).cloned().collect();
+    ActuatorSpec { tag: a.tag().to_string(), attrs }
 }
 
 /// The root-frame axis whose mirror plane maps the most body positions onto other bodies.
 fn symmetry_normal(doc: &Document, view: &View, graph: &BodyGraph, planar: bool) -> Result<[f64; 3]> {
-    let positions = super::mutate::body_positions_in_root(doc, view, graph)?;
+    let positions = graph.body_positions_in_root(doc, view)?;
     let score = |axis: usize| {
         positions
             .iter()

@@ -2,7 +2,7 @@
 //! parsed and checked, orientations turned into quaternions. Nothing here writes to the tree: the
 //! author's attributes stay as written.
 
-use super::doc::{Document, Element};
+use super::doc::{Document, ElementRef};
 use super::error::{MjcfError, Result};
 use nalgebra::{Unit, UnitQuaternion, Vector3};
 use std::collections::HashMap;
@@ -32,13 +32,13 @@ impl Compiler {
     /// Reads the settings from the first `<compiler>` element, refusing what MuJoCo 3 refuses.
     pub fn from_doc(doc: &Document) -> Result<Compiler> {
         let mut c = Compiler::default();
-        for e in doc.root.elements().into_iter().filter(|e| e.tag == "compiler") {
+        for e in doc.sections("compiler") {
             c.read(e)?;
         }
         Ok(c)
     }
 
-    fn read(&mut self, e: &Element) -> Result<()> {
+    fn read(&mut self, e: ElementRef) -> Result<()> {
         if let Some(a) = e.attr("angle") {
             self.degrees = match a {
                 "degree" => true,
@@ -94,14 +94,14 @@ impl Defaults {
     pub fn from_doc(doc: &Document) -> Result<Defaults> {
         let mut d = Defaults::default();
         d.classes.insert("main".into(), Class::default());
-        for e in doc.root.elements().into_iter().filter(|e| e.tag == "default") {
+        for e in doc.sections("default") {
             let name = e.attr("class").unwrap_or("main").to_string();
             d.add_class(e, name, None)?;
         }
         Ok(d)
     }
 
-    fn add_class(&mut self, e: &Element, name: String, parent: Option<String>) -> Result<()> {
+    fn add_class(&mut self, e: ElementRef, name: String, parent: Option<String>) -> Result<()> {
         // Top-level `<default>` sections all add to `main`; any other class is defined once (as
         // MuJoCo requires: a repeated name would make a class its own parent).
         if parent.is_some() && self.classes.contains_key(&name) {
@@ -109,9 +109,9 @@ impl Defaults {
         }
         let mut class = self.classes.remove(&name).unwrap_or_default();
         class.parent = parent;
-        for c in e.elements().into_iter().filter(|c| c.tag != "default") {
-            let slot = class.attrs.entry(slot(&c.tag).to_string()).or_default();
-            for (k, v) in &c.attrs {
+        for c in e.elements().into_iter().filter(|c| c.tag() != "default") {
+            let slot = class.attrs.entry(slot(c.tag()).to_string()).or_default();
+            for (k, v) in c.attrs() {
                 match slot.iter_mut().find(|(kk, _)| kk == k) {
                     Some(s) => s.1 = v.clone(),
                     None => slot.push((k.clone(), v.clone())),
@@ -119,7 +119,7 @@ impl Defaults {
             }
         }
         self.classes.insert(name.clone(), class);
-        for c in e.elements().into_iter().filter(|c| c.tag == "default") {
+        for c in e.elements().into_iter().filter(|c| c.tag() == "default") {
             let Some(child) = c.attr("class") else {
                 return Err(MjcfError::Invalid { pos: c.at(), message: "a nested <default> needs a class".into() });
             };
@@ -160,13 +160,13 @@ pub struct View {
 impl View {
     /// Builds the view and checks every numeric attribute of the document.
     pub fn new(doc: &Document) -> Result<View> {
-        super::validate::check_numbers(&doc.root)?;
+        super::validate::check_numbers(doc.root())?;
         Ok(View { compiler: Compiler::from_doc(doc)?, defaults: Defaults::from_doc(doc)? })
     }
 
-    /// The class that applies to an element inside a body whose effective childclass is `cc`.
-    pub fn class_of<'a>(&self, e: &'a Element, cc: Option<&'a str>) -> Result<&'a str> {
-        let class = e.attr("class").or(cc).unwrap_or("main");
+    /// The default class that applies to an element (checked to exist).
+    pub fn class_of<'a>(&self, e: ElementRef<'a>) -> Result<&'a str> {
+        let class = e.class();
         if !self.defaults.has(class) {
             return Err(MjcfError::Invalid { pos: e.at(), message: format!("unknown default class '{class}'") });
         }
@@ -174,33 +174,32 @@ impl View {
     }
 
     /// An attribute: as written, else from the element's default class.
-    pub fn get<'a>(&'a self, e: &'a Element, cc: Option<&'a str>, attr: &str) -> Option<&'a str> {
+    pub fn get<'a>(&'a self, e: ElementRef<'a>, attr: &str) -> Option<&'a str> {
         if let Some(v) = e.attr(attr) {
             return Some(v);
         }
-        let class = self.class_of(e, cc).ok()?;
-        self.defaults.lookup(class, &e.tag, attr)
+        let class = self.class_of(e).ok()?;
+        self.defaults.lookup(class, e.tag(), attr)
     }
 
     /// A numeric attribute (resolved), parsed.
-    pub fn nums(&self, e: &Element, cc: Option<&str>, attr: &str) -> Result<Option<Vec<f64>>> {
-        match self.get(e, cc, attr) {
+    pub fn nums(&self, e: ElementRef, attr: &str) -> Result<Option<Vec<f64>>> {
+        match self.get(e, attr) {
             Some(v) => parse_nums(v).map(Some).map_err(|m| bad(e, attr, v, &m)),
             None => Ok(None),
         }
     }
 
+    /// The first number of a numeric attribute (resolved), if any.
+    pub fn first(&self, e: ElementRef, attr: &str) -> Result<Option<f64>> {
+        Ok(self.nums(e, attr)?.and_then(|v| v.first().copied()))
+    }
+
     /// A numeric attribute with exactly `N` numbers, or `default`.
-    pub fn vec<const N: usize>(
-        &self,
-        e: &Element,
-        cc: Option<&str>,
-        attr: &str,
-        default: [f64; N],
-    ) -> Result<[f64; N]> {
-        let Some(v) = self.nums(e, cc, attr)? else { return Ok(default) };
+    pub fn vec<const N: usize>(&self, e: ElementRef, attr: &str, default: [f64; N]) -> Result<[f64; N]> {
+        let Some(v) = self.nums(e, attr)? else { return Ok(default) };
         if v.len() < N {
-            let raw = self.get(e, cc, attr).unwrap_or("");
+            let raw = self.get(e, attr).unwrap_or("");
             return Err(bad(e, attr, raw, &format!("expected {N} numbers")));
         }
         let mut out = default;
@@ -209,21 +208,21 @@ impl View {
     }
 
     /// The orientation an element's attributes give (quat, axisangle, euler, xyaxes, zaxis).
-    pub fn orientation(&self, e: &Element, cc: Option<&str>) -> Result<UnitQuaternion<f64>> {
-        if let Some(q) = self.nums(e, cc, "quat")? {
+    pub fn orientation(&self, e: ElementRef) -> Result<UnitQuaternion<f64>> {
+        if let Some(q) = self.nums(e, "quat")? {
             return quat_from(e, &q);
         }
-        if let Some(v) = self.nums(e, cc, "axisangle")? {
+        if let Some(v) = self.nums(e, "axisangle")? {
             let axis = unit(e, "axisangle", &v)?;
             return Ok(UnitQuaternion::from_axis_angle(&axis, self.compiler.angle(*v.get(3).unwrap_or(&0.0))));
         }
-        if let Some(v) = self.nums(e, cc, "euler")? {
+        if let Some(v) = self.nums(e, "euler")? {
             return Ok(self.euler(&v));
         }
-        if let Some(v) = self.nums(e, cc, "xyaxes")? {
+        if let Some(v) = self.nums(e, "xyaxes")? {
             return xyaxes(e, &v);
         }
-        if let Some(v) = self.nums(e, cc, "zaxis")? {
+        if let Some(v) = self.nums(e, "zaxis")? {
             let z = unit(e, "zaxis", &v)?;
             return Ok(UnitQuaternion::rotation_between(&Vector3::z(), &z)
                 .unwrap_or_else(|| UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI)));
@@ -246,7 +245,7 @@ impl View {
     }
 }
 
-fn quat_from(e: &Element, q: &[f64]) -> Result<UnitQuaternion<f64>> {
+fn quat_from(e: ElementRef, q: &[f64]) -> Result<UnitQuaternion<f64>> {
     if q.len() < 4 || q.iter().take(4).map(|x| x * x).sum::<f64>() < 1e-20 {
         return Err(bad(e, "quat", e.attr("quat").unwrap_or(""), "expected 4 numbers, not all zero"));
     }
@@ -254,7 +253,7 @@ fn quat_from(e: &Element, q: &[f64]) -> Result<UnitQuaternion<f64>> {
     Ok(UnitQuaternion::from_quaternion(quat))
 }
 
-fn unit(e: &Element, attr: &str, v: &[f64]) -> Result<Unit<Vector3<f64>>> {
+fn unit(e: ElementRef, attr: &str, v: &[f64]) -> Result<Unit<Vector3<f64>>> {
     let raw = e.attr(attr).unwrap_or("");
     if v.len() < 3 {
         return Err(bad(e, attr, raw, "expected at least 3 numbers"));
@@ -262,7 +261,7 @@ fn unit(e: &Element, attr: &str, v: &[f64]) -> Result<Unit<Vector3<f64>>> {
     Unit::try_new(Vector3::new(v[0], v[1], v[2]), 1e-12).ok_or_else(|| bad(e, attr, raw, "axis has zero length"))
 }
 
-fn xyaxes(e: &Element, v: &[f64]) -> Result<UnitQuaternion<f64>> {
+fn xyaxes(e: ElementRef, v: &[f64]) -> Result<UnitQuaternion<f64>> {
     let raw = e.attr("xyaxes").unwrap_or("");
     if v.len() < 6 {
         return Err(bad(e, "xyaxes", raw, "expected 6 numbers"));
@@ -288,10 +287,10 @@ pub fn parse_nums(s: &str) -> std::result::Result<Vec<f64>, String> {
 }
 
 /// An attribute error at an element.
-pub fn bad(e: &Element, attr: &str, value: &str, message: &str) -> MjcfError {
+pub fn bad(e: ElementRef, attr: &str, value: &str, message: &str) -> MjcfError {
     MjcfError::BadAttribute {
         pos: e.at(),
-        tag: e.tag.clone(),
+        tag: e.tag().to_string(),
         attr: attr.to_string(),
         value: value.to_string(),
         message: message.to_string(),
@@ -337,34 +336,33 @@ mod tests {
         assert!(parse_nums("1 nan").is_err() && parse_nums("1 x").is_err());
     }
 
-    fn view_of(compiler: &str) -> View {
-        let doc = Document::parse_str(&format!("<mujoco>{compiler}<worldbody/></mujoco>"), "v.xml").unwrap();
-        View::new(&doc).unwrap()
+    /// The orientation of a geom with `attrs`, in a model with `compiler`.
+    fn turn(compiler: &str, attrs: &str) -> UnitQuaternion<f64> {
+        let text = format!("<mujoco>{compiler}<worldbody><geom {attrs}/></worldbody></mujoco>");
+        let doc = Document::parse_str(&text, "v.xml").unwrap();
+        let geom = doc.root().descendants().into_iter().find(|e| e.tag() == "geom").unwrap();
+        View::new(&doc).unwrap().orientation(geom).unwrap()
     }
 
     #[test]
     fn euler_sequences_follow_mujoco_intrinsic_and_extrinsic_rules() {
-        let e = Element::new("geom").with("euler", "90 90 0");
-        let intrinsic = view_of("").orientation(&e, None).unwrap();
-        let extrinsic = view_of(r#"<compiler eulerseq="XYZ"/>"#).orientation(&e, None).unwrap();
+        let intrinsic = turn("", r#"euler="90 90 0""#);
+        let extrinsic = turn(r#"<compiler eulerseq="XYZ"/>"#, r#"euler="90 90 0""#);
         let rx = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2);
         let ry = UnitQuaternion::from_axis_angle(&Vector3::y_axis(), std::f64::consts::FRAC_PI_2);
         assert!(intrinsic.angle_to(&(rx * ry)) < 1e-9);
         assert!(extrinsic.angle_to(&(ry * rx)) < 1e-9);
-        let rad = view_of(r#"<compiler angle="radian"/>"#);
-        let aa = Element::new("geom").with("axisangle", "0 0 1 3.14159265358979");
-        let q = rad.orientation(&aa, None).unwrap();
+        let q = turn(r#"<compiler angle="radian"/>"#, r#"axisangle="0 0 1 3.14159265358979""#);
         assert!((q * Vector3::x() + Vector3::x()).norm() < 1e-9);
     }
 
     #[test]
     fn xyaxes_and_zaxis_give_the_frames_they_name() {
-        let v = view_of("");
-        let q = v.orientation(&Element::new("geom").with("xyaxes", "0 1 0 -1 0 0"), None).unwrap();
+        let q = turn("", r#"xyaxes="0 1 0 -1 0 0""#);
         assert!((q * Vector3::x() - Vector3::y()).norm() < 1e-9);
-        let z = v.orientation(&Element::new("geom").with("zaxis", "1 0 0"), None).unwrap();
+        let z = turn("", r#"zaxis="1 0 0""#);
         assert!((z * Vector3::z() - Vector3::x()).norm() < 1e-9);
-        let flip = v.orientation(&Element::new("geom").with("zaxis", "0 0 -1"), None).unwrap();
+        let flip = turn("", r#"zaxis="0 0 -1""#);
         assert!((flip * Vector3::z() + Vector3::z()).norm() < 1e-9);
     }
 

@@ -123,10 +123,10 @@ pub fn compile_doc(doc: &Document) -> Result<MjModel, SimError> {
 /// Maps a line of the XML we wrote back to the source position of the element written there.
 fn origin_of_line(written: &Document, xml: &str, line: u32) -> Option<String> {
     let reparsed = Document::parse_str(xml, "<generated>").ok()?;
-    let order = reparsed.root.descendants();
-    let idx = order.iter().position(|e| e.pos.as_ref().is_some_and(|p| p.line == line))?;
-    let original = written.root.descendants();
-    original.get(idx).and_then(|e| e.pos.as_ref()).map(ToString::to_string)
+    let order = reparsed.root().descendants();
+    let idx = order.iter().position(|e| e.pos().is_some_and(|p| p.line == line))?;
+    let original = written.root().descendants();
+    original.get(idx).and_then(|e| e.pos()).map(ToString::to_string)
 }
 
 fn error_text(e: mujoco_rs::error::MjModelError) -> String {

@@ -3,8 +3,7 @@
 //! axis. Timesteps, substeps, episode lengths and rewards default to the reference
 //! implementation's and can each be overridden.
 
-use crate::mjcf::graph::{BodyGraph, NodeKind};
-use crate::mjcf::{Document, Element, MjcfError, Node, View};
+use crate::mjcf::{Child, Document, Element, ElementId, ElementRef, MjcfError};
 use serde::{Deserialize, Serialize};
 
 /// The direction of progress.
@@ -190,87 +189,72 @@ pub fn compose(species: &Document, task: &TaskConfig) -> Result<Document, MjcfEr
 }
 
 fn into_world(species: &Document, world: &Document) -> Result<Document, MjcfError> {
-    let robot_path = root_body_path(species)?;
-    let robot = root_body(species)?;
+    let robot_id = root_body(species)?;
     let mut doc = world.clone();
     doc.path = species.path.clone();
-    let template_root = root_body_path(world)?;
-    let (idx, parent) = template_root.split_last().expect("a body is below <worldbody>");
-    if let Some(p) = doc.root.at_path_mut(parent) {
-        p.children[*idx] = Node::Element(robot);
-        p.children.extend(bodies_kept_beside(species, &robot_path).into_iter().map(Node::Element));
+    let template_root = root_body(world)?;
+    let parent = doc.get(template_root).parent().map(|p| p.id()).unwrap_or(doc.root().id());
+    let at = doc.get(parent).children().iter().position(|c| *c == Child::Element(template_root)).unwrap_or(0);
+    doc.remove(template_root);
+    doc.insert(parent, at, species.extract(robot_id));
+    for b in bodies_kept_beside(species, robot_id) {
+        doc.append(parent, species.extract(b));
     }
-    doc.root.children.retain(|n| !matches!(n, Node::Element(e) if CARRIED.contains(&e.tag.as_str())));
-    let wb = doc.root.indexed().find(|(_, e)| e.tag == "worldbody").map(|(i, _)| i).unwrap_or(0);
-    let carried: Vec<Node> = species
-        .root
-        .children
-        .iter()
-        .filter(|n| matches!(n, Node::Element(e) if CARRIED.contains(&e.tag.as_str()) && e.tag != "keyframe"))
-        .cloned()
-        .collect();
-    let (before, after): (Vec<Node>, Vec<Node>) =
-        carried.into_iter().partition(|n| matches!(n, Node::Element(e) if e.tag == "compiler" || e.tag == "default"));
-    let at = wb.min(doc.root.children.len());
-    doc.root.children.splice(at..at, before);
-    doc.root.children.extend(after);
-    for asset in species.root.elements().into_iter().filter(|e| e.tag == "asset") {
-        doc.root.children.insert(0, Node::Element(asset.clone()));
+    let top = doc.root().id();
+    doc.retain(top, |e| !CARRIED.contains(&e.tag()));
+    let wb =
+        doc.root().children().iter().position(|c| matches!(c, Child::Element(e) if doc.get(*e).tag() == "worldbody"));
+    let carried = species.root().elements().into_iter().filter(|e| CARRIED.contains(&e.tag()) && e.tag() != "keyframe");
+    let (before, after): (Vec<_>, Vec<_>) = carried.partition(|e| matches!(e.tag(), "compiler" | "default"));
+    for (at, e) in (wb.unwrap_or(0)..).zip(before) {
+        doc.insert(top, at, species.extract(e.id()));
+    }
+    for e in after {
+        doc.append(top, species.extract(e.id()));
+    }
+    for asset in species.sections("asset") {
+        doc.insert(top, 0, species.extract(asset.id()));
     }
     Ok(doc)
 }
 
 /// The species' other top-level bodies that must come along into a task's world: those with a
 /// joint (their actuators and sensors are carried) and those a carried section names.
-fn bodies_kept_beside(species: &Document, robot_path: &[usize]) -> Vec<crate::mjcf::Element> {
+fn bodies_kept_beside(species: &Document, robot: ElementId) -> Vec<ElementId> {
     let named: std::collections::HashSet<&str> = species
-        .root
+        .root()
         .elements()
         .into_iter()
-        .filter(|e| CARRIED.contains(&e.tag.as_str()))
+        .filter(|e| CARRIED.contains(&e.tag()))
         .flat_map(|e| e.descendants())
-        .flat_map(|e| e.attrs.iter().map(|(_, v)| v.as_str()))
+        .flat_map(|e| e.attrs().iter().map(|(_, v)| v.as_str()))
         .collect();
-    let needed = |b: &crate::mjcf::Element| {
-        b.descendants().iter().any(|e| {
-            matches!(e.tag.as_str(), "joint" | "freejoint") || e.attr("name").is_some_and(|n| named.contains(n))
-        })
+    let needed = |b: &ElementRef| {
+        b.descendants()
+            .iter()
+            .any(|e| matches!(e.tag(), "joint" | "freejoint") || e.attr("name").is_some_and(|n| named.contains(n)))
     };
-    let sections = species.root.indexed().filter(|(_, e)| e.tag == "worldbody");
-    sections
-        .flat_map(|(wb, section)| {
-            section.indexed().filter(move |(i, b)| b.tag == "body" && robot_path != [wb, *i]).map(|(_, b)| b)
-        })
-        .filter(|b| needed(b))
-        .cloned()
+    species
+        .sections("worldbody")
+        .into_iter()
+        .flat_map(|wb| wb.elements())
+        .filter(|b| b.tag() == "body" && b.id() != robot && needed(b))
+        .map(|b| b.id())
         .collect()
 }
 
-fn root_body_path(doc: &Document) -> Result<Vec<usize>, MjcfError> {
-    let view = View::new(doc)?;
-    let graph = BodyGraph::build(doc, &view)?;
-    Ok(graph.nodes.iter().find(|n| n.kind == NodeKind::Root).map(|n| n.path.clone()).unwrap_or_default())
-}
-
-fn root_body(doc: &Document) -> Result<Element, MjcfError> {
-    let path = root_body_path(doc)?;
-    doc.root
-        .at_path(&path)
-        .cloned()
-        .ok_or_else(|| MjcfError::Invalid { pos: doc.root.at(), message: "no root body".into() })
+/// The robot's root body.
+fn root_body(doc: &Document) -> Result<ElementId, MjcfError> {
+    crate::mjcf::graph::root_body(doc).ok_or_else(|| doc.invalid("no root body"))
 }
 
 fn set_timestep(doc: &mut Document, dt: f64) {
-    let idx = doc.root.indexed().find(|(_, e)| e.tag == "option").map(|(i, _)| i);
-    match idx {
-        Some(i) => {
-            if let Node::Element(o) = &mut doc.root.children[i] {
-                o.set_attr("timestep", crate::mjcf::view::fmt_num(dt));
-            }
-        }
+    let dt = crate::mjcf::view::fmt_num(dt);
+    match doc.sections("option").first().map(|o| o.id()) {
+        Some(o) => doc.set_attr(o, "timestep", dt),
         None => {
-            let opt = Element::new("option").with("timestep", crate::mjcf::view::fmt_num(dt));
-            doc.root.children.insert(0, Node::Element(opt));
+            let top = doc.root().id();
+            doc.insert(top, 0, Element::new("option").with("timestep", dt));
         }
     }
 }
