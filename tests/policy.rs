@@ -228,4 +228,23 @@ fn our_adam_matches_libtorchs_and_its_state_survives_a_save() {
     let before = w_d.copy();
     clipped.backward_step_clip_norm(&(quadratic(&w_d) * 1e6), 1e-3);
     assert!(bool::try_from((&w_d - before).abs().max().le(1.0 + 1e-4)).unwrap());
+    // Several parameters share one flat state; one the loss never reaches stays where it is, as
+    // in libtorch's Adam, and the others still match it.
+    let make2 = || {
+        let vs = nn::VarStore::new(Device::Cpu);
+        let w = vs.root().var("w", &[4], nn::Init::Const(0.5));
+        let x = vs.root().var("x", &[2, 3], nn::Init::Const(-0.25));
+        let u = vs.root().var("u", &[3], nn::Init::Const(2.0));
+        (vs, w, x, u)
+    };
+    let loss2 = |w: &Tensor, x: &Tensor| quadratic(w) + (x * 3.0 - 1.0).square().sum(tch::Kind::Float);
+    let ((vs_e, w_e, x_e, u_e), (vs_f, w_f, x_f, u_f)) = (make2(), make2());
+    let mut ours = Adam::new(&vs_e, 0.05);
+    let mut theirs = nn::OptimizerConfig::build(nn::Adam::default(), &vs_f, 0.05).unwrap();
+    for _ in 0..20 {
+        ours.backward_step_clip_norm(&loss2(&w_e, &x_e), 1e9);
+        theirs.backward_step(&loss2(&w_f, &x_f));
+    }
+    assert!(w_e.allclose(&w_f, 1e-5, 1e-6, false) && x_e.allclose(&x_f, 1e-5, 1e-6, false), "{x_e} vs {x_f}");
+    assert!(u_e.allclose(&u_f, 0.0, 0.0, false) && u_e.allclose(&Tensor::from_slice(&[2.0f32; 3]), 0.0, 0.0, false));
 }

@@ -5,6 +5,7 @@ mod common;
 use common::*;
 use nge::mjcf::Document;
 use nge::policy::NetConfig;
+use nge::policy::Precision;
 use nge::policy::train::{PpoConfig, Trainer};
 use nge::sim::{Species, TaskConfig, VecEnv};
 
@@ -50,6 +51,15 @@ fn learns_the_cart_with(
     net: impl Fn(&nge::policy::GraphTensors) -> NetConfig,
     greedy: bool,
 ) -> (Trainer, Species, TaskConfig, f64, f64) {
+    learns_the_cart_in(net, greedy, Precision::Fp32)
+}
+
+/// As [`learns_the_cart_with`], with the matrix products in `precision`.
+fn learns_the_cart_in(
+    net: impl Fn(&nge::policy::GraphTensors) -> NetConfig,
+    greedy: bool,
+    precision: Precision,
+) -> (Trainer, Species, TaskConfig, f64, f64) {
     tch::manual_seed(0);
     tch::set_num_threads(1);
     let dir = tempdir();
@@ -59,7 +69,7 @@ fn learns_the_cart_with(
     let best = episode_return(&species, &task, &mut |_| vec![1.0]);
     let idle = episode_return(&species, &task, &mut |_| vec![0.0]);
     assert!(best > 30.0 && idle.abs() < 1.0, "best {best}, idle {idle}");
-    let cfg = PpoConfig { steps_per_update: 800, envs: 8, ..PpoConfig::default() };
+    let cfg = PpoConfig { steps_per_update: 800, envs: 8, precision, ..PpoConfig::default() };
     let g = nge::policy::GraphTensors::new(&species.graph, nge::policy::gnn::Aggregation::Mean);
     let mut trainer = Trainer::new(net(&g), cfg.clone());
     assert!(trainer.net.fits(&g));
@@ -92,6 +102,14 @@ fn learns_the_cart_with(
 fn ppo_with_the_default_network_reaches_near_optimal_return_on_a_cart() {
     let _rng = torch_rng();
     learns_the_cart(|_| NetConfig::default());
+}
+
+#[test]
+fn ppo_with_bf16_matrix_products_reaches_near_optimal_return_on_a_cart() {
+    let _rng = torch_rng();
+    let (trainer, ..) = learns_the_cart_in(|_| NetConfig::default(), true, Precision::Bf16);
+    let nge::policy::Net::Hyper(net) = &trainer.net else { panic!("the default network is the hypernetwork") };
+    assert_eq!(net.precision, Precision::Bf16, "the products ran in bf16");
 }
 
 #[test]

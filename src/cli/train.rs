@@ -2,7 +2,7 @@
 
 use crate::policy::net::NetKind;
 use crate::policy::train::{PpoConfig, Trainer};
-use crate::policy::{GraphTensors, checkpoint};
+use crate::policy::{GraphTensors, Precision, checkpoint};
 use crate::sim::VecEnv;
 use anyhow::{Context, Result};
 use clap::Args;
@@ -78,6 +78,22 @@ pub struct PpoArgs {
     /// libtorch threads [default: 1, the fastest at these sizes].
     #[arg(long, default_value_t = 1)]
     pub threads: usize,
+    /// Number format of the policy's matrix products: fp32, bf16 (operands in bf16, results,
+    /// weights and optimizer in fp32; fast on CPUs with AMX-BF16 or AVX-512 BF16), or auto (bf16
+    /// where the CPU has either) [default: fp32, measured faster at the search's sizes].
+    #[arg(long, value_enum)]
+    pub precision: Option<PrecisionArg>,
+}
+
+/// `--precision`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum PrecisionArg {
+    /// fp32 throughout.
+    Fp32,
+    /// bf16 matrix products.
+    Bf16,
+    /// bf16 where the CPU multiplies it in hardware, else fp32.
+    Auto,
 }
 
 impl PpoArgs {
@@ -108,6 +124,12 @@ impl PpoArgs {
         cfg.lr = real(self.lr, 1e-8, 1.0, "lr")?.unwrap_or(cfg.lr);
         cfg.entropy = real(self.entropy, 0.0, 1.0, "entropy")?.unwrap_or(cfg.entropy);
         cfg.target_kl = real(self.target_kl, 0.0, 10.0, "target-kl")?.unwrap_or(cfg.target_kl);
+        cfg.precision = match self.precision {
+            None => cfg.precision,
+            Some(PrecisionArg::Fp32) => Precision::Fp32,
+            Some(PrecisionArg::Bf16) => Precision::Bf16,
+            Some(PrecisionArg::Auto) => Precision::auto(),
+        };
         Ok(cfg)
     }
 }
@@ -133,7 +155,7 @@ pub fn run(a: TrainArgs) -> Result<i32> {
     } else if let Some(dir) = &a.init {
         let (mut t, _) = checkpoint::load(dir).with_context(|| format!("--init {}", dir.display()))?;
         let lr = t.lr;
-        t.cfg = ppo;
+        t.configure(ppo);
         t.set_lr(lr);
         (t, 0, 0)
     } else {

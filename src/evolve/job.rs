@@ -209,7 +209,7 @@ fn trainer_for(job: &Job, g: &GraphTensors) -> Result<(Trainer, usize), EvolveEr
         let (mut t, stats) = checkpoint::load(dir)?;
         if t.net.fits(g) {
             let lr = t.lr;
-            t.cfg = job.ppo.clone();
+            t.configure(job.ppo.clone());
             t.set_lr(lr);
             return Ok((t, stats.steps));
         }

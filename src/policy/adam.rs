@@ -6,7 +6,10 @@
 use std::path::Path;
 use tch::{Kind, Tensor, nn};
 
-/// The optimizer over every variable of a VarStore.
+/// The optimizer over every variable of a VarStore. Its moments live in two flat tensors over
+/// all parameters, so one step is a handful of operations on all of them at once (plus one
+/// subtraction per parameter) rather than twenty per parameter: at the policy's sizes the cost of
+/// a step is the number of libtorch operations, not their arithmetic (docs/BENCHMARKS.md).
 pub struct Adam {
     /// Learning rate.
     pub lr: f64,
@@ -14,8 +17,12 @@ pub struct Adam {
     beta2: f64,
     eps: f64,
     step: i64,
-    /// (name, parameter, first moment, second moment), sorted by name.
-    state: Vec<(String, Tensor, Tensor, Tensor)>,
+    /// (name, parameter, offset into the moments), sorted by name.
+    params: Vec<(String, Tensor, i64)>,
+    /// First moments of every parameter, flat, in `params` order.
+    m: Tensor,
+    /// Second moments, the same way.
+    v: Tensor,
 }
 
 impl Adam {
@@ -23,20 +30,29 @@ impl Adam {
     pub fn new(vs: &nn::VarStore, lr: f64) -> Adam {
         let mut vars: Vec<(String, Tensor)> = vs.variables().into_iter().collect();
         vars.sort_by(|a, b| a.0.cmp(&b.0));
-        let state = vars
+        let mut offset = 0;
+        let params = vars
             .into_iter()
             .map(|(n, p)| {
-                let (m, v) = (p.zeros_like().detach(), p.zeros_like().detach());
-                (n, p, m, v)
+                let at = offset;
+                offset += p.numel() as i64;
+                (n, p, at)
             })
             .collect();
-        Adam { lr, beta1: 0.9, beta2: 0.999, eps: 1e-8, step: 0, state }
+        let zeros = || Tensor::zeros([offset], (Kind::Float, tch::Device::Cpu));
+        Adam { lr, beta1: 0.9, beta2: 0.999, eps: 1e-8, step: 0, params, m: zeros(), v: zeros() }
+    }
+
+    /// One parameter's slice of a flat tensor, in the parameter's shape.
+    fn slice(flat: &Tensor, p: &Tensor, at: i64) -> Tensor {
+        flat.narrow(0, at, p.numel() as i64).view(p.size().as_slice())
     }
 
     /// Zeroes the gradients, back-propagates `loss`, clips the global gradient norm to `max` and
-    /// takes one step.
+    /// takes one step. A parameter the loss does not reach (no gradient) is left alone, its
+    /// moments too, as libtorch's Adam does.
     pub fn backward_step_clip_norm(&mut self, loss: &Tensor, max: f64) {
-        for (_, p, _, _) in &self.state {
+        for (_, p, _) in &self.params {
             let mut g = p.grad();
             if g.defined() {
                 let _ = g.zero_();
@@ -44,25 +60,51 @@ impl Adam {
         }
         loss.backward();
         tch::no_grad(|| {
-            let grads: Vec<Option<Tensor>> =
-                self.state.iter().map(|(_, p, _, _)| Some(p.grad()).filter(Tensor::defined)).collect();
-            let norms: Vec<Tensor> = grads.iter().flatten().map(|g| g.square().sum(Kind::Float)).collect();
-            if norms.is_empty() {
+            if self.params.is_empty() {
                 return;
             }
-            let total = Tensor::stack(&norms, 0).sum(Kind::Float).sqrt().double_value(&[]);
+            let grads: Vec<Option<Tensor>> =
+                self.params.iter().map(|(_, p, _)| Some(p.grad()).filter(Tensor::defined)).collect();
+            let flat: Vec<Tensor> = grads
+                .iter()
+                .zip(&self.params)
+                .map(|(g, (_, p, _))| match g {
+                    Some(g) => g.view([-1]),
+                    None => Tensor::zeros([p.numel() as i64], (Kind::Float, p.device())),
+                })
+                .collect();
+            // The moments of parameters without a gradient, put back after the flat update.
+            let kept: Vec<(usize, Tensor, Tensor)> = (0..grads.len())
+                .filter(|&i| grads[i].is_none())
+                .map(|i| {
+                    let (_, p, at) = &self.params[i];
+                    (i, Adam::slice(&self.m, p, *at).copy(), Adam::slice(&self.v, p, *at).copy())
+                })
+                .collect();
+            let mut g = Tensor::cat(&flat, 0);
+            let total = g.square().sum(Kind::Float).sqrt().double_value(&[]);
             let coef = if total.is_finite() { (max / (total + 1e-6)).min(1.0) } else { 0.0 };
             self.step += 1;
             let c1 = 1.0 - self.beta1.powi(self.step as i32);
             let c2 = 1.0 - self.beta2.powi(self.step as i32);
-            for ((_, p, m, v), g) in self.state.iter_mut().zip(grads) {
-                let Some(g) = g else { continue };
-                let g = g * coef;
-                m.copy_(&(&*m * self.beta1 + &g * (1.0 - self.beta1)));
-                v.copy_(&(&*v * self.beta2 + g.square() * (1.0 - self.beta2)));
-                let update = (&*m / c1) / ((&*v / c2).sqrt() + self.eps) * self.lr;
-                let mut p = p.shallow_clone();
-                p.copy_(&(&p - update));
+            let _ = g.g_mul_scalar_(coef);
+            let _ = self.m.lerp_(&g, 1.0 - self.beta1);
+            let _ = self.v.g_mul_scalar_(self.beta2);
+            let _ = self.v.addcmul_(&(&g * (1.0 - self.beta2)), &g);
+            let mut denom = &self.v / c2;
+            let _ = denom.sqrt_();
+            let _ = denom.g_add_scalar_(self.eps);
+            let update = (&self.m * (self.lr / c1)) / denom;
+            for (i, m, v) in kept {
+                let (_, p, at) = &self.params[i];
+                Adam::slice(&self.m, p, *at).copy_(&m);
+                Adam::slice(&self.v, p, *at).copy_(&v);
+            }
+            for ((_, p, at), g) in self.params.iter().zip(&grads) {
+                if g.is_some() {
+                    let mut p = p.shallow_clone();
+                    let _ = p.g_sub_(&Adam::slice(&update, &p, *at));
+                }
             }
         });
     }
@@ -70,9 +112,9 @@ impl Adam {
     /// Writes the moments and the step count as safetensors.
     pub fn save(&self, path: &Path) -> Result<(), tch::TchError> {
         let mut named: Vec<(String, Tensor)> = Vec::new();
-        for (n, _, m, v) in &self.state {
-            named.push((format!("m.{n}"), m.shallow_clone()));
-            named.push((format!("v.{n}"), v.shallow_clone()));
+        for (n, p, at) in &self.params {
+            named.push((format!("m.{n}"), Adam::slice(&self.m, p, *at).contiguous()));
+            named.push((format!("v.{n}"), Adam::slice(&self.v, p, *at).contiguous()));
         }
         named.push(("step".into(), Tensor::from_slice(&[self.step])));
         Tensor::write_safetensors(&named, path)
@@ -86,8 +128,9 @@ impl Adam {
             self.step = s.int64_value(&[0]);
         }
         tch::no_grad(|| {
-            for (n, _, m, v) in &mut self.state {
-                for (prefix, t) in [("m", &mut *m), ("v", &mut *v)] {
+            for (n, p, at) in &self.params {
+                for (prefix, flat) in [("m", &self.m), ("v", &self.v)] {
+                    let mut t = Adam::slice(flat, p, *at);
                     if let Some(x) = saved.get(&format!("{prefix}.{n}")).filter(|x| x.size() == t.size()) {
                         t.copy_(x);
                     }

@@ -133,6 +133,8 @@ pub struct TrainBench {
     pub peak_gflops_bf16: f64,
     /// The fp32 rate on this network's own largest per-sample product at its minibatch, GFLOP/s.
     pub own_shape_gflops_fp32: f64,
+    /// The same in bf16, GFLOP/s.
+    pub own_shape_gflops_bf16: f64,
 }
 
 /// PPO iterations with `cfg` (libtorch threads as set by the caller), end to end: one to warm up,
@@ -153,6 +155,7 @@ pub fn train_bench(species: &Species, task: &TaskConfig, net: NetConfig, cfg: Pp
         peak_gflops_fp32: super::flops::matmul_gflops(6656, 128, 192, tch::Kind::Float, 1.0),
         peak_gflops_bf16: super::flops::matmul_gflops(6656, 128, 192, tch::Kind::BFloat16, 1.0),
         own_shape_gflops_fp32: super::flops::matmul_gflops(m, k, n, tch::Kind::Float, 1.0),
+        own_shape_gflops_bf16: super::flops::matmul_gflops(m, k, n, tch::Kind::BFloat16, 1.0),
         steps: u.steps,
         env_steps_per_s: rate,
         rollout_secs: u.rollout_secs,

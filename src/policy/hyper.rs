@@ -13,6 +13,7 @@
 //! about as much as it moves an MLP's (else the KL-adaptive learning rate falls tenfold).
 
 use super::gnn::{GraphTensors, KINDS, SLOTS, Step, attr_features};
+use super::precision::Precision;
 use super::transformer::{TransformerConfig, Trunk};
 use crate::mjcf::graph::NodeKind;
 use crate::sim::obs;
@@ -111,8 +112,8 @@ impl Generated {
     }
 
     /// The last hidden layer's output `[B, hidden]` for flat features `[B, D]`.
-    fn forward(&self, x: &Tensor, (w, b): &(Tensor, Tensor)) -> Tensor {
-        self.hidden.forward(&(x.matmul(w) + b).tanh()).tanh()
+    fn forward(&self, x: &Tensor, (w, b): &(Tensor, Tensor), p: Precision) -> Tensor {
+        p.linear(&(p.matmul(x, w) + b).tanh(), &self.hidden).tanh()
     }
 }
 
@@ -183,6 +184,8 @@ pub struct GraphHyperNet {
     out: nn::Linear,
     /// Per node: the log-std of each of its slots, relative to the initial one.
     out_std: nn::Linear,
+    /// The number format of the generated MLPs' products (not a parameter: set per run).
+    pub precision: Precision,
 }
 
 /// What a graph's contexts generate: the weights of its MLPs. Computed once per graph and
@@ -223,6 +226,7 @@ impl GraphHyperNet {
             out,
             out_std,
             config,
+            precision: Precision::Fp32,
         }
     }
 
@@ -283,10 +287,11 @@ impl GraphHyperNet {
         let b = obs[0].size()[0];
         let flat: Vec<Tensor> = obs.iter().filter(|o| o.numel() > 0).map(|o| o.view([b, -1])).collect();
         let x = Tensor::cat(&flat, 1);
-        let hp = self.policy.forward(&x, &w.policy_first);
-        let mean = hp.matmul(&w.out_w) + &w.out_b;
-        let hv = self.value.forward(&x, &w.value_first);
-        let value = self.value_out.forward(&hv).squeeze_dim(-1);
+        let p = self.precision;
+        let hp = self.policy.forward(&x, &w.policy_first, p);
+        let mean = p.matmul(&hp, &w.out_w) + &w.out_b;
+        let hv = self.value.forward(&x, &w.value_first, p);
+        let value = p.linear(&hv, &self.value_out).squeeze_dim(-1);
         Step { mean, log_std: w.log_std.shallow_clone(), value, hidden: hidden.shallow_clone() }
     }
 

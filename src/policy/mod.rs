@@ -12,6 +12,7 @@ pub mod mlp;
 pub mod net;
 pub mod normalize;
 pub mod ppo;
+pub mod precision;
 pub mod train;
 pub mod transformer;
 
@@ -30,4 +31,5 @@ pub fn ints(t: &tch::Tensor) -> Vec<i64> {
 }
 pub use net::{Net, NetConfig};
 pub use normalize::RunningNorm;
+pub use precision::Precision;
 pub use transformer::{GraphTransformer, TransformerConfig};

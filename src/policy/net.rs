@@ -53,6 +53,14 @@ impl Net {
         }
     }
 
+    /// Sets the number format of the matrix products. Only the graph hypernetwork (the default
+    /// network) has a bf16 path; the others stay fp32.
+    pub fn set_precision(&mut self, p: super::Precision) {
+        if let Net::Hyper(n) = self {
+            n.precision = p;
+        }
+    }
+
     /// Its configuration.
     pub fn config(&self) -> NetConfig {
         match self {

@@ -42,6 +42,9 @@ pub struct PpoConfig {
     pub bptt: usize,
     /// Environments stepped in lockstep.
     pub envs: usize,
+    /// The number format of the network's matrix products.
+    #[serde(default)]
+    pub precision: super::Precision,
 }
 
 impl Default for PpoConfig {
@@ -59,6 +62,7 @@ impl Default for PpoConfig {
             value_coef: 0.5,
             bptt: 4,
             envs: 8,
+            precision: super::Precision::Fp32,
         }
     }
 }
@@ -121,10 +125,18 @@ impl Trainer {
     /// A fresh policy.
     pub fn new(net: NetConfig, cfg: PpoConfig) -> Trainer {
         let vs = nn::VarStore::new(Device::Cpu);
-        let net = Net::new(&vs.root(), net);
+        let mut net = Net::new(&vs.root(), net);
+        net.set_precision(cfg.precision);
         let opt = Adam::new(&vs, cfg.lr);
         let norms = KINDS.iter().map(|&k| RunningNorm::new(features(k))).collect();
         Trainer { vs, net, norms, lr: cfg.lr, cfg, opt }
+    }
+
+    /// Replaces the settings (a loaded checkpoint trained on with this run's), keeping the
+    /// learning rate.
+    pub fn configure(&mut self, cfg: PpoConfig) {
+        self.net.set_precision(cfg.precision);
+        self.cfg = cfg;
     }
 
     /// Steps per replayed chunk: Γ for a recurrent network, 1 for a feed-forward one (its samples
