@@ -197,3 +197,21 @@ fn plates_through_each_other_in_water_are_caught_and_plates_side_by_side_are_not
     let beside = fish_with(&format!("{one}{}", plate("limb_3", "0.0011 -0.0108 0.0093", "0.0127 0.0032 0.0315")));
     assert_eq!(judge(&parent, &beside, &task).unwrap(), Vec::<String>::new());
 }
+
+#[test]
+fn a_robot_whose_limbs_do_not_reach_the_floor_is_lowered_onto_it_and_a_small_drop_is_kept() {
+    use nge::sim::plausible::lift_onto_floor;
+    let task = forward();
+    // Legs of 0.7 m: the feet are 5 cm above the floor, a small drop, kept as the author wrote it.
+    let standing = biped("");
+    assert_eq!(lift_onto_floor(&standing, &task).unwrap().to_xml(), standing.to_xml());
+    // Legs of 0.2 m: the feet hover 0.55 m up (more than a quarter of the torso's 1 m), so the
+    // robot would drop and count as fallen; it is lowered until its feet touch the floor.
+    let xml = biped_legs(0.2, "").to_xml().replace("0 0 0 0 0 -0.7", "0 0 0 0 0 -0.2");
+    let hovering = Document::parse_str(&xml, "short").unwrap();
+    let lowered = lift_onto_floor(&hovering, &task).unwrap();
+    let torso = lowered.root().descendants().into_iter().find(|e| e.attr("name") == Some("torso")).unwrap();
+    let z: f64 = torso.attr("pos").unwrap().split_whitespace().nth(2).unwrap().parse().unwrap();
+    assert!((z - 0.45).abs() < 1e-3, "the torso is lowered from 1.0 to 0.45, not {z}");
+    assert!(nge::sim::plausible::inspect(&lowered, &task).unwrap().iter().all(|r| !r.contains("inside")));
+}

@@ -133,6 +133,26 @@ fn pose(doc: &Document, task: &TaskConfig) -> Result<Posed, SimError> {
 }
 
 impl Posed {
+    /// How far the robot's lowest geom that collides with a floor plane is above it (looked for
+    /// up to twice `height`); `None` when the model has no such plane or no such geom, or gravity
+    /// is off.
+    fn hover(&mut self, height: f64) -> Option<f64> {
+        if Vector3::from(self.model.opt().gravity).norm() < 1e-9 || !self.contacts {
+            return None;
+        }
+        let floor = |g: &Geom| g.body == 0 && g.kind == MjtGeomBase::mjGEOM_PLANE && g.rot[(2, 2)] > 0.9;
+        let planes: Vec<usize> = (0..self.geoms.len()).filter(|&g| floor(&self.geoms[g])).collect();
+        let limit = 2.0 * height.max(1e-3);
+        let mut lowest: Option<f64> = None;
+        for g in (0..self.geoms.len()).filter(|&g| self.geoms[g].body != 0) {
+            for &f in planes.iter().filter(|&&f| self.geoms[g].collides_with(&self.geoms[f])) {
+                let d = self.data.geom_distance(g, f, limit, None);
+                lowest = Some(lowest.map_or(d, |l| l.min(d)));
+            }
+        }
+        lowest
+    }
+
     fn parent_of(&self, b: usize) -> usize {
         self.model.body_parentid()[b] as usize
     }
@@ -266,9 +286,13 @@ pub fn judge(parent: &Document, child: &Document, task: &TaskConfig) -> Result<V
 
 /// The robot raised so that it stands on the floor instead of in it, when its limbs dig into a
 /// floor plane by less than [`MAX_LIFT`] of its root's height (a leg grown longer lifts the robot);
-/// deeper than that, it is returned as it is, for the judge to refuse.
+/// deeper than that, it is returned as it is, for the judge to refuse. A robot whose lowest geom
+/// hovers above the floor by more than [`MAX_LIFT`] of its root's height (a torso whose limbs do
+/// not reach down, born at the template's standing height) is lowered until it touches it: else
+/// it falls at once, every such design counts as fallen within a few steps, and the search has
+/// nothing to select between. A small gap (a robot spawned to drop a little) is left as it is.
 pub fn lift_onto_floor(doc: &Document, task: &TaskConfig) -> Result<Document, SimError> {
-    let p = match pose(doc, task) {
+    let mut p = match pose(doc, task) {
         Ok(p) => p,
         Err(SimError::Compile { .. }) => return Ok(doc.clone()),
         Err(e) => return Err(e),
@@ -286,12 +310,15 @@ pub fn lift_onto_floor(doc: &Document, task: &TaskConfig) -> Result<Document, Si
         .map(|c| -c.dist)
         .fold(0.0f64, f64::max);
     let root = super::Species::new(doc, task)?.layout.root_body;
-    let floor = super::health::floor_height(&p.model, &p.data).unwrap_or(0.0);
+    let Some(floor) = super::health::floor_height(&p.model, &p.data) else { return Ok(doc.clone()) };
     let height = p.data.xpos()[root][2] - floor;
-    if depth <= 5e-4 || depth > MAX_LIFT * height {
-        return Ok(doc.clone());
+    if depth > 5e-4 && depth <= MAX_LIFT * height {
+        return Ok(crate::mjcf::mutate::raise_root(doc, depth)?);
     }
-    Ok(crate::mjcf::mutate::raise_root(doc, depth)?)
+    match p.hover(height) {
+        Some(gap) if depth <= 5e-4 && gap > MAX_LIFT * height => Ok(crate::mjcf::mutate::raise_root(doc, -gap)?),
+        _ => Ok(doc.clone()),
+    }
 }
 
 /// The largest lift [`lift_onto_floor`] makes, as a fraction of the root's height above the floor.
