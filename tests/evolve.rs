@@ -67,6 +67,9 @@ fn nge_writes_the_run_directory_with_lineage_and_shared_policies() {
             assert!(d.join("species.xml").is_file());
             if s.fitness.is_some() {
                 assert!(d.join("policy.safetensors").is_file() && d.join("stats.json").is_file());
+                // Only the last generation's optimizer states are kept: nothing reads older ones.
+                let last = rec.generation == gens.len() - 1;
+                assert_eq!(d.join("optimizer.safetensors").is_file(), last, "{}", d.display());
             }
         }
     }
@@ -120,6 +123,8 @@ fn every_baseline_runs_in_the_same_loop() {
     assert!(gens[2].species.iter().all(|s| s.policy_from.is_none()), "every controller reset after generation 1");
 }
 
+/// Every file of generations `0..gens` with its bytes, but the optimizer states (which a run
+/// prunes from a generation once the next one is complete).
 fn snapshot(run: &Path, gens: usize) -> Vec<(PathBuf, Vec<u8>)> {
     let mut files = Vec::new();
     for g in 0..gens {
@@ -129,7 +134,7 @@ fn snapshot(run: &Path, gens: usize) -> Vec<(PathBuf, Vec<u8>)> {
             for e in std::fs::read_dir(&d).unwrap().flatten() {
                 if e.path().is_dir() {
                     stack.push(e.path());
-                } else {
+                } else if e.file_name() != "optimizer.safetensors" {
                     files.push((e.path(), std::fs::read(e.path()).unwrap()));
                 }
             }

@@ -9,6 +9,7 @@ use super::error::{EvolveError, file_error, lost_job};
 use super::job::{Executor, Job};
 use super::run::{Event, Evolution};
 use super::rundir::{BestEval, GenerationRecord, RunDir, save};
+use crate::policy::checkpoint::OPTIMIZER_FILE;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -163,8 +164,8 @@ impl Evolution {
             std::fs::remove_dir_all(dir).map_err(|e| file_error(dir, e))?;
         }
         std::fs::create_dir_all(dir).map_err(|e| file_error(dir, e))?;
-        for f in ["species.xml", "policy.safetensors", "stats.json", "optimizer.safetensors"] {
-            if f != "optimizer.safetensors" || src.join(f).exists() {
+        for f in ["species.xml", "policy.safetensors", "stats.json", OPTIMIZER_FILE] {
+            if f != OPTIMIZER_FILE || src.join(f).exists() {
                 std::fs::copy(src.join(f), dir.join(f)).map_err(|e| file_error(&src.join(f), e))?;
             }
         }

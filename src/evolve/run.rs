@@ -177,6 +177,9 @@ impl Evolution {
             let rec = self.evaluate(g, &pop, &history, exec, on, pop_secs)?;
             self.dir.commit_generation(&rec)?;
             self.dir.append_logs(&rec)?;
+            if let Some(before) = g.checked_sub(1) {
+                self.dir.prune_optimizers(before);
+            }
             on(Event::GenerationDone(&rec));
             history.push(rec);
             if self.finished(&history) {

@@ -15,6 +15,7 @@
 use super::config::RunConfig;
 use super::error::{EvolveError, file_error};
 use crate::mjcf::{Mutation, Op};
+use crate::policy::checkpoint::OPTIMIZER_FILE;
 use serde::{Deserialize, Serialize};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -339,6 +340,18 @@ impl RunDir {
         save(&p, text.as_bytes())?;
         let dst = self.generation(rec.generation);
         std::fs::rename(&tmp, &dst).map_err(|e| file_error(&dst, e))
+    }
+
+    /// Removes the optimizer states of generation `g`'s species (2 of every 3.5 MB a species
+    /// folder holds with the default network). Once generation `g + 1` is complete nothing reads
+    /// them: children and survivors start from the latest generation's checkpoints, the final
+    /// training from the last generation's best, a resumed run from the last complete
+    /// generation. Policies are kept (export, replays).
+    pub fn prune_optimizers(&self, g: usize) {
+        let Ok(rd) = std::fs::read_dir(self.generation(g)) else { return };
+        for e in rd.flatten().filter(|e| e.path().is_dir()) {
+            let _ = std::fs::remove_file(e.path().join(OPTIMIZER_FILE));
+        }
     }
 
     /// Removes unfinished generation folders (left by a killed run), except generation `keep`'s:

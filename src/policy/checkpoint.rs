@@ -9,6 +9,9 @@ use crate::sim::TaskConfig;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
+/// The optimizer state's file in a checkpoint folder (absent: training resumes with fresh moments).
+pub const OPTIMIZER_FILE: &str = "optimizer.safetensors";
+
 /// Errors of reading or writing a checkpoint.
 #[derive(Debug, thiserror::Error)]
 pub enum CheckpointError {
@@ -68,7 +71,7 @@ pub fn save(
     let tmp = dir.join(".policy.tmp.safetensors");
     trainer.vs.save(&tmp).map_err(|e| io(&tmp, e))?;
     std::fs::rename(&tmp, &weights).map_err(|e| io(&weights, e))?;
-    let opt = dir.join("optimizer.safetensors");
+    let opt = dir.join(OPTIMIZER_FILE);
     let tmp = dir.join(".optimizer.tmp.safetensors");
     trainer.opt.save(&tmp).map_err(|e| io(&tmp, e))?;
     std::fs::rename(&tmp, &opt).map_err(|e| io(&opt, e))?;
@@ -94,7 +97,7 @@ pub fn load(dir: &Path) -> Result<(Trainer, Stats), CheckpointError> {
     let mut trainer = Trainer::new(stats.net.clone(), stats.ppo.clone());
     let weights = dir.join("policy.safetensors");
     trainer.vs.load(&weights).map_err(|e| io(&weights, e))?;
-    let opt = dir.join("optimizer.safetensors");
+    let opt = dir.join(OPTIMIZER_FILE);
     if opt.is_file() {
         trainer.opt.load(&opt).map_err(|e| io(&opt, e))?;
     }
