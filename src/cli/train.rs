@@ -78,9 +78,10 @@ pub struct PpoArgs {
     /// libtorch threads [default: 1, the fastest at these sizes].
     #[arg(long, default_value_t = 1)]
     pub threads: usize,
-    /// Number format of the policy's matrix products: fp32, bf16 (operands in bf16, results,
-    /// weights and optimizer in fp32; fast on CPUs with AMX-BF16 or AVX-512 BF16), or auto (bf16
-    /// where the CPU has either) [default: fp32, measured faster at the search's sizes].
+    /// Number format of the policy's matrix products: fp32, bf16 (operands in bf16; results,
+    /// weights and optimizer in fp32), or auto (bf16 where the CPU has AMX-BF16 or AVX-512 BF16).
+    /// bf16 products are several times faster there, but at the default network's sizes training
+    /// is not (docs/BENCHMARKS.md) [default: fp32].
     #[arg(long, value_enum)]
     pub precision: Option<PrecisionArg>,
 }
