@@ -1,7 +1,8 @@
 //! The body graph of a robot: nodes of kind root / body / joint / tendon, typed undirected edges
 //! along the kinematic tree, the node that drives each actuator, and a fixed-length, normalized
-//! attribute vector A(u) per node kind. Built from a flattened document through the [`View`], so
-//! defaults and compiler settings apply but nothing is rewritten.
+//! attribute vector A(u) per node kind. Built from a document (includes looked through) through
+//! the [`View`], so defaults and compiler settings apply but nothing is rewritten; each node names
+//! its element by [`ElementId`], so edits of the same document address it directly.
 
 use super::doc::{Document, ElementId, ElementRef};
 use super::error::{MjcfError, Result};

@@ -1,4 +1,4 @@
-//! The four mutation operators of NGE as edits of the XML tree: Add-Node (grow a limb from the
+//! The four mutation operators of NGE as edits of the document by element id: Add-Node (grow a limb from the
 //! design space's primitive), Add-Graph (copy a sub-tree, optionally mirrored about the symmetry
 //! plane), Del-Graph (remove a sub-tree) and Pert-Graph (Gaussian noise on a sub-tree's
 //! attributes, clipped to the bounds), each followed by the bookkeeping of [`super::refs`].
