@@ -30,7 +30,24 @@ fn a_short_campaign_finds_nothing() {
         .output()
         .unwrap();
     let text = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "the fuzzer found something:\n{text}");
+    if !out.status.success() {
+        // The temp folder goes with the test: the findings and the worker's last words go into
+        // the message, so that CI's log keeps the input.
+        let findings = std::fs::read_dir(out_dir.path().join("findings")).map(|d| d.flatten().collect::<Vec<_>>());
+        let saved: String = findings
+            .unwrap_or_default()
+            .iter()
+            .map(|e| {
+                format!(
+                    "--- {}\n{}\n",
+                    e.path().display(),
+                    String::from_utf8_lossy(&std::fs::read(e.path()).unwrap_or_default())
+                )
+            })
+            .collect();
+        let stderr = std::fs::read_to_string(out_dir.path().join("work/stderr.txt")).unwrap_or_default();
+        panic!("the fuzzer found something:\n{text}\nworker stderr:\n{stderr}\n{saved}");
+    }
     let stats: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out_dir.path().join("stats.json")).unwrap()).unwrap();
     let cases = stats["cases"].as_u64().unwrap();

@@ -144,7 +144,18 @@ impl Posed {
         let planes: Vec<usize> = (0..self.geoms.len()).filter(|&g| floor(&self.geoms[g])).collect();
         let limit = 2.0 * height.max(1e-3);
         let mut lowest: Option<f64> = None;
-        for g in (0..self.geoms.len()).filter(|&g| self.geoms[g].body != 0) {
+        // Primitive shapes only: their distance to a plane is always defined.
+        let primitive = |g: &Geom| {
+            matches!(
+                g.kind,
+                MjtGeomBase::mjGEOM_SPHERE
+                    | MjtGeomBase::mjGEOM_CAPSULE
+                    | MjtGeomBase::mjGEOM_ELLIPSOID
+                    | MjtGeomBase::mjGEOM_CYLINDER
+                    | MjtGeomBase::mjGEOM_BOX
+            )
+        };
+        for g in (0..self.geoms.len()).filter(|&g| self.geoms[g].body != 0 && primitive(&self.geoms[g])) {
             for &f in planes.iter().filter(|&&f| self.geoms[g].collides_with(&self.geoms[f])) {
                 let d = self.data.geom_distance(g, f, limit, None);
                 lowest = Some(lowest.map_or(d, |l| l.min(d)));

@@ -194,7 +194,10 @@ fn spawn(args: &Args, seed: u64) -> std::io::Result<(Child, mpsc::Receiver<Strin
     for c in &args.corpus {
         cmd.arg("--corpus").arg(c);
     }
-    let mut child = cmd.stdout(Stdio::piped()).stderr(Stdio::null()).spawn()?;
+    // The worker's stderr (MuJoCo's own fatal errors print there before it exits) is kept in
+    // work/stderr.txt, the last worker's only.
+    let err = std::fs::File::create(args.out.join("work").join("stderr.txt"))?;
+    let mut child = cmd.stdout(Stdio::piped()).stderr(err).spawn()?;
     let stdout = child.stdout.take().expect("piped stdout");
     let (tx, rx) = mpsc::channel();
     std::thread::spawn(move || {
