@@ -530,24 +530,6 @@ impl Document {
         matches!(c, Child::Element(k) if self.slots[k.index()].include.is_some())
     }
 
-    /// The included files' elements (`<include>`s not yet flattened), in document order.
-    pub fn includes(&self) -> Vec<ElementRef<'_>> {
-        let mut out = Vec::new();
-        self.collect_includes(self.root, &mut out);
-        out
-    }
-
-    fn collect_includes<'a>(&'a self, id: ElementId, out: &mut Vec<ElementRef<'a>>) {
-        for c in &self.slots[id.index()].children {
-            if let Child::Element(k) = c {
-                if self.slots[k.index()].include.is_some() {
-                    out.push(self.get(*k));
-                }
-                self.collect_includes(*k, out);
-            }
-        }
-    }
-
     /// The XML text: includes written as `<include>` (use [`Document::flattened`] to inline them).
     pub fn to_xml(&self) -> String {
         super::write::to_string(self)

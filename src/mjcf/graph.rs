@@ -278,11 +278,6 @@ impl BodyGraph {
         self.edges.iter().filter_map(other).collect()
     }
 
-    /// The node made from an element, if any.
-    pub fn node_of(&self, element: ElementId) -> Option<usize> {
-        self.nodes.iter().find(|n| n.element == element).map(|n| n.id)
-    }
-
     /// The pose of an element relative to the root body's frame (through the bodies and frames
     /// between them); identity for elements outside the robot.
     pub fn pose_in_root(

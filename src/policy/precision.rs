@@ -32,12 +32,17 @@ impl Precision {
         }
     }
 
-    /// `x Wᵀ + b` of a linear layer in this format.
+    /// `x Wᵀ + b` of a linear layer in this format (fp32: the layer's own fused forward).
     pub fn linear(self, x: &Tensor, layer: &tch::nn::Linear) -> Tensor {
-        let y = self.matmul(x, &layer.ws.transpose(0, 1));
-        match &layer.bs {
-            Some(b) => y + b,
-            None => y,
+        match self {
+            Precision::Fp32 => tch::nn::Module::forward(layer, x),
+            Precision::Bf16 => {
+                let y = self.matmul(x, &layer.ws.transpose(0, 1));
+                match &layer.bs {
+                    Some(b) => y + b,
+                    None => y,
+                }
+            }
         }
     }
 }
