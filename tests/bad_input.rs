@@ -79,6 +79,9 @@ fn nan_inf_and_negative_sizes() {
     case("inf.xml", &body("pos=\"0 inf 0\" size=\"1\""), &["FILE:4:7", "not a finite number"]);
     case("neg.xml", &body("size=\"-0.1\""), &["FILE:4:7", "must not be negative"]);
     case("txt.xml", &body("size=\"big\""), &["FILE:4:7", "not a number"]);
+    // Finite but absurd: a box this big makes MuJoCo's contact math NaN, a fatal error.
+    case("huge.xml", &body("type=\"box\" size=\"1e300 1 1\""), &["FILE:4:7", "1e300 is absurd"]);
+    case("far.xml", &body("pos=\"0 0 -2e15\" size=\"1\""), &["FILE:4:7", "is absurd"]);
 }
 
 #[test]

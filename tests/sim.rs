@@ -345,3 +345,80 @@ fn a_timestep_too_small_to_simulate_is_refused_at_once_not_a_hang() {
     assert!(matches!(err, nge::sim::SimError::TimestepTooSmall { .. }), "{err}");
     assert!(t0.elapsed().as_secs() < 5, "refused before simulating");
 }
+
+#[test]
+fn a_walker_whose_torso_touches_the_floor_has_fallen() {
+    // A torso standing on its end on a stand: upright and at its initial height,
+    // so only the torso's contact with the floor says it is not walking.
+    let dir = tempdir();
+    let stander = r#"<mujoco><worldbody><body name="torso" pos="0 0 0.37">
+        <joint name="rootz" type="slide" axis="0 0 1"/><joint name="rootx" type="slide" axis="1 0 0"/>
+        <joint name="rooty" axis="0 1 0"/><geom type="capsule" fromto="0 0 0.3 0 0 -0.3" size="0.07"/>
+        <body name="stand" pos="0 0 -0.3"><geom type="capsule" fromto="-0.25 0 -0.03 0.25 0 -0.03" size="0.04"/></body>
+        <body name="arm" pos="0 0 0.3"><joint name="a" axis="0 1 0" range="-30 30"/>
+          <geom type="capsule" fromto="0 0 0 0.2 0 0" size="0.04"/></body></body></worldbody>
+      <actuator><motor joint="a" gear="20"/></actuator></mujoco>"#;
+    let f = write(dir.path(), "stander.xml", stander);
+    let task = short("walker", 50);
+    assert!(task.root_contact_falls, "the walker task's default");
+    let r = rollout(&species(&f, &task), &task, FixedPolicy::Zero, 2, 0);
+    assert!(r.lengths.iter().all(|&l| l <= 2), "the torso is on the floor from the start: {r:?}");
+    let off = TaskConfig { root_contact_falls: false, ..task };
+    let r = rollout(&species(&f, &off), &off, FixedPolicy::Zero, 2, 0);
+    assert_eq!(r.lengths, vec![50, 50], "without the rule it stands the whole episode");
+    // The hand walker stands on its feet: the rule does not end its first steps.
+    let hand = short("walker", 20);
+    let r = rollout(&species(&assets()[1], &hand), &hand, FixedPolicy::Zero, 1, 0);
+    assert!(r.lengths[0] > 10, "{r:?}");
+}
+
+/// A robot of many overlapping spheres (every pair in contact) with `memory` in its `<size>`.
+fn crowded(memory: &str, bodies: usize) -> String {
+    let spheres: String = (0..bodies)
+        .map(|i| {
+            format!(
+                r#"<body pos="{} 0 0"><joint type="hinge" axis="0 1 0"/><geom size="0.2"/></body>"#,
+                i as f64 * 1e-3
+            )
+        })
+        .collect();
+    format!(
+        r#"<mujoco><size memory="{memory}"/><worldbody><geom type="plane" size="5 5 0.1"/>
+        <body name="r" pos="0 0 0.5"><freejoint/><geom size="0.1"/>{spheres}
+        <body name="a"><joint name="a" axis="0 1 0"/><geom size="0.05"/></body></body></worldbody>
+        <actuator><motor joint="a"/></actuator></mujoco>"#
+    )
+}
+
+#[test]
+fn a_robot_whose_arena_is_too_small_is_simulated_with_mujocos_default() {
+    // With its own 300K arena MuJoCo's broadphase overflows the stack on the first step, a fatal
+    // error that ends the process (this test's, were it simulated as written).
+    let dir = tempdir();
+    let f = write(dir.path(), "crowded.xml", &crowded("300K", 300));
+    let task = short("forward", 5);
+    let s = species(&f, &task);
+    assert!(s.model.narena() > 300 * 1024, "the default arena: {}", s.model.narena());
+    let r = rollout(&s, &task, FixedPolicy::Zero, 1, 0);
+    assert_eq!(r.returns.len(), 1);
+    // An author's arena larger than the default is kept.
+    let big = write(dir.path(), "big.xml", &crowded("200M", 3));
+    assert_eq!(species(&big, &task).model.narena(), 200 * 1024 * 1024);
+}
+
+#[test]
+fn mujocos_warnings_go_to_stderr_and_leave_json_on_stdout_alone() {
+    let dir = tempdir();
+    let f = write(dir.path(), "crowded.xml", &crowded("300K", 300));
+    let out = nge()
+        .args(["rollout", f.to_str().unwrap(), "--task", "forward", "--policy", "zero", "--episodes", "1", "--json"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("stdout is JSON only");
+    assert_eq!(v["returns"].as_array().map(Vec::len), Some(1), "{v}");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("mujoco: warning:"), "MuJoCo's contact warnings: {err}");
+    // Repeats are counted, not printed: a few lines per kind of message.
+    assert!(err.lines().filter(|l| l.starts_with("mujoco:")).count() <= 2 * nge::sim::messages::REPEATS_SHOWN, "{err}");
+}

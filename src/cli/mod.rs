@@ -95,6 +95,7 @@ pub enum Command {
 /// Runs the command line; returns the process exit code.
 pub fn main() -> i32 {
     let cli = Cli::parse();
+    crate::sim::messages::route_to_stderr();
     let result = match cli.command {
         Command::Check(a) => model::check(a),
         Command::Inspect(a) => model::inspect(a),

@@ -107,9 +107,39 @@ pub fn compile_file(path: &Path) -> Result<MjModel, SimError> {
     MjModel::from_xml(path).map_err(|e| fail(error_text(e)))
 }
 
+/// The `<size>` attributes that set the size of MuJoCo's arena (memory, and the older ways).
+const ARENA_SIZES: &[&str] = &["memory", "nstack", "njmax", "nconmax"];
+
 /// Compiles an in-memory document (includes must be flattened; asset paths resolve against the
-/// document's own folder).
+/// document's own folder). A model whose `<size>` gives MuJoCo less arena than MuJoCo's own
+/// default for it is compiled with the default instead: an arena that overflows ends the whole
+/// process (MuJoCo's fatal "mj_stackAlloc: out of memory"), not just this robot's episode. The
+/// document itself keeps what its author wrote.
 pub fn compile_doc(doc: &Document) -> Result<MjModel, SimError> {
+    let model = compile_as_written(doc)?;
+    let sized: Vec<_> = doc
+        .root()
+        .descendants()
+        .into_iter()
+        .filter(|e| e.tag() == "size" && ARENA_SIZES.iter().any(|a| e.attr(a).is_some()))
+        .map(|e| e.id())
+        .collect();
+    if sized.is_empty() {
+        return Ok(model);
+    }
+    let mut default = doc.clone();
+    for id in sized {
+        for a in ARENA_SIZES {
+            default.remove_attr(id, a);
+        }
+    }
+    match compile_as_written(&default) {
+        Ok(d) if d.narena() > model.narena() => Ok(d),
+        _ => Ok(model),
+    }
+}
+
+fn compile_as_written(doc: &Document) -> Result<MjModel, SimError> {
     let written = doc.relocated(None);
     let xml = written.to_xml();
     MjModel::from_xml_string(&xml).map_err(|e| {

@@ -1,5 +1,6 @@
 //! When a robot has fallen: the task's rule (a fraction of the root's initial height above the
-//! floor, a tilt limit from the root's initial up direction, an absolute fall height) made concrete
+//! floor, a tilt limit from the root's initial up direction, an absolute fall height, the root's
+//! geoms touching the floor) made concrete
 //! for one compiled robot from its initial pose, as gymnasium's robots define "healthy". Without
 //! gravity or without a floor plane only the absolute fall height applies.
 
@@ -16,6 +17,8 @@ pub struct Health {
     min_z: Option<f64>,
     /// The root's up direction in its own frame, and the cosine of the tilt limit.
     upright: Option<(Vector3<f64>, f64)>,
+    /// Geoms of the root body and of the floor: a contact between the two is a fall.
+    root_contact: Option<(Vec<i32>, Vec<i32>)>,
 }
 
 impl Health {
@@ -37,7 +40,28 @@ impl Health {
             let r0 = rotation(&data.xmat()[root]);
             (r0.transpose() * Vector3::z(), task.max_tilt_deg.to_radians().cos())
         });
-        Health { root, min_z, upright }
+        let root_contact = (task.root_contact_falls && floor.is_some()).then(|| {
+            let geoms = |body: usize| {
+                (0..model.ngeom() as i32).filter(|&g| model.geom_bodyid()[g as usize] as usize == body).collect()
+            };
+            let planes: Vec<i32> = (0..model.ngeom() as i32)
+                .filter(|&g| {
+                    model.geom_bodyid()[g as usize] == 0 && model.geom_type()[g as usize] == MjtGeomBase::mjGEOM_PLANE
+                })
+                .collect();
+            (geoms(root), planes)
+        });
+        Health { root, min_z, upright, root_contact }
+    }
+
+    /// Whether a geom of the root touches the floor in `data`.
+    fn root_down<M: ModelType>(&self, data: &MjData<M>) -> bool {
+        self.root_contact.as_ref().is_some_and(|(root, floor)| {
+            data.contact().iter().any(|c| {
+                let [a, b] = c.geom;
+                (root.contains(&a) && floor.contains(&b)) || (root.contains(&b) && floor.contains(&a))
+            })
+        })
     }
 
     /// Whether the robot in `data` has fallen.
@@ -47,7 +71,7 @@ impl Health {
             let up_now = rotation(&data.xmat()[self.root]) * up;
             up_now.z < cos_limit
         });
-        low || tilted
+        low || tilted || self.root_down(data)
     }
 
     /// The concrete rule: the root's lowest healthy height (world z), and the root's up direction
@@ -58,7 +82,7 @@ impl Health {
 
     /// Whether any rule applies.
     pub fn active(&self) -> bool {
-        self.min_z.is_some() || self.upright.is_some()
+        self.min_z.is_some() || self.upright.is_some() || self.root_contact.is_some()
     }
 }
 

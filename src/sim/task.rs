@@ -70,6 +70,11 @@ pub struct TaskConfig {
     /// initial orientation's up direction (180: never). Off without gravity or a floor.
     #[serde(default = "never_tilts")]
     pub max_tilt_deg: f64,
+    /// The episode terminates when a geom of the root body touches the floor: a walker whose
+    /// torso is down has fallen, whatever its height (else a torso standing on its end, propped
+    /// by a limb, is "healthy" and collects the alive bonus without walking).
+    #[serde(default)]
+    pub root_contact_falls: bool,
     /// A robot whose root still moves faster than this (m/s) after settling for a second under
     /// zero control is invalid: something launches it (a limb inside the floor, say).
     #[serde(default = "idle_speed")]
@@ -107,6 +112,7 @@ impl TaskConfig {
             // 60 degrees (gymnasium's Walker2d: z < 0.8 of 1.25, |pitch| > 1 rad).
             fall_fraction: 0.5,
             max_tilt_deg: 60.0,
+            root_contact_falls: false,
             max_idle_speed: idle_speed(),
             reset_noise: 0.01,
             own_world: false,
@@ -124,11 +130,13 @@ impl TaskConfig {
                 fall_height: None,
                 fall_fraction: 0.0,
                 max_tilt_deg: never_tilts(),
+                root_contact_falls: false,
                 max_idle_speed: 0.005,
                 reset_noise: 0.01,
                 own_world: false,
             },
-            "walker" => walk(name),
+            // A walker stands on its legs: its torso on the floor is a fall.
+            "walker" => TaskConfig { root_contact_falls: true, ..walk(name) },
             // A cheetah's torso is low and level: it has failed when it flips over.
             "cheetah" => TaskConfig { fall_fraction: 0.0, max_tilt_deg: 90.0, ..walk(name) },
             "forward" => TaskConfig {

@@ -95,6 +95,7 @@ fn case(file: &Path, seed: u64) -> Result<String, String> {
 
 fn replay(files: &[PathBuf]) -> i32 {
     quiet_panics();
+    nge::sim::messages::route_to_stderr();
     let mut failed = 0;
     for f in files {
         let dir = tempfile_dir();
@@ -144,6 +145,8 @@ fn read_corpus(dirs: &[PathBuf]) -> Vec<String> {
 /// The worker: prints `start N` before and `end N SIGNATURE` or `finding N MESSAGE` after each case.
 fn worker(args: &Args) -> i32 {
     quiet_panics();
+    // MuJoCo's warnings and its fatal error go to stderr (work/stderr.txt), not into the protocol.
+    nge::sim::messages::route_to_stderr();
     let dir = args.out.join("work");
     let _ = std::fs::create_dir_all(&dir);
     write_include_targets(&dir);
@@ -185,6 +188,10 @@ struct Stats {
     restarts: u64,
     signatures: BTreeMap<String, u64>,
     findings: BTreeMap<String, String>,
+    /// The worker's last lines outside the protocol (MuJoCo prints a fatal error there before it
+    /// ends the process), kept for the finding of a crash.
+    #[serde(skip)]
+    other: std::collections::VecDeque<String>,
 }
 
 fn spawn(args: &Args, seed: u64) -> std::io::Result<(Child, mpsc::Receiver<String>)> {
@@ -197,7 +204,8 @@ fn spawn(args: &Args, seed: u64) -> std::io::Result<(Child, mpsc::Receiver<Strin
     // The worker's stderr (MuJoCo's own fatal errors print there before it exits) is kept in
     // work/stderr.txt, the last worker's only.
     let err = std::fs::File::create(args.out.join("work").join("stderr.txt"))?;
-    let mut child = cmd.stdout(Stdio::piped()).stderr(err).spawn()?;
+    // No stdin: MuJoCo's default fatal-error handler waits for Enter before it exits.
+    let mut child = cmd.stdin(Stdio::null()).stdout(Stdio::piped()).stderr(err).spawn()?;
     let stdout = child.stdout.take().expect("piped stdout");
     let (tx, rx) = mpsc::channel();
     std::thread::spawn(move || {
@@ -234,8 +242,19 @@ fn supervise(args: &Args) -> i32 {
         let status = child.wait().ok();
         if let Some(kind) = why {
             let kind = if kind == "crash" { format!("crash ({status:?})") } else { kind };
-            save_finding(args, &mut stats, &kind, &std::fs::read(args.out.join("work/case.xml")).unwrap_or_default());
+            let said: Vec<String> = stats.other.drain(..).collect();
+            let mut what =
+                if said.is_empty() { kind } else { format!("{kind}; the worker printed: {}", said.join(" | ")) };
+            // The crashed worker's last words on stderr (the next worker's start replaces the file).
+            let err = std::fs::read_to_string(args.out.join("work").join("stderr.txt")).unwrap_or_default();
+            let tail: String =
+                err.lines().rev().take(5).collect::<Vec<_>>().into_iter().rev().collect::<Vec<_>>().join(" | ");
+            if !tail.is_empty() {
+                what = format!("{what}; its stderr ends: {tail}");
+            }
+            save_finding(args, &mut stats, &what, &std::fs::read(args.out.join("work/case.xml")).unwrap_or_default());
         }
+        stats.other.clear();
         stats.restarts += 1;
     }
     stats.seconds = t0.elapsed().as_secs_f64();
@@ -296,12 +315,19 @@ fn handle_line(args: &Args, line: &str, stats: &mut Stats) {
                 let _ = std::fs::write(args.out.join("corpus").join(format!("{:016x}.xml", hash(&text))), text);
             }
         }
+        // Only what the current case prints is kept.
+        "start" => stats.other.clear(),
         "finding" => {
             stats.cases += 1;
             let text = std::fs::read(args.out.join("work/case.xml")).unwrap_or_default();
             save_finding(args, stats, rest, &text);
         }
-        _ => {}
+        _ => {
+            if stats.other.len() == 20 {
+                stats.other.pop_front();
+            }
+            stats.other.push_back(line.chars().take(500).collect());
+        }
     }
 }
 
