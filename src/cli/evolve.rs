@@ -93,6 +93,16 @@ pub struct SearchArgs {
     /// Fraction of the population removed each generation.
     #[arg(long, default_value_t = 0.3)]
     pub eliminate: f64,
+    /// Generations a newborn species cannot be eliminated after its first evaluation, so that a
+    /// grown body can adapt its inherited policy before it competes with its parent (0: none).
+    #[arg(long, default_value_t = 0)]
+    pub protect: usize,
+    /// Let the surrogate choose the children among all candidates whatever their operator (the
+    /// paper's GM-UC). By default each child's operator is drawn from the design space's mutation
+    /// mix and the surrogate picks the best of that operator's candidates, so growing and
+    /// shrinking stay in the mix.
+    #[arg(long)]
+    pub free_mix: bool,
     /// Children proposed before pruning [default: 5 × K].
     #[arg(long)]
     pub candidates: Option<usize>,
@@ -313,6 +323,8 @@ impl SearchArgs {
             pruning: self.pruning.unwrap_or(self.method.default_pruning()),
             population: self.population.unwrap_or(preset.population),
             eliminate: self.eliminate,
+            protect: self.protect,
+            keep_mix: !self.free_mix,
             candidates: 0,
             generations,
             budget_steps,

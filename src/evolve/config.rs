@@ -90,6 +90,16 @@ pub struct RunConfig {
     pub eliminate: f64,
     /// Children proposed per generation before pruning (C ≥ K).
     pub candidates: usize,
+    /// Generations a newborn species is safe from elimination after its first evaluation, so a
+    /// changed body has time to adapt its inherited policy before it competes with parents that
+    /// trained longer (0: none, the paper's rule).
+    #[serde(default)]
+    pub protect: usize,
+    /// Whether the children keep the design space's mutation mix through pruning: each child's
+    /// operator is drawn from the mix and the surrogate picks the best of that operator's
+    /// candidates (false: the surrogate picks among all candidates, the paper's GM-UC).
+    #[serde(default)]
+    pub keep_mix: bool,
     /// Stop after this many generations.
     pub generations: Option<usize>,
     /// Stop once this many environment steps are used (all species, training and evaluation).

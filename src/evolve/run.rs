@@ -371,10 +371,8 @@ impl Evolution {
         let policy_of = |s: &SpeciesRecord| {
             (s.fitness.is_some()).then(|| PolicyRef { owner: s.id.clone(), dir: gen_dir.join(&s.id) })
         };
-        let mut ranked: Vec<&SpeciesRecord> = rec.species.iter().filter(|s| s.fitness.is_some()).collect();
-        ranked.sort_by(|a, b| b.fitness.partial_cmp(&a.fitness).unwrap());
         let keep = if self.cfg.method.random_graphs() { 0 } else { self.cfg.population - self.cfg.eliminated() };
-        ranked.truncate(keep);
+        let ranked = survivors(&rec.species, keep, g, self.cfg.protect);
         let mut pop = Vec::new();
         for s in &ranked {
             let policy = (self.cfg.method.survivors_keep_policy() && !reset).then(|| policy_of(s)).flatten();
@@ -427,33 +425,61 @@ impl Evolution {
         n: usize,
         rng: &mut ChaCha8Rng,
     ) -> Result<Vec<Child>, EvolveError> {
-        let count = if self.cfg.uses_surrogate() { self.cfg.candidates.max(n) } else { n };
-        let mut cands: Vec<Child> = Vec::new();
-        let mut attempts = 0;
-        while cands.len() < count {
+        if !self.cfg.uses_surrogate() {
+            return (0..n).map(|_| self.propose(parents, &docs, None, n, rng)).collect();
+        }
+        // Candidates in groups, one group per child: with `keep_mix` each group's operator is
+        // drawn from the design space's mix and the surrogate picks the best of the group, so
+        // the children keep the mix (a surrogate free to choose among all candidates picks
+        // almost only perturbations of the best body, and the topology stops changing).
+        let per_child =
+            if self.cfg.keep_mix { self.cfg.candidates.max(n).div_ceil(n) } else { self.cfg.candidates.max(n) };
+        let groups = if self.cfg.keep_mix { n } else { 1 };
+        let mut cands: Vec<(usize, Child)> = Vec::new();
+        for group in 0..groups {
+            let op = (self.cfg.keep_mix && !self.cfg.keep_topology).then(|| draw_op(&self.space.mutation, rng));
+            for _ in 0..per_child {
+                cands.push((group, self.propose(parents, &docs, op, per_child, rng)?));
+            }
+        }
+        let children: Vec<Child> = cands.iter().map(|(_, c)| c.clone()).collect();
+        let predicted = self.rank(history, &docs, &children, rng)?;
+        let quota = if self.cfg.keep_mix { 1 } else { n };
+        let scored = predicted.into_iter().zip(cands).map(|(p, (group, c))| (p, group, c)).collect();
+        Ok(best_per_group(scored, groups, quota, n)
+            .into_iter()
+            .map(|(p, c)| Child { predicted: Some(p), ..c })
+            .collect())
+    }
+
+    /// One plausible child of a parent picked uniformly: by operator `op` when one applies to
+    /// some parent within `tries` attempts, then by any operator; after `2 · tries` failed
+    /// attempts, an unchanged copy of the last parent tried competes instead of stopping the run
+    /// (a parent no operator applies to, e.g. nothing to perturb).
+    fn propose(
+        &self,
+        parents: &[&SpeciesRecord],
+        docs: &HashMap<String, Document>,
+        op: Option<Op>,
+        tries: usize,
+        rng: &mut ChaCha8Rng,
+    ) -> Result<Child, EvolveError> {
+        let tries = tries.max(4);
+        let mut attempt = 0;
+        loop {
             let p =
                 parents.choose(rng).ok_or_else(|| EvolveError::Records { message: "no parent to mutate".into() })?;
             let doc = &docs[&p.id];
             let parent = Some(p.id.clone());
-            attempts += 1;
-            match self.mutate(doc, self.request(), rng) {
-                Ok((child, m)) => cands.push(Child { doc: child, parent, lineage: Lineage::from(&m), predicted: None }),
-                // A parent no operator applies to (e.g. nothing to perturb): after many tries,
-                // its unchanged copy competes instead of stopping the run.
-                Err(_) if attempts > count => {
-                    cands.push(Child { doc: doc.clone(), parent, lineage: Lineage::Copy, predicted: None })
+            let req = Request { op: if attempt < tries { op } else { None }, ..self.request() };
+            match self.mutate(doc, req, rng) {
+                Ok((child, m)) => return Ok(Child { doc: child, parent, lineage: Lineage::from(&m), predicted: None }),
+                Err(_) if attempt >= 2 * tries => {
+                    return Ok(Child { doc: doc.clone(), parent, lineage: Lineage::Copy, predicted: None });
                 }
-                Err(_) => {}
+                Err(_) => attempt += 1,
             }
         }
-        if !self.cfg.uses_surrogate() || cands.len() <= n {
-            cands.truncate(n);
-            return Ok(cands);
-        }
-        let predicted = self.rank(history, &docs, &cands, rng)?;
-        let mut ranked: Vec<(f64, Child)> = predicted.into_iter().zip(cands).collect();
-        ranked.sort_by(|a, b| b.0.partial_cmp(&a.0).unwrap_or(std::cmp::Ordering::Equal));
-        Ok(ranked.into_iter().take(n).map(|(p, c)| Child { predicted: Some(p), ..c }).collect())
     }
 
     /// The surrogate's predictions for the candidates, after fitting it on every evaluation so far
@@ -502,6 +528,7 @@ impl Evolution {
 }
 
 /// A proposed child.
+#[derive(Clone)]
 struct Child {
     /// Its robot.
     doc: Document,
@@ -519,6 +546,54 @@ pub fn graph_tensors(doc: &Document, task: &crate::sim::TaskConfig) -> Result<Gr
     let view = View::new(&composed)?;
     let graph = BodyGraph::build(&composed, &view)?;
     Ok(GraphTensors::new(&graph, Aggregation::Mean))
+}
+
+/// The `keep` species of generation `g` that survive, best first: the valid species by fitness,
+/// except that those evaluated for the first time fewer than `protect` generations ago are kept
+/// ahead of older ones (the best of them, when they alone exceed `keep`).
+pub(super) fn survivors(species: &[SpeciesRecord], keep: usize, g: usize, protect: usize) -> Vec<&SpeciesRecord> {
+    let mut ranked: Vec<&SpeciesRecord> = species.iter().filter(|s| s.fitness.is_some()).collect();
+    ranked.sort_by(|a, b| b.fitness.partial_cmp(&a.fitness).unwrap());
+    let young = |s: &SpeciesRecord| g < s.born + protect;
+    let mut kept: Vec<&SpeciesRecord> = ranked.iter().copied().filter(|s| young(s)).take(keep).collect();
+    let room = keep - kept.len();
+    kept.extend(ranked.iter().copied().filter(|s| !young(s)).take(room));
+    kept.sort_by(|a, b| b.fitness.partial_cmp(&a.fitness).unwrap());
+    kept
+}
+
+/// The `n` best-predicted candidates, at most `quota` from each of the `groups` groups, best
+/// first: `(prediction, group, candidate)` in, `(prediction, candidate)` out.
+fn best_per_group<T>(mut scored: Vec<(f64, usize, T)>, groups: usize, quota: usize, n: usize) -> Vec<(f64, T)> {
+    scored.sort_by(|a, b| b.0.partial_cmp(&a.0).unwrap_or(std::cmp::Ordering::Equal));
+    let mut taken = vec![0usize; groups];
+    let mut chosen = Vec::new();
+    for (p, group, c) in scored {
+        if taken[group] < quota && chosen.len() < n {
+            taken[group] += 1;
+            chosen.push((p, c));
+        }
+    }
+    chosen
+}
+
+/// An operator drawn with the probabilities of the design space's mutation mix.
+fn draw_op(mix: &crate::mjcf::space::MutationMix, rng: &mut ChaCha8Rng) -> Op {
+    let ops = [
+        (Op::AddNode, mix.add_node),
+        (Op::AddGraph, mix.add_graph),
+        (Op::DelGraph, mix.del_graph),
+        (Op::PertGraph, mix.pert_graph),
+    ];
+    let total: f64 = ops.iter().map(|(_, w)| w.max(0.0)).sum();
+    let mut x = rng.random::<f64>() * total;
+    for (op, w) in ops {
+        x -= w.max(0.0);
+        if x < 0.0 {
+            return op;
+        }
+    }
+    Op::PertGraph
 }
 
 /// Runs the jobs whose folders do not already hold their result (a generation interrupted while
@@ -544,5 +619,72 @@ fn remove_strangers(tmp: &std::path::Path, pop: &[Species]) {
         if !pop.iter().any(|m| *m.id == *e.file_name().to_string_lossy()) {
             let _ = std::fs::remove_dir_all(e.path());
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn record(id: &str, born: usize, fitness: f64) -> SpeciesRecord {
+        SpeciesRecord {
+            id: id.into(),
+            parent: None,
+            mutation: Lineage::Random,
+            born,
+            generation: 5,
+            fitness: Some(fitness),
+            invalid: None,
+            predicted: None,
+            policy_from: None,
+            steps: 0,
+            secs: 0.0,
+        }
+    }
+
+    fn ids(kept: &[&SpeciesRecord]) -> Vec<String> {
+        kept.iter().map(|s| s.id.clone()).collect()
+    }
+
+    #[test]
+    fn each_group_gives_its_best_candidate_when_the_mix_is_kept() {
+        // Group 0 holds the three best predictions; group 1 only worse ones.
+        let scored = vec![(9.0, 0, "a"), (8.0, 0, "b"), (7.0, 0, "c"), (3.0, 1, "d"), (5.0, 1, "e")];
+        let names = |v: Vec<(f64, &str)>| v.into_iter().map(|(_, c)| c).collect::<Vec<_>>();
+        assert_eq!(names(best_per_group(scored.clone(), 2, 1, 2)), ["a", "e"]);
+        // Free to choose, the surrogate takes group 0's two best.
+        let one_group = scored.into_iter().map(|(p, _, c)| (p, 0, c)).collect();
+        assert_eq!(names(best_per_group(one_group, 1, 2, 2)), ["a", "b"]);
+    }
+
+    #[test]
+    fn operators_are_drawn_with_the_mixes_probabilities() {
+        let mix = crate::mjcf::space::MutationMix::default();
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let n = 20_000;
+        let draws: Vec<Op> = (0..n).map(|_| draw_op(&mix, &mut rng)).collect();
+        let share = |op: Op| draws.iter().filter(|&&d| d == op).count() as f64 / n as f64;
+        for (op, p) in [
+            (Op::AddNode, mix.add_node),
+            (Op::AddGraph, mix.add_graph),
+            (Op::DelGraph, mix.del_graph),
+            (Op::PertGraph, mix.pert_graph),
+        ] {
+            assert!((share(op) - p).abs() < 0.015, "{op:?}: {} against {p}", share(op));
+        }
+    }
+
+    #[test]
+    fn newborns_survive_their_protection_and_compete_after_it() {
+        let gen5 = [record("old1", 0, 9.0), record("old2", 1, 8.0), record("old3", 2, 7.0), record("new", 5, 1.0)];
+        // Without protection the weakest goes, whatever its age.
+        assert_eq!(ids(&survivors(&gen5, 3, 5, 0)), ["old1", "old2", "old3"]);
+        // Born this generation and protected for one: the weakest old species goes instead.
+        assert_eq!(ids(&survivors(&gen5, 3, 5, 1)), ["old1", "old2", "new"]);
+        // A generation later, one generation of protection is over.
+        assert_eq!(ids(&survivors(&gen5, 3, 6, 1)), ["old1", "old2", "old3"]);
+        // More newborns than places: the best of them.
+        let young = [record("a", 5, 1.0), record("b", 5, 3.0), record("c", 5, 2.0), record("o", 0, 9.0)];
+        assert_eq!(ids(&survivors(&young, 2, 5, 1)), ["b", "c"]);
     }
 }
