@@ -650,7 +650,7 @@ mod tests {
     fn each_group_gives_its_best_candidate_when_the_mix_is_kept() {
         // Group 0 holds the three best predictions; group 1 only worse ones.
         let scored = vec![(9.0, 0, "a"), (8.0, 0, "b"), (7.0, 0, "c"), (3.0, 1, "d"), (5.0, 1, "e")];
-        let names = |v: Vec<(f64, &str)>| v.into_iter().map(|(_, c)| c).collect::<Vec<_>>();
+        let names = |v: Vec<(f64, &'static str)>| v.into_iter().map(|(_, c)| c).collect::<Vec<_>>();
         assert_eq!(names(best_per_group(scored.clone(), 2, 1, 2)), ["a", "e"]);
         // Free to choose, the surrogate takes group 0's two best.
         let one_group = scored.into_iter().map(|(p, _, c)| (p, 0, c)).collect();
