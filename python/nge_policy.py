@@ -166,6 +166,13 @@ class Episode:
         z = self.derived.get("fallen_below_z")
         if z is not None and self.data.xpos[self.root][2] < z:
             return True
+        touch = self.derived.get("root_contact")
+        if touch is not None:
+            root, floor = set(touch["root_geoms"]), set(touch["floor_geoms"])
+            for c in self.data.contact[: self.data.ncon]:
+                a, b = int(c.geom[0]), int(c.geom[1])
+                if (a in root and b in floor) or (b in root and a in floor):
+                    return True
         up = self.derived.get("upright")
         if up is not None:
             r = self.data.xmat[self.root].reshape(3, 3)

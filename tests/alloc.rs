@@ -32,7 +32,13 @@ fn stepping_allocates_nothing() {
     for path in assets() {
         // No episode end in between (no time limit, no fall rule): an episode end pushes a record.
         let named = TaskConfig::named(task_of(&path), None).unwrap();
-        let task = TaskConfig { episode_steps: 10_000, fall_fraction: 0.0, max_tilt_deg: 180.0, ..named };
+        let task = TaskConfig {
+            episode_steps: 10_000,
+            fall_fraction: 0.0,
+            max_tilt_deg: 180.0,
+            root_contact_falls: false,
+            ..named
+        };
         let s = Species::new(&Document::load(&path).unwrap(), &task).unwrap();
         let mut env = VecEnv::new(&s, &task, 4, 0);
         let actions = vec![0.3f32; env.envs() * env.nu()];

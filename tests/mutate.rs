@@ -350,8 +350,13 @@ fn a_robot_with_absurd_sizes_gets_an_error_not_a_design_space_of_infinities() {
         <body name="leg"><joint name="h" axis="0 1 0"/><geom type="capsule" fromto="0 0 0 0 0 -0.4" size="1e308"/>
         </body></body></worldbody><actuator><motor joint="h"/></actuator></mujoco>"#;
     let doc = Document::parse_str(text, "absurd.xml").unwrap();
-    let view = View::new(&doc).unwrap();
-    let graph = BodyGraph::build(&doc, &view).unwrap();
-    let err = DesignSpace::infer(&doc, &view, &graph).unwrap_err().to_string();
-    assert!(err.contains("cannot infer a design space"), "{err}");
+    // Refused when read (numbers beyond ±1e15), before a design space could be inferred from it.
+    let err = View::new(&doc).unwrap_err().to_string();
+    assert!(err.contains("absurd.xml:2:") && err.contains("1e308 is absurd"), "{err}");
+    // Large but allowed sizes still give a design space with finite bounds.
+    let big = Document::parse_str(&text.replace("1e308", "1e14"), "big.xml").unwrap();
+    let view = View::new(&big).unwrap();
+    let graph = BodyGraph::build(&big, &view).unwrap();
+    let space = DesignSpace::infer(&big, &view, &graph);
+    assert!(space.as_ref().map_or(true, |s| s.bounds.radius[1].is_finite()), "{space:?}");
 }

@@ -355,7 +355,9 @@ fn manifest(
             "fallen_below_z": min_z,
             "upright": upright.map(|(up, cos)| serde_json::json!({"up_in_root_frame": up, "cos_limit": cos,
                 "rule": "fallen when (xmat[root] · up).z < cos_limit"})),
-            "termination": "fallen (either rule), or unstable physics; truncated after episode_steps actions",
+            "root_contact": health.root_contact().map(|(root, floor)| serde_json::json!({"root_geoms": root, "floor_geoms": floor,
+                "rule": "fallen when a contact d.contact[i] (i < ncon) pairs a root geom with a floor geom (geom[0], geom[1] either way)"})),
+            "termination": "fallen (any rule), or unstable physics; truncated after episode_steps actions",
         },
     })
 }

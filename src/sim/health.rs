@@ -80,6 +80,11 @@ impl Health {
         (self.min_z, self.upright.map(|(up, c)| ([up.x, up.y, up.z], c)))
     }
 
+    /// The geoms of the root and of the floor whose contact is a fall, when that rule applies.
+    pub fn root_contact(&self) -> Option<(&[i32], &[i32])> {
+        self.root_contact.as_ref().map(|(r, f)| (r.as_slice(), f.as_slice()))
+    }
+
     /// Whether any rule applies.
     pub fn active(&self) -> bool {
         self.min_z.is_some() || self.upright.is_some() || self.root_contact.is_some()
