@@ -432,20 +432,22 @@ impl Evolution {
         // drawn from the design space's mix and the surrogate picks the best of the group, so
         // the children keep the mix (a surrogate free to choose among all candidates picks
         // almost only perturbations of the best body, and the topology stops changing).
-        let per_child =
-            if self.cfg.keep_mix { self.cfg.candidates.max(n).div_ceil(n) } else { self.cfg.candidates.max(n) };
-        let groups = if self.cfg.keep_mix { n } else { 1 };
-        let mut cands: Vec<(usize, Child)> = Vec::new();
+        // (groups, candidates per group, children per group)
+        let (groups, per_child, quota) = if self.cfg.keep_mix {
+            (n, self.cfg.candidates.max(n).div_ceil(n), 1)
+        } else {
+            (1, self.cfg.candidates.max(n), n)
+        };
+        let (mut group_of, mut cands) = (Vec::new(), Vec::new());
         for group in 0..groups {
             let op = (self.cfg.keep_mix && !self.cfg.keep_topology).then(|| draw_op(&self.space.mutation, rng));
             for _ in 0..per_child {
-                cands.push((group, self.propose(parents, &docs, op, per_child, rng)?));
+                cands.push(self.propose(parents, &docs, op, per_child, rng)?);
+                group_of.push(group);
             }
         }
-        let children: Vec<Child> = cands.iter().map(|(_, c)| c.clone()).collect();
-        let predicted = self.rank(history, &docs, &children, rng)?;
-        let quota = if self.cfg.keep_mix { 1 } else { n };
-        let scored = predicted.into_iter().zip(cands).map(|(p, (group, c))| (p, group, c)).collect();
+        let predicted = self.rank(history, &docs, &cands, rng)?;
+        let scored = predicted.into_iter().zip(group_of).zip(cands).map(|((p, group), c)| (p, group, c)).collect();
         Ok(best_per_group(scored, groups, quota, n)
             .into_iter()
             .map(|(p, c)| Child { predicted: Some(p), ..c })
@@ -528,7 +530,6 @@ impl Evolution {
 }
 
 /// A proposed child.
-#[derive(Clone)]
 struct Child {
     /// Its robot.
     doc: Document,

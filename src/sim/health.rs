@@ -41,15 +41,8 @@ impl Health {
             (r0.transpose() * Vector3::z(), task.max_tilt_deg.to_radians().cos())
         });
         let root_contact = (task.root_contact_falls && floor.is_some()).then(|| {
-            let geoms = |body: usize| {
-                (0..model.ngeom() as i32).filter(|&g| model.geom_bodyid()[g as usize] as usize == body).collect()
-            };
-            let planes: Vec<i32> = (0..model.ngeom() as i32)
-                .filter(|&g| {
-                    model.geom_bodyid()[g as usize] == 0 && model.geom_type()[g as usize] == MjtGeomBase::mjGEOM_PLANE
-                })
-                .collect();
-            (geoms(root), planes)
+            let root_geoms = (0..model.ngeom() as usize).filter(|&g| model.geom_bodyid()[g] as usize == root);
+            (root_geoms.map(|g| g as i32).collect(), floor_planes(model, &data).map(|g| g as i32).collect())
         });
         Health { root, min_z, upright, root_contact }
     }
@@ -96,11 +89,14 @@ pub(crate) fn rotation(m: &[f64; 9]) -> Matrix3<f64> {
     Matrix3::from_row_slice(m)
 }
 
-/// The height of the highest world plane facing up, if the world has one.
-pub fn floor_height<M: ModelType>(model: &MjModel, data: &MjData<M>) -> Option<f64> {
+/// The world's planes that face up (the floor), as geom ids.
+fn floor_planes<'a, M: ModelType>(model: &'a MjModel, data: &'a MjData<M>) -> impl Iterator<Item = usize> + 'a {
     (0..model.ngeom() as usize)
         .filter(|&g| model.geom_bodyid()[g] == 0 && model.geom_type()[g] == MjtGeomBase::mjGEOM_PLANE)
         .filter(|&g| rotation(&data.geom_xmat()[g])[(2, 2)] > 0.9)
-        .map(|g| data.geom_xpos()[g][2])
-        .reduce(f64::max)
+}
+
+/// The height of the highest world plane facing up, if the world has one.
+pub fn floor_height<M: ModelType>(model: &MjModel, data: &MjData<M>) -> Option<f64> {
+    floor_planes(model, data).map(|g| data.geom_xpos()[g][2]).reduce(f64::max)
 }

@@ -3,14 +3,14 @@
 //! message that repeats (one per step of a long episode) is printed a few times, then counted.
 
 use mujoco_rs::prelude::*;
-use std::collections::HashMap;
+use std::collections::BTreeMap;
 use std::sync::Mutex;
 
 /// Times one message (its text without its numbers) is printed before it is only
 /// counted.
 pub const REPEATS_SHOWN: usize = 3;
 
-static SEEN: Mutex<Option<HashMap<String, usize>>> = Mutex::new(None);
+static SEEN: Mutex<BTreeMap<String, usize>> = Mutex::new(BTreeMap::new());
 
 /// Sends MuJoCo's messages to [`print`] from now on. Call once, before any simulation.
 pub fn route_to_stderr() {
@@ -21,26 +21,25 @@ pub fn route_to_stderr() {
 /// Prints one MuJoCo message to stderr unless it was printed [`REPEATS_SHOWN`] times already.
 /// An error is always printed: MuJoCo ends the process after it.
 fn print(m: &MjLogMessage) {
-    let level = match m.level() {
-        MjtLogLevel::mjLOG_ERROR => "ERROR",
-        MjtLogLevel::mjLOG_WARNING => "warning",
-        _ => return,
-    };
-    let text = m.subject().trim().to_string();
-    // The same message with other numbers (a contact count, the time) is a repeat.
-    let key: String = text.chars().filter(|c| !c.is_ascii_digit()).collect();
-    let n = SEEN.lock().map_or(0, |mut seen| {
-        let c = seen.get_or_insert_with(HashMap::new).entry(key).or_insert(0);
-        *c += 1;
-        *c
-    });
-    if level == "ERROR" {
-        eprintln!(
-            "mujoco: fatal error (MuJoCo ends the process): {text}{}",
-            m.body().map_or(String::new(), |b| format!("\n{b}"))
-        );
-    } else if n <= REPEATS_SHOWN {
-        let more = if n == REPEATS_SHOWN { " (repeats are not shown)" } else { "" };
-        eprintln!("mujoco: {level}: {text}{more}");
+    let text = m.subject().trim();
+    match m.level() {
+        MjtLogLevel::mjLOG_ERROR => {
+            let body = m.body().map_or(String::new(), |b| format!("\n{b}"));
+            eprintln!("mujoco: fatal error (MuJoCo ends the process): {text}{body}");
+        }
+        MjtLogLevel::mjLOG_WARNING => {
+            // The same message with other numbers (a contact count, the time) is a repeat.
+            let key: String = text.chars().filter(|c| !c.is_ascii_digit()).collect();
+            let n = SEEN.lock().map_or(0, |mut seen| {
+                let c = seen.entry(key).or_insert(0);
+                *c += 1;
+                *c
+            });
+            if n <= REPEATS_SHOWN {
+                let more = if n == REPEATS_SHOWN { " (repeats are not shown)" } else { "" };
+                eprintln!("mujoco: warning: {text}{more}");
+            }
+        }
+        _ => {}
     }
 }

@@ -247,8 +247,8 @@ fn supervise(args: &Args) -> i32 {
                 if said.is_empty() { kind } else { format!("{kind}; the worker printed: {}", said.join(" | ")) };
             // The crashed worker's last words on stderr (the next worker's start replaces the file).
             let err = std::fs::read_to_string(args.out.join("work").join("stderr.txt")).unwrap_or_default();
-            let tail: String =
-                err.lines().rev().take(5).collect::<Vec<_>>().into_iter().rev().collect::<Vec<_>>().join(" | ");
+            let lines: Vec<&str> = err.lines().collect();
+            let tail = lines[lines.len().saturating_sub(5)..].join(" | ");
             if !tail.is_empty() {
                 what = format!("{what}; its stderr ends: {tail}");
             }
