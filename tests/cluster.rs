@@ -227,6 +227,7 @@ fn a_job_file_runs_twice_to_the_same_result_and_bad_ones_are_clear_errors() {
         ppo,
         steps: 400,
         seed: 5,
+        score: Some(nge::evolve::Scoring { episodes: 2, seed: 9 }),
     };
     let file = job.write().unwrap();
     let run = || {
@@ -237,8 +238,22 @@ fn a_job_file_runs_twice_to_the_same_result_and_bad_ones_are_clear_errors() {
         (r, std::fs::read(species.join("policy.safetensors")).unwrap())
     };
     let (a, b) = (run(), run());
-    assert!(a.0["fitness"].is_number() && a.0["steps"] == 400, "{}", a.0);
     assert_eq!(a, b, "the same job gives the same result and policy");
+    // The fitness is the trained policy's mean action on the scoring episodes, as `nge rollout`
+    // measures it; the training return is kept beside it; the scoring's steps are counted.
+    let short = write(dir.path(), "short.toml", "episode_steps = 50\n");
+    let o = nge()
+        .args(["rollout", species.join("species.xml").to_str().unwrap(), "--task", "fish", "--episodes", "2"])
+        .args(["--seed", "9", "--json", "--task-config", short.to_str().unwrap(), "--policy"])
+        .arg(&species)
+        .output()
+        .unwrap();
+    let rollout: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let returns: Vec<f64> = rollout["returns"].as_array().unwrap().iter().map(|r| r.as_f64().unwrap()).collect();
+    let fitness = a.0["fitness"].as_f64().unwrap();
+    assert!((fitness - returns.iter().sum::<f64>() / 2.0).abs() < 1e-6, "{} against {returns:?}", a.0);
+    assert!(a.0["train_return"].is_number(), "{}", a.0);
+    assert_eq!(a.0["steps"], 400 + 2 * 50, "{}", a.0);
     // What cannot run says which file, and exits non-zero.
     let missing = dir.path().join("nowhere/job.json");
     let o = nge().arg("job").arg("run").arg(&missing).output().unwrap();

@@ -67,6 +67,7 @@ fn nge_writes_the_run_directory_with_lineage_and_shared_policies() {
             assert!(d.join("species.xml").is_file());
             if s.fitness.is_some() {
                 assert!(d.join("policy.safetensors").is_file() && d.join("stats.json").is_file());
+                assert!(s.train_return.is_some(), "the training return is kept beside the score: {s:?}");
                 // Only the last generation's optimizer states are kept: nothing reads older ones.
                 let last = rec.generation == gens.len() - 1;
                 assert_eq!(d.join("optimizer.safetensors").is_file(), last, "{}", d.display());
@@ -226,6 +227,7 @@ fn an_exploding_robot_is_invalid_with_a_reason_and_finetune_goes_on() {
         ppo: PpoConfig { envs: 2, steps_per_update: 100, epochs: 1, ..PpoConfig::default() },
         steps: 200,
         seed: 0,
+        score: None,
     };
     let r = run_job(&job);
     assert!(r.fitness == f64::NEG_INFINITY && r.invalid.is_some(), "{r:?}");
@@ -366,6 +368,7 @@ fn presets_set_every_default_and_flags_override_them() {
     assert_eq!(fast["steps_per_generation"].as_integer(), Some(2000));
     assert!(fast.get("net").is_none(), "nge's own network: the hypernetwork");
     assert_eq!(fast["final_fraction"].as_float(), Some(0.5), "half the budget trains the best design");
+    assert_eq!(fast["fitness_episodes"].as_integer(), Some(1), "species are scored by their mean action");
     let gens = generations(&dir.path().join("fast"));
     let eval = gens[0].best_eval.as_ref().expect("the best species is evaluated with its mean action");
     assert_eq!(eval.returns.len(), 2);
@@ -380,6 +383,7 @@ fn presets_set_every_default_and_flags_override_them() {
     assert_eq!(reference["ppo"]["epochs"].as_integer(), Some(10));
     assert_eq!(reference["task"]["episode_steps"].as_integer(), Some(50), "the file overrides the preset");
     assert_eq!(reference["final_fraction"].as_float(), Some(0.0));
+    assert_eq!(reference["fitness_episodes"].as_integer(), Some(0), "the paper's amortized fitness");
 }
 
 #[test]

@@ -17,11 +17,12 @@ pub enum Preset {
     /// The settings that measured best on this machine (docs/BENCHMARKS.md): the graph
     /// hypernetwork, 16 species of 4 environments, 250-step episodes, one PPO update of 2000
     /// steps (minibatch 512, 4 epochs) per species and generation, and half the budget kept for
-    /// training the best design at the end.
+    /// training the best design at the end; each species is scored by its mean action on one
+    /// episode after its update.
     Fast,
     /// The reference implementation's: NerveNet++, 64 species of 8 environments, 1000-step
     /// episodes, 16000 steps per species and generation in updates of 2000 (minibatch 64, 10
-    /// epochs), no final training.
+    /// epochs), no final training, the training return as fitness.
     Reference,
 }
 
@@ -34,6 +35,7 @@ struct PresetValues {
     ppo: PpoConfig,
     net: Option<crate::policy::net::NetKind>,
     final_fraction: f64,
+    fitness_episodes: usize,
 }
 
 impl Preset {
@@ -47,6 +49,7 @@ impl Preset {
                 ppo: PpoConfig { minibatch: 512, epochs: 4, ..PpoConfig::default() },
                 net: None,
                 final_fraction: 0.5,
+                fitness_episodes: 1,
             },
             Preset::Reference => PresetValues {
                 population: 64,
@@ -56,6 +59,7 @@ impl Preset {
                 ppo: PpoConfig::default(),
                 net: Some(crate::policy::net::NetKind::Nervenet),
                 final_fraction: 0.0,
+                fitness_episodes: 0,
             },
         }
     }
@@ -79,6 +83,13 @@ pub struct SearchArgs {
     /// best species; 0 turns it off.
     #[arg(long, default_value_t = 2)]
     pub eval_episodes: usize,
+    /// Fitness of every species: its trained policy's mean action on this many episodes (one
+    /// seed per generation, the same for all species), counted in the budget; 0: the mean return
+    /// of its last training episodes (the paper's amortized fitness, which measures the sampled
+    /// policy before its update and ranks a newborn body below its parent while its mean action
+    /// does as well) [default: the preset's, 1 / 0].
+    #[arg(long)]
+    pub fitness_episodes: Option<usize>,
     /// The method: nge, or a baseline of the paper (rgs, ess-sims, ess-sims-af, ess-gm-uc,
     /// ess-bodyshare).
     #[arg(long, value_enum, default_value_t = Method::Nge)]
@@ -335,6 +346,7 @@ impl SearchArgs {
             workers: self.workers.unwrap_or_else(default_workers),
             seed: self.seed,
             eval_episodes: self.eval_episodes,
+            fitness_episodes: self.fitness_episodes.unwrap_or(preset.fitness_episodes),
             net: self.net.or(preset.net.filter(|_| graph_method)),
             final_fraction: self.final_fraction.unwrap_or(preset.final_fraction),
             task,

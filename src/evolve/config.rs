@@ -119,6 +119,11 @@ pub struct RunConfig {
     /// Episodes of the deterministic evaluation of each generation's best species (0: none).
     #[serde(default = "eval_episodes")]
     pub eval_episodes: usize,
+    /// Mean-action episodes each species is scored on after its training, the fitness selection
+    /// and the surrogate use (0: the mean return of its last training episodes, the paper's
+    /// amortized fitness). Counted in the budget.
+    #[serde(default)]
+    pub fitness_episodes: usize,
     /// The network of a graph method (nge, ess-bodyshare) when not the method's own default.
     #[serde(default)]
     pub net: Option<NetKind>,
@@ -191,6 +196,9 @@ impl RunConfig {
         }
         if !(self.final_fraction.is_finite() && (0.0..=0.95).contains(&self.final_fraction)) {
             return fail("--final-fraction must be in 0..=0.95");
+        }
+        if self.fitness_episodes > 1000 {
+            return fail("--fitness-episodes must be at most 1000");
         }
         if self.eval_episodes > 1000 {
             return fail("--eval-episodes must be at most 1000");

@@ -19,7 +19,7 @@ const CHUNK: usize = 50_000;
 /// What `final/final.json` records.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FinalRecord {
-    /// The species trained (the last generation's best by training fitness).
+    /// The species trained (the last generation's best by fitness).
     pub id: String,
     /// Its generation.
     pub generation: usize,
@@ -131,6 +131,7 @@ impl Evolution {
                 ppo: self.cfg.ppo.clone(),
                 steps: CHUNK.min(rec.target_steps - rec.steps),
                 seed: super::run::seeded(self.cfg.seed, u64::MAX - 3, rec.steps as u64),
+                score: None,
             };
             let r = exec.run(std::slice::from_ref(&job), &|_| {}, &|_| {})?.pop().ok_or_else(|| lost_job(&job.id))?;
             append_metrics(&dir, rec.steps)?;

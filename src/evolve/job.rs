@@ -8,7 +8,7 @@
 use super::error::{EvolveError, executor_error, file_error};
 use crate::mjcf::Document;
 use crate::policy::net::NetKind;
-use crate::policy::train::{PpoConfig, Trainer};
+use crate::policy::train::{Acting, PpoConfig, Trainer, evaluate};
 use crate::policy::{GraphTensors, checkpoint, gnn::Aggregation};
 use crate::sim::{Species, TaskConfig, VecEnv};
 use serde::{Deserialize, Serialize};
@@ -34,6 +34,20 @@ pub struct Job {
     pub steps: usize,
     /// Seed of libtorch and the environments.
     pub seed: u64,
+    /// How the trained species is scored: `None`, the mean return of its last training episodes
+    /// (the paper's amortized fitness); else the mean action's return on these episodes.
+    #[serde(default)]
+    pub score: Option<Scoring>,
+}
+
+/// A deterministic score: the trained policy's mean action over `episodes` episodes from `seed`
+/// (the same seed for every species of a generation, so all face the same starts).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Scoring {
+    /// Episodes.
+    pub episodes: usize,
+    /// Seed of their initial states.
+    pub seed: u64,
 }
 
 /// What a job produced.
@@ -41,8 +55,13 @@ pub struct Job {
 pub struct JobResult {
     /// Species id.
     pub id: String,
-    /// Mean return of the last round of episodes (−∞ when invalid).
+    /// The score selection uses (−∞ when invalid): the mean-action return when the job asked for
+    /// a [`Scoring`], else `train_return`.
     pub fitness: f64,
+    /// Mean return of the last round of training episodes (sampled actions, the policy before
+    /// this job's last update).
+    #[serde(default)]
+    pub train_return: Option<f64>,
     /// Why the species is invalid, if it is.
     pub invalid: Option<String>,
     /// Environment steps used.
@@ -162,6 +181,7 @@ impl JobResult {
         JobResult {
             id: id.to_string(),
             fitness: f64::NEG_INFINITY,
+            train_return: None,
             invalid: Some(reason),
             steps: 0,
             updates: 0,
@@ -177,12 +197,16 @@ pub fn run_job(job: &Job) -> JobResult {
     let outcome =
         std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| train_species(job).map_err(|e| e.to_string())))
             .unwrap_or_else(|p| Err(format!("internal error: {}", panic_message(&p))));
-    let (fitness, invalid, steps, updates) = match outcome {
-        Ok(o) if o.fitness.is_finite() => (o.fitness, None, o.steps, o.updates),
-        Ok(o) => (f64::NEG_INFINITY, Some(o.invalid.unwrap_or_else(|| "no finite return".into())), o.steps, o.updates),
-        Err(e) => (f64::NEG_INFINITY, Some(e), 0, 0),
+    let (fitness, train_return, invalid, steps, updates) = match outcome {
+        Ok(o) if o.fitness.is_finite() => (o.fitness, o.train_return, None, o.steps, o.updates),
+        Ok(o) => {
+            let why = o.invalid.unwrap_or_else(|| "no finite return".into());
+            (f64::NEG_INFINITY, o.train_return, Some(why), o.steps, o.updates)
+        }
+        Err(e) => (f64::NEG_INFINITY, None, Some(e), 0, 0),
     };
-    JobResult { id: job.id.clone(), fitness, invalid, steps, updates, secs: t0.elapsed().as_secs_f64() }
+    let secs = t0.elapsed().as_secs_f64();
+    JobResult { id: job.id.clone(), fitness, train_return, invalid, steps, updates, secs }
 }
 
 fn panic_message(p: &Box<dyn std::any::Any + Send>) -> String {
@@ -191,6 +215,7 @@ fn panic_message(p: &Box<dyn std::any::Any + Send>) -> String {
 
 struct Outcome {
     fitness: f64,
+    train_return: Option<f64>,
     invalid: Option<String>,
     steps: usize,
     updates: usize,
@@ -199,7 +224,7 @@ struct Outcome {
 impl Outcome {
     /// A species that could not be trained at all.
     fn invalid(reason: String) -> Outcome {
-        Outcome { fitness: f64::NAN, invalid: Some(reason), steps: 0, updates: 0 }
+        Outcome { fitness: f64::NAN, train_return: None, invalid: Some(reason), steps: 0, updates: 0 }
     }
 }
 
@@ -244,19 +269,27 @@ fn train_species(job: &Job) -> Result<Outcome, EvolveError> {
             "kl": s.kl, "lr": s.lr, "policy_loss": s.policy_loss, "value_loss": s.value_loss, "exploded": s.exploded,
             "steps_per_s": s.steps as f64 / (s.rollout_secs + s.optimize_secs)});
         writeln!(log, "{line}").map_err(|e| file_error(&log_path, e))?;
+        let stop = |why: String| Outcome { fitness: f64::NAN, train_return: None, invalid: Some(why), steps, updates };
         if let Some(why) = &env.invalid {
-            return Ok(Outcome { fitness: f64::NAN, invalid: Some(why.clone()), steps, updates });
+            return Ok(stop(why.clone()));
         }
         if !(s.kl.is_finite() && s.value_loss.is_finite()) {
-            return Ok(Outcome { fitness: f64::NAN, invalid: Some("PPO diverged".into()), steps, updates });
+            return Ok(stop("PPO diverged".into()));
         }
     }
     trainer.cfg.steps_per_update = job.ppo.steps_per_update;
     checkpoint::save(&job.dir, &trainer, trained_before + steps, updates, &job.task)?;
     let last: Vec<f64> = env.episodes.iter().rev().filter(|e| !e.exploded).take(job.ppo.envs).map(|e| e.ret).collect();
-    let fitness = if last.is_empty() { f64::NAN } else { last.iter().sum::<f64>() / last.len() as f64 };
-    let invalid = last.is_empty().then(|| "no episode finished".to_string());
-    Ok(Outcome { fitness, invalid, steps, updates })
+    let train_return = (!last.is_empty()).then(|| last.iter().sum::<f64>() / last.len() as f64);
+    let Some(score) = job.score else {
+        let invalid = last.is_empty().then(|| "no episode finished".to_string());
+        return Ok(Outcome { fitness: train_return.unwrap_or(f64::NAN), train_return, invalid, steps, updates });
+    };
+    let r = evaluate(&mut trainer, &species, &job.task, score.episodes, score.seed, Acting::Mean);
+    let scored = steps + r.lengths.iter().sum::<usize>();
+    let fitness = r.returns.iter().sum::<f64>() / r.returns.len().max(1) as f64;
+    let invalid = r.invalid.or_else(|| r.returns.is_empty().then(|| "no episode finished".to_string()));
+    Ok(Outcome { fitness, train_return, invalid, steps: scored, updates })
 }
 
 /// Runs jobs somewhere and reports each result as it arrives.

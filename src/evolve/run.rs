@@ -6,7 +6,7 @@
 
 use super::config::{Pruning, RunConfig};
 use super::error::{EvolveError, file_error, lost_job};
-use super::job::{Executor, Job, JobResult};
+use super::job::{Executor, Job, JobResult, Scoring};
 use super::rundir::{BestEval, GenerationRecord, Lineage, RunDir, SpeciesRecord, save};
 use super::surrogate::Surrogate;
 use crate::mjcf::mutate::Mutation;
@@ -276,6 +276,7 @@ impl Evolution {
                 ppo: self.cfg.ppo.clone(),
                 steps: self.cfg.steps_per_generation,
                 seed: seeded(self.cfg.seed, g as u64 + 1, i as u64),
+                score: self.scoring(g),
             });
         }
         on(Event::GenerationStart { generation: g, species: jobs.len() });
@@ -292,6 +293,7 @@ impl Evolution {
                 born: m.born,
                 generation: g,
                 fitness: r.fitness.is_finite().then_some(r.fitness),
+                train_return: r.train_return,
                 invalid: r.invalid.clone(),
                 predicted: m.predicted,
                 policy_from: m.policy.as_ref().map(|p| p.owner.clone()),
@@ -314,6 +316,13 @@ impl Evolution {
             surrogate_loss,
             best_eval: best_eval.map(|(e, _)| e),
         })
+    }
+
+    /// How generation `g`'s species are scored: the mean action on `fitness_episodes` episodes from
+    /// one seed for all of them, or (0 episodes) by their training return.
+    fn scoring(&self, g: usize) -> Option<Scoring> {
+        let episodes = self.cfg.fitness_episodes;
+        (episodes > 0).then(|| Scoring { episodes, seed: seeded(self.cfg.seed, g as u64 + 1, u64::MAX - 2) })
     }
 
     /// The deterministic evaluation of the generation's best species and the environment steps it
@@ -635,6 +644,7 @@ mod tests {
             born,
             generation: 5,
             fitness: Some(fitness),
+            train_return: None,
             invalid: None,
             predicted: None,
             policy_from: None,

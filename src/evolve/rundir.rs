@@ -121,8 +121,12 @@ pub struct SpeciesRecord {
     pub born: usize,
     /// Generation of this evaluation.
     pub generation: usize,
-    /// Fitness (`None`: invalid).
+    /// Fitness (`None`: invalid): the mean-action score when the run scores species
+    /// (`fitness_episodes`), else the training return.
     pub fitness: Option<f64>,
+    /// Mean return of its last training episodes (sampled actions).
+    #[serde(default)]
+    pub train_return: Option<f64>,
     /// Why it is invalid.
     pub invalid: Option<String>,
     /// The surrogate's prediction when it was chosen.
