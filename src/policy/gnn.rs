@@ -109,6 +109,34 @@ fn obs_features(k: NodeKind) -> i64 {
     obs::features(k) as i64
 }
 
+/// The attribute block and the per-node row indices of [`GraphTensors`], from the nodes' counts and
+/// attributes per kind.
+fn blocks(counts: &[i64; 4], attrs: &[Tensor]) -> (Tensor, Tensor, Tensor) {
+    let widths: Vec<i64> = KINDS.iter().map(|&k| attr_features(k)).collect();
+    let total: i64 = widths.iter().sum::<i64>() + KINDS.len() as i64;
+    let parts: Vec<Tensor> = (0..KINDS.len())
+        .map(|ki| {
+            let block = Tensor::zeros([counts[ki], total], (Kind::Float, Device::Cpu));
+            let before: i64 = widths[..ki].iter().sum();
+            block.narrow(1, before, widths[ki]).copy_(&attrs[ki]);
+            let _ = block.narrow(1, total - KINDS.len() as i64 + ki as i64, 1).fill_(1.0);
+            block
+        })
+        .collect();
+    let slots: Vec<i64> = KINDS.iter().map(|&k| obs::features(k) as i64 + 1).collect();
+    let per_node: i64 = slots.iter().sum();
+    let (mut features, mut bias, mut p) = (Vec::new(), Vec::new(), 0i64);
+    for ki in 0..KINDS.len() {
+        let start: i64 = slots[..ki].iter().sum();
+        for _ in 0..counts[ki] {
+            features.extend((0..slots[ki] - 1).map(|f| p * per_node + start + f));
+            bias.push(p * per_node + start + slots[ki] - 1);
+            p += 1;
+        }
+    }
+    (Tensor::cat(&parts, 0), Tensor::from_slice(&features), Tensor::from_slice(&bias))
+}
+
 pub(crate) fn attr_features(k: NodeKind) -> i64 {
     (match k {
         NodeKind::Root => graph::ROOT_ATTRS,
@@ -139,6 +167,16 @@ pub struct GraphTensors {
     pub act_kind: Tensor,
     /// Hop distances between nodes along the graph's edges, `[N, N]` (unreachable: `N`).
     pub distance: Tensor,
+    /// Every node's A(u) in its kind's block of columns, then a one-hot of its kind (`[N, A + 4]`,
+    /// A the kinds' attribute widths summed): one product with the kinds' weights and biases side
+    /// by side embeds every node with its own kind's.
+    pub attr_block: Tensor,
+    /// Per node (network order) and observation feature of its kind: its row in a `[N · S, ·]`
+    /// stack of per-node blocks of `S = Σ_k (F_k + 1)` rows, where a kind-k node's rows are at
+    /// `Σ_{j<k} (F_j + 1)` and its bias row follows its `F_k` feature rows; `[Σ_k n_k F_k]`.
+    pub feature_rows: Tensor,
+    /// Per node, its bias row in the same stack, `[N]`.
+    pub bias_rows: Tensor,
 }
 
 impl GraphTensors {
@@ -180,9 +218,13 @@ impl GraphTensors {
             act_kind.push(kind_index(g.nodes[a.node].kind) as i64);
         }
         let distance = hop_distances(n, &src, &dst);
+        let (attr_block, feature_rows, bias_rows) = blocks(&counts, &attrs);
         GraphTensors {
             counts,
             attrs,
+            attr_block,
+            feature_rows,
+            bias_rows,
             distance: Tensor::from_slice(&distance).view([n as i64, n as i64]),
             src: Tensor::from_slice(&src),
             dst: Tensor::from_slice(&dst),
@@ -205,6 +247,9 @@ impl GraphTensors {
             act_index: self.act_index.shallow_clone(),
             act_kind: self.act_kind.shallow_clone(),
             distance: self.distance.shallow_clone(),
+            attr_block: self.attr_block.shallow_clone(),
+            feature_rows: self.feature_rows.shallow_clone(),
+            bias_rows: self.bias_rows.shallow_clone(),
         }
     }
 

@@ -92,23 +92,22 @@ impl Generated {
         Generated { first, hidden, width: h }
     }
 
-    /// The first layer for a graph's contexts: weights `[Σ_k n_k F_k, hidden]` for the nodes'
-    /// features and a bias `[hidden]`. Each node generates a weight row per feature and one bias
-    /// row; the bias rows multiply a constant 1, so they are summed here once rather than fed a
-    /// column of ones every step.
-    fn first_layer(&self, g: &GraphTensors, ctx: &[Tensor]) -> (Tensor, Tensor) {
-        let blocks: Vec<(Tensor, i64)> = (0..KINDS.len())
-            .filter(|&ki| g.counts[ki] > 0)
-            .map(|ki| {
-                let f = obs::features(KINDS[ki]) as i64;
-                (self.first[ki].forward(&ctx[ki]).view([g.counts[ki], f + 1, self.width]), f)
-            })
-            .collect();
-        let rows: i64 = blocks.iter().map(|(b, f)| b.size()[0] * (f + 1)).sum();
-        let scale = 1.0 / ((ctx[0].size()[1] as f64).sqrt() * (rows as f64).sqrt());
-        let w: Vec<Tensor> = blocks.iter().map(|(b, f)| b.narrow(1, 0, *f).reshape([-1, self.width])).collect();
-        let bias: Vec<Tensor> = blocks.iter().map(|(b, f)| b.select(1, *f)).collect();
-        (Tensor::cat(&w, 0) * scale, Tensor::cat(&bias, 0).sum_dim_intlist(0, false, Kind::Float) * scale)
+    /// The first layer for a graph's contexts `[N, d]`: weights `[Σ_k n_k F_k, hidden]` for the
+    /// nodes' features and a bias `[hidden]`. Each node generates a weight row per feature and one
+    /// bias row; the bias rows multiply a constant 1, so they are summed here once rather than fed
+    /// a column of ones every step. One product runs every node through every kind's generator
+    /// (a few times the arithmetic of one generator per kind, but a handful of operations instead
+    /// of dozens: on tensors this small, operations cost more than arithmetic), and the rows each
+    /// node's own kind generates are gathered from it.
+    fn first_layer(&self, g: &GraphTensors, ctx: &Tensor) -> (Tensor, Tensor) {
+        let ws: Vec<&Tensor> = self.first.iter().map(|l| &l.ws).collect();
+        let bs: Vec<&Tensor> = self.first.iter().filter_map(|l| l.bs.as_ref()).collect();
+        let all = ctx.matmul(&Tensor::cat(&ws, 0).transpose(0, 1)) + Tensor::cat(&bs, 0);
+        let all = all.view([-1, self.width]);
+        let rows = g.feature_rows.size()[0] + g.bias_rows.size()[0];
+        let scale = 1.0 / ((ctx.size()[1] as f64).sqrt() * (rows as f64).sqrt());
+        let bias = all.index_select(0, &g.bias_rows).sum_dim_intlist(0, false, Kind::Float);
+        (all.index_select(0, &g.feature_rows) * scale, bias * scale)
     }
 
     /// The last hidden layer's output `[B, hidden]` for flat features `[B, D]`.
@@ -157,16 +156,22 @@ impl Contexts {
         Contexts { embed: embed.collect(), trunk, fourier: config.fourier > 0.0 }
     }
 
-    /// The node contexts of a graph, per kind `[n_k, d]`.
-    fn of(&self, g: &GraphTensors) -> Vec<Tensor> {
-        let act = |x: Tensor| if self.fourier { x.sin() } else { x.tanh() };
-        let tokens: Vec<Tensor> =
-            (0..KINDS.len()).map(|ki| act(self.embed[ki].forward(&g.attrs[ki])).unsqueeze(0)).collect();
-        let all = match &self.trunk {
-            Some(t) => t.forward(g, &tokens).squeeze_dim(0),
-            None => Tensor::cat(&tokens, 1).squeeze_dim(0),
-        };
-        all.split_with_sizes(g.counts.as_slice(), 0)
+    /// The node contexts of a graph, `[N, d]` in network node order. The kinds' embeddings are
+    /// one product: the attribute block against their weights and biases side by side.
+    fn of(&self, g: &GraphTensors) -> Tensor {
+        let mut parts: Vec<&Tensor> = self.embed.iter().map(|l| &l.ws).collect();
+        let biases: Vec<Tensor> = self.embed.iter().filter_map(|l| l.bs.as_ref()).map(|b| b.unsqueeze(1)).collect();
+        parts.extend(biases.iter());
+        let x = g.attr_block.matmul(&Tensor::cat(&parts, 1).transpose(0, 1));
+        let tokens = if self.fourier { x.sin() } else { x.tanh() };
+        match &self.trunk {
+            Some(t) => {
+                let per_kind: Vec<Tensor> =
+                    tokens.split_with_sizes(g.counts.as_slice(), 0).iter().map(|t| t.unsqueeze(0)).collect();
+                t.forward(g, &per_kind).squeeze_dim(0)
+            }
+            None => tokens,
+        }
     }
 }
 
@@ -232,13 +237,12 @@ impl GraphHyperNet {
 
     /// The policy's node contexts of a graph, `[N, d]` in network node order.
     pub fn contexts(&self, g: &GraphTensors) -> Tensor {
-        Tensor::cat(&self.context.of(g), 0)
+        self.context.of(g)
     }
 
     /// The weights a graph's contexts generate.
     pub fn generate(&self, g: &GraphTensors) -> Generation {
-        let ctx = self.context.of(g);
-        let all = Tensor::cat(&ctx, 0);
+        let all = self.context.of(g);
         let h = self.config.hidden;
         let driving = all.index_select(0, &g.act_nodes);
         let width = self.config.context_width as f64;
@@ -246,10 +250,10 @@ impl GraphHyperNet {
         let log_std = (self.out_std.forward(&driving) / width).view([-1]).index_select(0, &g.act_index)
             + self.config.init_log_std;
         Generation {
-            policy_first: self.policy.first_layer(g, &ctx),
+            policy_first: self.policy.first_layer(g, &all),
             value_first: match &self.value_context {
                 Some(c) => self.value.first_layer(g, &c.of(g)),
-                None => self.value.first_layer(g, &ctx),
+                None => self.value.first_layer(g, &all),
             },
             out_w: per.narrow(1, 0, h).transpose(0, 1),
             out_b: per.select(1, h),
@@ -298,5 +302,53 @@ impl GraphHyperNet {
     /// One step for a batch; `hidden` is passed through.
     pub fn step(&self, g: &GraphTensors, obs: &[Tensor], hidden: &Tensor) -> Step {
         self.step_with(&self.generate(g), obs, hidden)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mjcf::Document;
+    use crate::sim::{Species, TaskConfig};
+
+    /// The contexts by one embedding per kind: the definition the batched product must match.
+    fn contexts_per_kind(c: &Contexts, g: &GraphTensors) -> Tensor {
+        let tokens: Vec<Tensor> = (0..KINDS.len()).map(|ki| c.embed[ki].forward(&g.attrs[ki]).sin()).collect();
+        Tensor::cat(&tokens, 0)
+    }
+
+    /// The first layer by one generator per kind.
+    fn first_layer_per_kind(net: &Generated, g: &GraphTensors, ctx: &Tensor) -> (Tensor, Tensor) {
+        let ctx = ctx.split_with_sizes(g.counts.as_slice(), 0);
+        let (mut w, mut b, mut rows) = (Vec::new(), Vec::new(), 0);
+        for (ki, &k) in KINDS.iter().enumerate().filter(|(ki, _)| g.counts[*ki] > 0) {
+            let f = obs::features(k) as i64;
+            let block = net.first[ki].forward(&ctx[ki]).view([g.counts[ki], f + 1, net.width]);
+            rows += g.counts[ki] * (f + 1);
+            w.push(block.narrow(1, 0, f).reshape([-1, net.width]));
+            b.push(block.select(1, f));
+        }
+        let scale = 1.0 / ((ctx[0].size()[1] as f64).sqrt() * (rows as f64).sqrt());
+        (Tensor::cat(&w, 0) * scale, Tensor::cat(&b, 0).sum_dim_intlist(0, false, Kind::Float) * scale)
+    }
+
+    fn close(a: &Tensor, b: &Tensor) -> bool {
+        a.size() == b.size() && f64::try_from((a - b).abs().max()).unwrap() < 1e-5
+    }
+
+    #[test]
+    fn batched_generation_matches_one_generator_per_kind() {
+        for (robot, task) in [("cheetah", "cheetah"), ("walker", "walker"), ("fish", "fish")] {
+            let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets").join(format!("{robot}.xml"));
+            let s = Species::new(&Document::load(&path).unwrap(), &TaskConfig::named(task, None).unwrap()).unwrap();
+            let g = GraphTensors::new(&s.graph, super::super::gnn::Aggregation::Mean);
+            let vs = nn::VarStore::new(Device::Cpu);
+            let net = GraphHyperNet::new(&vs.root(), HyperConfig::default());
+            let ctx = net.context.of(&g);
+            assert!(close(&ctx, &contexts_per_kind(&net.context, &g)), "{robot}: contexts");
+            let (w, b) = net.policy.first_layer(&g, &ctx);
+            let (w0, b0) = first_layer_per_kind(&net.policy, &g, &ctx);
+            assert!(close(&w, &w0) && close(&b, &b0), "{robot}: first layer");
+        }
     }
 }
