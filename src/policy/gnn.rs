@@ -123,15 +123,13 @@ fn blocks(counts: &[i64; 4], attrs: &[Tensor]) -> (Tensor, Tensor, Tensor) {
             block
         })
         .collect();
-    let slots: Vec<i64> = KINDS.iter().map(|&k| obs::features(k) as i64 + 1).collect();
-    let per_node: i64 = slots.iter().sum();
-    let (mut features, mut bias, mut p) = (Vec::new(), Vec::new(), 0i64);
-    for ki in 0..KINDS.len() {
-        let start: i64 = slots[..ki].iter().sum();
+    let (mut features, mut bias, mut row) = (Vec::new(), Vec::new(), 0i64);
+    for (ki, &k) in KINDS.iter().enumerate() {
+        let f = obs::features(k) as i64;
         for _ in 0..counts[ki] {
-            features.extend((0..slots[ki] - 1).map(|f| p * per_node + start + f));
-            bias.push(p * per_node + start + slots[ki] - 1);
-            p += 1;
+            features.extend(row..row + f);
+            bias.push(row + f);
+            row += f + 1;
         }
     }
     (Tensor::cat(&parts, 0), Tensor::from_slice(&features), Tensor::from_slice(&bias))
@@ -171,9 +169,9 @@ pub struct GraphTensors {
     /// A the kinds' attribute widths summed): one product with the kinds' weights and biases side
     /// by side embeds every node with its own kind's.
     pub attr_block: Tensor,
-    /// Per node (network order) and observation feature of its kind: its row in a `[N · S, ·]`
-    /// stack of per-node blocks of `S = Σ_k (F_k + 1)` rows, where a kind-k node's rows are at
-    /// `Σ_{j<k} (F_j + 1)` and its bias row follows its `F_k` feature rows; `[Σ_k n_k F_k]`.
+    /// Per node (network order) and observation feature of its kind: its row in the stack of
+    /// every node's block of `F_k + 1` rows (its features' rows, then its bias row), in network
+    /// order; `[Σ_k n_k F_k]`.
     pub feature_rows: Tensor,
     /// Per node, its bias row in the same stack, `[N]`.
     pub bias_rows: Tensor,

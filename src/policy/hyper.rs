@@ -95,17 +95,17 @@ impl Generated {
     /// The first layer for a graph's contexts `[N, d]`: weights `[Σ_k n_k F_k, hidden]` for the
     /// nodes' features and a bias `[hidden]`. Each node generates a weight row per feature and one
     /// bias row; the bias rows multiply a constant 1, so they are summed here once rather than fed
-    /// a column of ones every step. One product runs every node through every kind's generator
-    /// (a few times the arithmetic of one generator per kind, but a handful of operations instead
-    /// of dozens: on tensors this small, operations cost more than arithmetic), and the rows each
-    /// node's own kind generates are gathered from it.
+    /// a column of ones every step. Each kind's generator runs on its nodes' contexts; the weight
+    /// and bias rows are then gathered from the stack of their outputs by precomputed indices
+    /// (two operations, not a narrow, reshape and select per kind).
     fn first_layer(&self, g: &GraphTensors, ctx: &Tensor) -> (Tensor, Tensor) {
-        let ws: Vec<&Tensor> = self.first.iter().map(|l| &l.ws).collect();
-        let bs: Vec<&Tensor> = self.first.iter().filter_map(|l| l.bs.as_ref()).collect();
-        let all = ctx.matmul(&Tensor::cat(&ws, 0).transpose(0, 1)) + Tensor::cat(&bs, 0);
-        let all = all.view([-1, self.width]);
-        let rows = g.feature_rows.size()[0] + g.bias_rows.size()[0];
-        let scale = 1.0 / ((ctx.size()[1] as f64).sqrt() * (rows as f64).sqrt());
+        let per_kind = ctx.split_with_sizes(g.counts.as_slice(), 0);
+        let blocks: Vec<Tensor> = (0..KINDS.len())
+            .filter(|&ki| g.counts[ki] > 0)
+            .map(|ki| self.first[ki].forward(&per_kind[ki]).view([-1, self.width]))
+            .collect();
+        let all = Tensor::cat(&blocks, 0);
+        let scale = 1.0 / ((ctx.size()[1] as f64).sqrt() * (all.size()[0] as f64).sqrt());
         let bias = all.index_select(0, &g.bias_rows).sum_dim_intlist(0, false, Kind::Float);
         (all.index_select(0, &g.feature_rows) * scale, bias * scale)
     }
