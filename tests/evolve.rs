@@ -442,3 +442,25 @@ fn lineage_is_typed_in_records_and_reads_the_text_of_older_runs() {
     assert_eq!(serde_json::from_str::<Lineage>("\"random\"").unwrap(), Lineage::Random);
     assert_eq!(typed.to_string(), "add-graph (mirrored) on thigh");
 }
+
+#[test]
+fn initial_limbs_make_a_first_population_of_several_sizes() {
+    let dir = tempdir();
+    let bodies = |out: &str, extra: &[&str]| -> Vec<usize> {
+        ok(&mut evolve(dir.path(), out, &[&["--generations", "1"][..], extra].concat()));
+        let gen0 = dir.path().join(out).join("generations/0");
+        let mut n: Vec<usize> = generations(&dir.path().join(out))[0]
+            .species
+            .iter()
+            .map(|s| std::fs::read_to_string(gen0.join(&s.id).join("species.xml")).unwrap().matches("<body").count())
+            .collect();
+        n.sort();
+        n
+    };
+    let one = bodies("one", &["--initial-mutations", "1"]);
+    assert!(one.iter().all(|&n| n == 2), "one limb on the root: {one:?}");
+    let many = bodies("many", &["--initial-mutations", "1", "--initial-limbs", "4"]);
+    assert!(many.iter().all(|&n| n >= 2) && many.iter().any(|&n| n >= 3), "1 to 4 growths: {many:?}");
+    let o = evolve(dir.path(), "none", &["--generations", "1", "--initial-limbs", "0"]).output().unwrap();
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("--initial-limbs"));
+}

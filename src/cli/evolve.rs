@@ -277,6 +277,11 @@ pub struct EvolveArgs {
     /// Most mutations applied to the template's root to make an initial random graph.
     #[arg(long, default_value_t = 3)]
     pub initial_mutations: usize,
+    /// Most limbs grown on the template's root for an initial random graph, before its random
+    /// mutations: each graph draws 1 to N growths (add-node or add-graph), so the first
+    /// population spans sizes instead of being mostly a root with one limb.
+    #[arg(long, default_value_t = 1)]
+    pub initial_limbs: usize,
     /// Search settings.
     #[command(flatten)]
     pub search: SearchArgs,
@@ -342,6 +347,7 @@ impl SearchArgs {
             steps_per_generation,
             reset_every: self.reset_every,
             initial_mutations,
+            initial_limbs: 1,
             keep_topology,
             workers: self.workers.unwrap_or_else(default_workers),
             seed: self.seed,
@@ -378,7 +384,9 @@ pub fn run_evolve(a: EvolveArgs) -> Result<i32> {
     let tpl = crate::templates::get(&a.task)
         .with_context(|| format!("unknown task '{}': evolve grows creatures of fish, walker or cheetah", a.task))?;
     let task = a.search.task_config(&a.task)?;
-    let cfg = a.search.config(task, a.initial_mutations, false)?;
+    let mut cfg = a.search.config(task, a.initial_mutations, false)?;
+    cfg.initial_limbs = a.initial_limbs;
+    cfg.check()?;
     let evo = Evolution::create(dir, cfg, tpl.space()?, tpl.document()?, false)?;
     drive(evo, &a.search)
 }

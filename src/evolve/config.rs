@@ -7,6 +7,10 @@ use crate::policy::train::PpoConfig;
 use crate::sim::TaskConfig;
 use serde::{Deserialize, Serialize};
 
+fn one() -> usize {
+    1
+}
+
 fn eval_episodes() -> usize {
     2
 }
@@ -110,6 +114,10 @@ pub struct RunConfig {
     pub reset_every: Option<usize>,
     /// Mutations applied to the template to make an initial random graph (at most).
     pub initial_mutations: usize,
+    /// Most growths (add-node, add-graph) of the template for an initial random graph: each draws
+    /// 1 to this many, before its random mutations.
+    #[serde(default = "one")]
+    pub initial_limbs: usize,
     /// Only Pert-Graph (fine-tuning with the topology kept).
     pub keep_topology: bool,
     /// Species trained at once (one libtorch thread each).
@@ -196,6 +204,9 @@ impl RunConfig {
         }
         if !(self.final_fraction.is_finite() && (0.0..=0.95).contains(&self.final_fraction)) {
             return fail("--final-fraction must be in 0..=0.95");
+        }
+        if !(1..=64).contains(&self.initial_limbs) {
+            return fail("--initial-limbs must be in 1..=64");
         }
         if self.fitness_episodes > 1000 {
             return fail("--fitness-episodes must be at most 1000");

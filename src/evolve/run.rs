@@ -199,9 +199,20 @@ impl Evolution {
         self.cfg.generations.is_some_and(|g| gens >= g) || self.cfg.search_budget().is_some_and(|b| steps >= b)
     }
 
+    /// A random graph of the template: a limb on its root, up to `initial_limbs − 1` more growths
+    /// (add-node or add-graph, as long as one fits), then up to `initial_mutations − 1` random
+    /// mutations.
     fn random_graph(&self, rng: &mut ChaCha8Rng) -> Result<Document, EvolveError> {
         let first = Request { op: Some(Op::AddNode), ..Default::default() };
-        let (doc, _) = self.mutate(&self.start, first, rng)?;
+        let (mut doc, _) = self.mutate(&self.start, first, rng)?;
+        let more = if self.cfg.initial_limbs > 1 { rng.random_range(0..self.cfg.initial_limbs) } else { 0 };
+        for _ in 0..more {
+            let op = if rng.random_bool(0.5) { Op::AddNode } else { Op::AddGraph };
+            match self.mutate(&doc, Request { op: Some(op), ..Default::default() }, rng) {
+                Ok((grown, _)) => doc = grown,
+                Err(_) => break,
+            }
+        }
         let extra = rng.random_range(0..self.cfg.initial_mutations.max(1));
         let (doc, _) = mutate_chain_plausibly(&doc, &self.space, Request::default(), extra, &self.cfg.task, rng)?;
         Ok(doc)
