@@ -48,7 +48,8 @@ fn an_evolution_run_records_fitness_genealogy_and_the_best_creature() {
     let rrd = run.join("run.rrd");
     assert!(rerun_cli(&["rrd", "verify"], &rrd).contains("1 file verified"));
     let printed = rerun_cli(&["rrd", "print", "--verbose"], &rrd);
-    for what in ["/fitness/best", "/fitness/mean", "GraphNodes", "GraphEdges", "/best/", "Ellipsoids3D", "/fluid"] {
+    let scalars = ["/fitness/best", "/fitness/mean", "/fitness/best_train_return", "/fitness/best_mean_action"];
+    for what in scalars.into_iter().chain(["GraphNodes", "GraphEdges", "/best/", "Ellipsoids3D", "/fluid"]) {
         assert!(printed.contains(what), "run.rrd lacks {what}");
     }
     let tables = rerun_cli(&["rrd", "print", "-vvv"], &rrd);

@@ -250,7 +250,8 @@ pub fn log_replay(
     Ok(env.episodes.first().map_or(f64::NAN, |e| e.ret))
 }
 
-/// Logs one generation: fitness scalars, the surrogate's predictions against the measured
+/// Logs one generation: fitness scalars (best, mean and worst fitness, the best training return,
+/// the best species' mean-action evaluation), the surrogate's predictions against the measured
 /// fitness of the children, and the genealogy so far as a graph.
 pub fn log_generation(rec: &rerun::RecordingStream, history: &[GenerationRecord]) -> Result<(), VizError> {
     let Some(last) = history.last() else { return Ok(()) };
@@ -260,6 +261,13 @@ pub fn log_generation(rec: &rerun::RecordingStream, history: &[GenerationRecord]
         for (name, v) in [("best", best), ("mean", mean), ("worst", worst)] {
             rec.log(format!("fitness/{name}"), &rerun::Scalars::new([v]))?;
         }
+    }
+    let train = last.species.iter().filter_map(|s| s.train_return).fold(f64::NEG_INFINITY, f64::max);
+    if train.is_finite() {
+        rec.log("fitness/best_train_return", &rerun::Scalars::new([train]))?;
+    }
+    if let Some(e) = &last.best_eval {
+        rec.log("fitness/best_mean_action", &rerun::Scalars::new([e.mean_return]))?;
     }
     let kids: Vec<_> = last.species.iter().filter(|s| s.predicted.is_some() && s.born == last.generation).collect();
     if !kids.is_empty() {
