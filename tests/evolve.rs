@@ -67,7 +67,7 @@ fn nge_writes_the_run_directory_with_lineage_and_shared_policies() {
             assert!(d.join("species.xml").is_file());
             if s.fitness.is_some() {
                 assert!(d.join("policy.safetensors").is_file() && d.join("stats.json").is_file());
-                assert!(s.train_return.is_some(), "the training return is kept beside the score: {s:?}");
+                assert_eq!(s.fitness, s.train_return, "unscored, the fitness is the training return: {s:?}");
                 // Only the last generation's optimizer states are kept: nothing reads older ones.
                 let last = rec.generation == gens.len() - 1;
                 assert_eq!(d.join("optimizer.safetensors").is_file(), last, "{}", d.display());
@@ -368,7 +368,7 @@ fn presets_set_every_default_and_flags_override_them() {
     assert_eq!(fast["steps_per_generation"].as_integer(), Some(2000));
     assert!(fast.get("net").is_none(), "nge's own network: the hypernetwork");
     assert_eq!(fast["final_fraction"].as_float(), Some(0.5), "half the budget trains the best design");
-    assert_eq!(fast["fitness_episodes"].as_integer(), Some(1), "species are scored by their mean action");
+    assert_eq!(fast["fitness_episodes"].as_integer(), Some(0), "the paper's amortized fitness");
     let gens = generations(&dir.path().join("fast"));
     let eval = gens[0].best_eval.as_ref().expect("the best species is evaluated with its mean action");
     assert_eq!(eval.returns.len(), 2);
@@ -383,7 +383,18 @@ fn presets_set_every_default_and_flags_override_them() {
     assert_eq!(reference["ppo"]["epochs"].as_integer(), Some(10));
     assert_eq!(reference["task"]["episode_steps"].as_integer(), Some(50), "the file overrides the preset");
     assert_eq!(reference["final_fraction"].as_float(), Some(0.0));
-    assert_eq!(reference["fitness_episodes"].as_integer(), Some(0), "the paper's amortized fitness");
+    assert_eq!(reference["fitness_episodes"].as_integer(), Some(0));
+    // Scored species: the fitness is a mean-action score, the training return kept beside it,
+    // the scoring's episodes counted in the generation's steps.
+    let scored = run("scored", &[&["--fitness-episodes", "2"][..], &small].concat());
+    assert_eq!(scored["fitness_episodes"].as_integer(), Some(2));
+    let first = &generations(&dir.path().join("scored"))[0];
+    let trained: usize = 3 * 100;
+    assert_eq!(
+        first.steps as usize,
+        trained + first.species.iter().filter(|s| s.fitness.is_some()).count() * 2 * 50 + 2 * 50
+    );
+    assert!(first.species.iter().all(|s| s.fitness.is_none() || s.train_return.is_some()));
 }
 
 #[test]

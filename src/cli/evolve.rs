@@ -17,12 +17,11 @@ pub enum Preset {
     /// The settings that measured best on this machine (docs/BENCHMARKS.md): the graph
     /// hypernetwork, 16 species of 4 environments, 250-step episodes, one PPO update of 2000
     /// steps (minibatch 512, 4 epochs) per species and generation, and half the budget kept for
-    /// training the best design at the end; each species is scored by its mean action on one
-    /// episode after its update.
+    /// training the best design at the end.
     Fast,
     /// The reference implementation's: NerveNet++, 64 species of 8 environments, 1000-step
     /// episodes, 16000 steps per species and generation in updates of 2000 (minibatch 64, 10
-    /// epochs), no final training, the training return as fitness.
+    /// epochs), no final training.
     Reference,
 }
 
@@ -49,7 +48,7 @@ impl Preset {
                 ppo: PpoConfig { minibatch: 512, epochs: 4, ..PpoConfig::default() },
                 net: None,
                 final_fraction: 0.5,
-                fitness_episodes: 1,
+                fitness_episodes: 0,
             },
             Preset::Reference => PresetValues {
                 population: 64,
@@ -83,11 +82,12 @@ pub struct SearchArgs {
     /// best species; 0 turns it off.
     #[arg(long, default_value_t = 2)]
     pub eval_episodes: usize,
-    /// Fitness of every species: its trained policy's mean action on this many episodes (one
-    /// seed per generation, the same for all species), counted in the budget; 0: the mean return
-    /// of its last training episodes (the paper's amortized fitness, which measures the sampled
-    /// policy before its update and ranks a newborn body below its parent while its mean action
-    /// does as well) [default: the preset's, 1 / 0].
+    /// Score every species by its trained policy's mean action on this many episodes (one seed
+    /// per generation, the same for all species), counted in the budget, instead of the mean
+    /// return of its last training episodes (0, the paper's amortized fitness; it rates the
+    /// sampled policy before its update, so a newborn body that walks as well as its parent with
+    /// the mean action scores below it while it explores). Measured at 5M steps, 1 did not beat
+    /// 0 (docs/RESULTS.md) [default: 0].
     #[arg(long)]
     pub fitness_episodes: Option<usize>,
     /// The method: nge, or a baseline of the paper (rgs, ess-sims, ess-sims-af, ess-gm-uc,
