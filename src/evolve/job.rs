@@ -281,15 +281,21 @@ fn train_species(job: &Job) -> Result<Outcome, EvolveError> {
     checkpoint::save(&job.dir, &trainer, trained_before + steps, updates, &job.task)?;
     let last: Vec<f64> = env.episodes.iter().rev().filter(|e| !e.exploded).take(job.ppo.envs).map(|e| e.ret).collect();
     let train_return = (!last.is_empty()).then(|| last.iter().sum::<f64>() / last.len() as f64);
-    let Some(score) = job.score else {
-        let invalid = last.is_empty().then(|| "no episode finished".to_string());
-        return Ok(Outcome { fitness: train_return.unwrap_or(f64::NAN), train_return, invalid, steps, updates });
-    };
-    let r = evaluate(&mut trainer, &species, &job.task, score.episodes, score.seed, Acting::Mean);
-    let scored = steps + r.lengths.iter().sum::<usize>();
+    let invalid = train_return.is_none().then(|| "no episode finished".to_string());
+    let trained = Outcome { fitness: train_return.unwrap_or(f64::NAN), train_return, invalid, steps, updates };
+    Ok(match job.score {
+        Some(score) if trained.invalid.is_none() => scored(&mut trainer, &species, &job.task, score, trained),
+        _ => trained,
+    })
+}
+
+/// A trained species' outcome with its fitness the mean action's return on the scoring
+/// episodes, their steps added.
+fn scored(trainer: &mut Trainer, species: &Species, task: &TaskConfig, score: Scoring, trained: Outcome) -> Outcome {
+    let r = evaluate(trainer, species, task, score.episodes, score.seed, Acting::Mean);
     let fitness = r.returns.iter().sum::<f64>() / r.returns.len().max(1) as f64;
     let invalid = r.invalid.or_else(|| r.returns.is_empty().then(|| "no episode finished".to_string()));
-    Ok(Outcome { fitness, train_return, invalid, steps: scored, updates })
+    Outcome { fitness, invalid, steps: trained.steps + r.lengths.iter().sum::<usize>(), ..trained }
 }
 
 /// Runs jobs somewhere and reports each result as it arrives.
