@@ -1,20 +1,30 @@
 //! Stepping allocates nothing: a counting global allocator watches 200 VecEnv steps (no episode
-//! ends in between, which record the finished episode).
+//! ends in between, which record the finished episode). It counts the stepping thread's
+//! allocations only: the test harness's own threads allocate when they please (a loaded machine
+//! once moved 3 of theirs into the window).
 
 mod common;
 use common::*;
 use nge::mjcf::Document;
 use nge::sim::{Species, TaskConfig, VecEnv};
 use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 struct Counting;
 static ALLOCS: AtomicUsize = AtomicUsize::new(0);
 
+thread_local! {
+    /// Whether this thread's allocations are counted (a const initializer: no allocation).
+    static COUNTED: Cell<bool> = const { Cell::new(false) };
+}
+
 // SAFETY: forwards to the system allocator and only counts.
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        if COUNTED.with(Cell::get) {
+            ALLOCS.fetch_add(1, Ordering::Relaxed);
+        }
         // SAFETY: same contract as the caller's.
         unsafe { System.alloc(layout) }
     }
@@ -43,11 +53,13 @@ fn stepping_allocates_nothing() {
         let mut env = VecEnv::new(&s, &task, 4, 0);
         let actions = vec![0.3f32; env.envs() * env.nu()];
         env.step(&actions);
+        COUNTED.with(|c| c.set(true));
         let before = ALLOCS.load(Ordering::Relaxed);
         for _ in 0..200 {
             env.step(&actions);
         }
         let after = ALLOCS.load(Ordering::Relaxed);
+        COUNTED.with(|c| c.set(false));
         assert_eq!(after - before, 0, "{}: {} allocations in 200 steps", path.display(), after - before);
     }
 }
