@@ -318,7 +318,14 @@ impl SearchArgs {
         Ok(task)
     }
 
-    fn config(&self, task: TaskConfig, initial_mutations: usize, keep_topology: bool) -> Result<RunConfig> {
+    /// The run's settings; `initial_mutations` and `initial_limbs` make evolve's random graphs.
+    fn config(
+        &self,
+        task: TaskConfig,
+        initial_mutations: usize,
+        initial_limbs: usize,
+        keep_topology: bool,
+    ) -> Result<RunConfig> {
         let preset = self.preset.values();
         let envs = self.envs.unwrap_or(preset.envs);
         super::ensure_usage((1..=4096).contains(&envs), "--envs must be in 1..=4096")?;
@@ -347,7 +354,7 @@ impl SearchArgs {
             steps_per_generation,
             reset_every: self.reset_every,
             initial_mutations,
-            initial_limbs: 1,
+            initial_limbs,
             keep_topology,
             workers: self.workers.unwrap_or_else(default_workers),
             seed: self.seed,
@@ -384,9 +391,7 @@ pub fn run_evolve(a: EvolveArgs) -> Result<i32> {
     let tpl = crate::templates::get(&a.task)
         .with_context(|| format!("unknown task '{}': evolve grows creatures of fish, walker or cheetah", a.task))?;
     let task = a.search.task_config(&a.task)?;
-    let mut cfg = a.search.config(task, a.initial_mutations, false)?;
-    cfg.initial_limbs = a.initial_limbs;
-    cfg.check()?;
+    let cfg = a.search.config(task, a.initial_mutations, a.initial_limbs, false)?;
     let evo = Evolution::create(dir, cfg, tpl.space()?, tpl.document()?, false)?;
     drive(evo, &a.search)
 }
@@ -410,7 +415,7 @@ pub fn run_finetune(a: FinetuneArgs) -> Result<i32> {
             DesignSpace::infer(&doc, &view, &BodyGraph::build(&doc, &view)?)?
         }
     };
-    let cfg = a.search.config(task, 0, a.keep_topology)?;
+    let cfg = a.search.config(task, 0, 1, a.keep_topology)?;
     let evo = Evolution::create(dir, cfg, space, doc, true)?;
     drive(evo, &a.search)
 }

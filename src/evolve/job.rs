@@ -293,7 +293,7 @@ fn train_species(job: &Job) -> Result<Outcome, EvolveError> {
 /// episodes, their steps added.
 fn scored(trainer: &mut Trainer, species: &Species, task: &TaskConfig, score: Scoring, trained: Outcome) -> Outcome {
     let r = evaluate(trainer, species, task, score.episodes, score.seed, Acting::Mean);
-    let fitness = r.returns.iter().sum::<f64>() / r.returns.len().max(1) as f64;
+    let fitness = r.mean_return();
     let invalid = r.invalid.or_else(|| r.returns.is_empty().then(|| "no episode finished".to_string()));
     Outcome { fitness, invalid, steps: trained.steps + r.lengths.iter().sum::<usize>(), ..trained }
 }

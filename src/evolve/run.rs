@@ -358,7 +358,7 @@ impl Evolution {
         let doc = Document::load(&d.join("species.xml")).ok()?;
         let sim = crate::sim::Species::new(&doc, &self.cfg.task).ok()?;
         let r = crate::policy::train::evaluate(&mut trainer, &sim, &self.cfg.task, episodes, seed, Acting::Mean);
-        let mean_return = r.returns.iter().sum::<f64>() / r.returns.len().max(1) as f64;
+        let mean_return = r.mean_return();
         let used = r.lengths.iter().sum();
         let id = d.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default();
         Some((BestEval { id, mean_return, returns: r.returns, seed }, used))

@@ -45,6 +45,11 @@ impl RolloutResult {
             exploded: eps.iter().filter(|e| e.exploded).count(),
         }
     }
+
+    /// The mean return of the episodes (0 when there are none).
+    pub fn mean_return(&self) -> f64 {
+        self.returns.iter().sum::<f64>() / self.returns.len().max(1) as f64
+    }
 }
 
 /// Most environments one rollout round steps in lockstep (memory stays bounded for any count).
