@@ -24,7 +24,10 @@ fn evolve(dir: &Path, out: &str, extra: &[&str]) -> Command {
     let short = short_task(dir);
     c.args(["evolve", "--task", "fish", "--population", "4", "--envs", "2", "--steps-per-generation", "200"]);
     c.args(["--task-config", short.to_str().unwrap(), "--out", dir.join(out).to_str().unwrap()]);
-    c.args(["--minibatch", "100", "--epochs", "2", "--workers", "2"]);
+    c.args(["--minibatch", "100", "--epochs", "2"]);
+    if !extra.contains(&"--workers") {
+        c.args(["--workers", "2"]);
+    }
     if !extra.contains(&"--final-fraction") && !extra.contains(&"--resume") {
         c.args(["--final-fraction", "0"]);
     }
@@ -440,6 +443,89 @@ fn the_best_design_is_trained_with_the_rest_of_the_budget_and_exported() {
         std::fs::read(pol.join("policy.safetensors")).unwrap(),
         std::fs::read(run.join("final/policy.safetensors")).unwrap()
     );
+}
+
+#[test]
+fn the_final_training_screens_the_best_designs_and_trains_the_one_that_learns_best() {
+    let dir = tempdir();
+    let run = dir.path().join("run");
+    let args = ["--budget-steps", "6000", "--final-fraction", "0.5", "--final-candidates", "3", "--json"];
+    let v: serde_json::Value = serde_json::from_str(&ok(&mut evolve(dir.path(), "run", &args))).unwrap();
+    let gens = generations(&run);
+    let last = gens.last().unwrap();
+    let read = || -> nge::evolve::FinalRecord {
+        serde_json::from_str(&std::fs::read_to_string(run.join("final/final.json")).unwrap()).unwrap()
+    };
+    let f = read();
+    assert!(f.complete() && f.stopped.is_none(), "{f:?}");
+    // The candidates are the generation's best by fitness, best first.
+    let mut ranked: Vec<_> = last.species.iter().filter(|s| s.fitness.is_some()).collect();
+    ranked.sort_by(|a, b| b.fitness.partial_cmp(&a.fitness).unwrap());
+    let ids: Vec<&str> = f.screened.iter().map(|c| c.id.as_str()).collect();
+    let best: Vec<&str> = ranked.iter().take(3).map(|s| s.id.as_str()).collect();
+    assert_eq!(ids, best, "{f:?}");
+    // Each trained an equal share of a fifth of the phase, from its own search policy.
+    let phase = 6000 - last.steps_total as usize;
+    for c in &f.screened {
+        assert!(c.steps > 0 && c.steps.abs_diff(phase / 5 / 3) <= 2 * 2, "{c:?}");
+        let stats: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(run.join("screen").join(&c.id).join("stats.json")).unwrap())
+                .unwrap();
+        let own: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(run.join(format!("generations/{}/{}/stats.json", last.generation, c.id))).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(stats["steps"].as_u64().unwrap(), own["steps"].as_u64().unwrap() + c.steps as u64);
+        assert!(c.eval.is_some_and(f64::is_finite) && c.eval_steps > 0, "{c:?}");
+    }
+    // The winner is the candidate whose mean action was best, trained on with the rest.
+    let won = f.screened.iter().max_by(|a, b| a.eval.partial_cmp(&b.eval).unwrap()).unwrap();
+    assert_eq!(f.id, won.id);
+    assert_eq!(
+        f.base_steps,
+        f.screened.iter().find(|c| c.id == f.id).unwrap().steps + {
+            let own: serde_json::Value = serde_json::from_str(
+                &std::fs::read_to_string(run.join(format!("generations/{}/{}/stats.json", last.generation, f.id)))
+                    .unwrap(),
+            )
+            .unwrap();
+            own["steps"].as_u64().unwrap() as usize
+        }
+    );
+    assert_eq!(f.target_steps, phase - f.screen_steps(), "the screening is paid from the phase's steps");
+    assert_eq!(v["steps"].as_u64(), Some(6000), "search, screening and final training use the budget exactly");
+    // A run killed during the screening resumes it: finished candidates are kept, the rest run.
+    let kept = std::fs::read(run.join("screen").join(&f.screened[0].id).join("result.json")).unwrap();
+    std::fs::remove_dir_all(run.join("final")).unwrap();
+    std::fs::remove_file(run.join("screen").join(&f.screened[1].id).join("result.json")).unwrap();
+    ok(&mut evolve(dir.path(), "run", &["--resume"]));
+    assert_eq!(std::fs::read(run.join("screen").join(&f.screened[0].id).join("result.json")).unwrap(), kept);
+    let again = read();
+    assert!(again.complete() && again.screened.len() == 3, "{again:?}");
+    assert_eq!(again.screened[0], f.screened[0]);
+}
+
+#[test]
+fn the_surrogate_fits_on_from_the_last_selection_and_a_resumed_run_predicts_the_same() {
+    let dir = tempdir();
+    // One worker: training is then the same to the bit in both runs.
+    ok(&mut evolve(dir.path(), "whole", &["--generations", "4", "--workers", "1"]));
+    ok(&mut evolve(dir.path(), "halves", &["--generations", "2", "--workers", "1"]));
+    ok(&mut evolve(dir.path(), "halves", &["--resume", "--generations", "4", "--workers", "1"]));
+    let (whole, halves) = (dir.path().join("whole"), dir.path().join("halves"));
+    // Every selection but the one after the last generation left its weights for the next.
+    for g in 0..3 {
+        assert!(whole.join(format!("generations/{g}/surrogate.safetensors")).is_file(), "generation {g}");
+    }
+    assert!(!whole.join("generations/3/surrogate.safetensors").exists());
+    // The selection after generation 1 fitted from generation 0's weights: in the resumed run
+    // they were read back from disk, and its children got the same predictions.
+    let predictions = |run: &Path| -> Vec<(String, Option<f64>)> {
+        generations(run).iter().flat_map(|r| r.species.iter().map(|s| (s.id.clone(), s.predicted))).collect()
+    };
+    let p = predictions(&whole);
+    assert!(p.iter().filter(|(_, x)| x.is_some()).count() >= 3, "{p:?}");
+    assert_eq!(p, predictions(&halves));
 }
 
 #[test]

@@ -34,6 +34,7 @@ struct PresetValues {
     ppo: PpoConfig,
     net: Option<crate::policy::net::NetKind>,
     final_fraction: f64,
+    final_candidates: usize,
     fitness_episodes: usize,
 }
 
@@ -48,6 +49,7 @@ impl Preset {
                 ppo: PpoConfig { minibatch: 512, epochs: 4, ..PpoConfig::default() },
                 net: None,
                 final_fraction: 0.5,
+                final_candidates: 1,
                 fitness_episodes: 0,
             },
             Preset::Reference => PresetValues {
@@ -58,6 +60,7 @@ impl Preset {
                 ppo: PpoConfig::default(),
                 net: Some(crate::policy::net::NetKind::Nervenet),
                 final_fraction: 0.0,
+                final_candidates: 1,
                 fitness_episodes: 0,
             },
         }
@@ -129,6 +132,15 @@ pub struct SearchArgs {
     /// final training gets fraction / (1 − fraction) of the steps the search used.
     #[arg(long)]
     pub final_fraction: Option<f64>,
+    /// Screen this many of the last generation's best designs before the final training: each
+    /// trains on from its own policy with an equal share of --final-screen of the final
+    /// training's steps, and the one whose mean action is then best gets the rest [default: the
+    /// preset's, 1: no screening].
+    #[arg(long)]
+    pub final_candidates: Option<usize>,
+    /// Fraction of the final training's steps the screening shares out among the candidates.
+    #[arg(long, default_value_t = 0.2)]
+    pub final_screen: f64,
     /// PPO environment steps per species per generation [default: the preset's, 2000 / 2 × envs
     /// × episode steps].
     #[arg(long)]
@@ -362,6 +374,8 @@ impl SearchArgs {
             fitness_episodes: self.fitness_episodes.unwrap_or(preset.fitness_episodes),
             net: self.net.or(preset.net.filter(|_| graph_method)),
             final_fraction: self.final_fraction.unwrap_or(preset.final_fraction),
+            final_candidates: self.final_candidates.unwrap_or(preset.final_candidates),
+            final_screen: self.final_screen,
             task,
             ppo,
         };
@@ -490,7 +504,7 @@ fn drive(mut evo: Evolution, a: &SearchArgs) -> Result<i32> {
         .filter_map(|r| r.best().map(|b| (r.generation, b)))
         .max_by(|x, y| x.1.fitness.partial_cmp(&y.1.fitness).unwrap_or(std::cmp::Ordering::Equal));
     let fin = crate::evolve::finish::read_final(&evo.dir);
-    let steps = history.last().map_or(0, |r| r.steps_total) + fin.as_ref().map_or(0, |f| f.steps as u64);
+    let steps = history.last().map_or(0, |r| r.steps_total) + fin.as_ref().map_or(0, |f| f.used_steps() as u64);
     rec.flush_blocking().map_err(|e| anyhow!("{e}"))?;
     if a.json {
         let eval = history.last().and_then(|r| r.best_eval.clone());
@@ -526,10 +540,22 @@ fn final_line(f: &crate::evolve::FinalRecord) -> String {
     let ret = f.fitness.map_or("-".to_string(), |x| format!("{x:.2}"));
     let eval = f.eval.as_ref().map_or(String::new(), |e| format!(", its mean action {:.2}", e.mean_return));
     let stop = f.stopped.as_ref().map_or(String::new(), |w| format!(" (stopped: {w})"));
+    let screened = match f.screened.len() {
+        0 => String::new(),
+        n => format!(", picked of {n} screened ({})", screen_list(&f.screened)),
+    };
     format!(
-        "final training of {} (generation {}): {}/{} steps, return {ret}{eval}{stop}",
+        "final training of {} (generation {}): {}/{} steps, return {ret}{eval}{stop}{screened}",
         f.id, f.generation, f.steps, f.target_steps
     )
+}
+
+/// The screened candidates and their mean actions, e.g. `s00012 812.3, s00009 640.1`.
+fn screen_list(c: &[crate::evolve::finish::Screened]) -> String {
+    let one = |s: &crate::evolve::finish::Screened| {
+        format!("{} {}", s.id, s.eval.map_or("invalid".to_string(), |e| format!("{e:.1}")))
+    };
+    c.iter().map(one).collect::<Vec<_>>().join(", ")
 }
 
 fn summary_line(rec: &GenerationRecord, budget: Option<u64>, gens: Option<usize>) -> String {

@@ -15,6 +15,10 @@ fn eval_episodes() -> usize {
     2
 }
 
+fn final_screen() -> f64 {
+    0.2
+}
+
 /// A search method: NGE or one of the paper's baselines (section 4), all in the same loop.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
@@ -139,6 +143,13 @@ pub struct RunConfig {
     /// its own policy (0: none; the search then uses the whole budget).
     #[serde(default)]
     pub final_fraction: f64,
+    /// Designs of the last generation screened for the final training (1: its best, no
+    /// screening).
+    #[serde(default = "one")]
+    pub final_candidates: usize,
+    /// Fraction of the final training's steps the screening shares out among the candidates.
+    #[serde(default = "final_screen")]
+    pub final_screen: f64,
     /// The task.
     pub task: TaskConfig,
     /// PPO settings (environments per species in `ppo.envs`).
@@ -204,6 +215,12 @@ impl RunConfig {
         }
         if !(self.final_fraction.is_finite() && (0.0..=0.95).contains(&self.final_fraction)) {
             return fail("--final-fraction must be in 0..=0.95");
+        }
+        if !(1..=64).contains(&self.final_candidates) {
+            return fail("--final-candidates must be in 1..=64");
+        }
+        if !(self.final_screen.is_finite() && (0.01..=0.9).contains(&self.final_screen)) {
+            return fail("--final-screen must be in 0.01..=0.9");
         }
         if !(1..=64).contains(&self.initial_limbs) {
             return fail("--initial-limbs must be in 1..=64");

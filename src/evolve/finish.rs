@@ -4,11 +4,17 @@
 //! get the rest. The phase runs in chunks, each a [`Job`] continuing from the last checkpoint in
 //! `final/`, so a killed run resumes it where it stopped. `final/metrics.jsonl` gathers the PPO
 //! updates of every chunk.
+//!
+//! With `final_candidates` > 1 the phase first screens the last generation's best few designs:
+//! each trains on from its own policy with an equal share of `final_screen` of the phase's
+//! steps (in `screen/`, in parallel on the executor), all are scored by their mean action on the
+//! same starts, and the winner gets the rest. A search's fitness ranks species after a few
+//! thousand steps each; which design learns best with many more is what the user takes home.
 
 use super::error::{EvolveError, file_error, lost_job};
 use super::job::{Executor, Job};
 use super::run::{Event, Evolution};
-use super::rundir::{BestEval, GenerationRecord, RunDir, save};
+use super::rundir::{BestEval, GenerationRecord, RunDir, SpeciesRecord, save};
 use crate::policy::checkpoint::OPTIMIZER_FILE;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -35,6 +41,25 @@ pub struct FinalRecord {
     pub stopped: Option<String>,
     /// The deterministic evaluation (mean action) after the final training.
     pub eval: Option<BestEval>,
+    /// The designs screened before it, when the run screens (`final_candidates` > 1).
+    #[serde(default)]
+    pub screened: Vec<Screened>,
+}
+
+/// One design screened for the final training: trained on briefly from its search policy, then
+/// scored by its mean action on the starts every candidate gets.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Screened {
+    /// The species (of the final record's generation).
+    pub id: String,
+    /// Its fitness in the search.
+    pub fitness: Option<f64>,
+    /// Environment steps of its screening training.
+    pub steps: usize,
+    /// Environment steps of its evaluation.
+    pub eval_steps: usize,
+    /// Its mean-action return after the screening (`None`: it exploded or PPO diverged).
+    pub eval: Option<f64>,
 }
 
 impl FinalRecord {
@@ -42,11 +67,75 @@ impl FinalRecord {
     pub fn complete(&self) -> bool {
         self.stopped.is_some() || self.steps >= self.target_steps
     }
+
+    /// Environment steps the screening used (training and evaluation of every candidate).
+    pub fn screen_steps(&self) -> usize {
+        self.screened.iter().map(|c| c.steps + c.eval_steps).sum()
+    }
+
+    /// Environment steps of the whole phase so far: the screening and the final training.
+    pub fn used_steps(&self) -> usize {
+        self.steps + self.screen_steps()
+    }
+}
+
+/// The design the final training continues: a species folder and what the screening found.
+struct Pick {
+    /// The species.
+    id: String,
+    /// Its fitness in the search.
+    fitness: Option<f64>,
+    /// The folder its training continues from.
+    src: PathBuf,
+    /// The screened candidates (empty without screening).
+    screened: Vec<Screened>,
 }
 
 /// The folder of the final training.
 pub fn final_dir(dir: &RunDir) -> PathBuf {
     dir.root.join("final")
+}
+
+/// The folder of the screening: one subfolder per candidate.
+pub fn screen_dir(dir: &RunDir) -> PathBuf {
+    dir.root.join("screen")
+}
+
+/// The files of a species folder the final phase copies (the optimizer's only when present).
+const POLICY_FILES: [&str; 4] = ["species.xml", "policy.safetensors", "stats.json", OPTIMIZER_FILE];
+
+/// Copies a species folder's robot and policy into `dst`, emptied first.
+fn copy_species(src: &Path, dst: &Path) -> Result<(), EvolveError> {
+    if dst.exists() {
+        std::fs::remove_dir_all(dst).map_err(|e| file_error(dst, e))?;
+    }
+    std::fs::create_dir_all(dst).map_err(|e| file_error(dst, e))?;
+    for f in POLICY_FILES {
+        if f != OPTIMIZER_FILE || src.join(f).exists() {
+            std::fs::copy(src.join(f), dst.join(f)).map_err(|e| file_error(&src.join(f), e))?;
+        }
+    }
+    Ok(())
+}
+
+/// The `n` best valid species of a generation by fitness, each robot once (a copy of a design
+/// already chosen is skipped).
+fn candidates<'a>(last: &'a GenerationRecord, gen_dir: &Path, n: usize) -> Vec<&'a SpeciesRecord> {
+    let mut ranked: Vec<&SpeciesRecord> = last.species.iter().filter(|s| s.fitness.is_some()).collect();
+    ranked.sort_by(|a, b| b.fitness.partial_cmp(&a.fitness).unwrap_or(std::cmp::Ordering::Equal));
+    let mut seen = Vec::new();
+    let mut out = Vec::new();
+    for s in ranked {
+        let xml = std::fs::read_to_string(gen_dir.join(&s.id).join("species.xml")).unwrap_or_default();
+        if !seen.contains(&xml) {
+            seen.push(xml);
+            out.push(s);
+        }
+        if out.len() == n {
+            break;
+        }
+    }
+    out
 }
 
 /// The run's final record, when the run has one.
@@ -112,9 +201,9 @@ impl Evolution {
         // A record of another generation is stale (the search went on after a --resume with a
         // larger budget): the final training starts again from the new best.
         let mut rec = match read_final(&self.dir).filter(|r| r.generation == last.generation) {
-            Some(r) => FinalRecord { target_steps: target, ..r },
-            None => match self.start_final(last, target, &dir)? {
-                Some(r) => r,
+            Some(r) => FinalRecord { target_steps: target.saturating_sub(r.screen_steps()), ..r },
+            None => match self.screen(last, target, exec)? {
+                Some(pick) => self.start_final(last, pick, target, &dir)?,
                 None => return Ok(None),
             },
         };
@@ -152,35 +241,102 @@ impl Evolution {
         Ok(Some(rec))
     }
 
-    /// Copies the last generation's best species into `final/` and writes its first record.
+    /// Picks the design of the final training: the last generation's best species, or, when the
+    /// run screens, the candidate whose mean action is best after its screening.
+    fn screen(&self, last: &GenerationRecord, target: usize, exec: &dyn Executor) -> Result<Option<Pick>, EvolveError> {
+        let gen_dir = self.dir.generation(last.generation);
+        let ranked = candidates(last, &gen_dir, self.cfg.final_candidates.max(1));
+        let pick = |s: &SpeciesRecord| Pick {
+            id: s.id.clone(),
+            fitness: s.fitness,
+            src: gen_dir.join(&s.id),
+            screened: vec![],
+        };
+        let each = (target as f64 * self.cfg.final_screen / ranked.len().max(1) as f64) as usize;
+        if ranked.len() < 2 || each == 0 {
+            return Ok(ranked.first().map(|s| pick(s)));
+        }
+        let root = screen_dir(&self.dir);
+        // A screening of another generation is stale (the search went on after a --resume).
+        let tag = root.join("generation");
+        if std::fs::read_to_string(&tag).ok().and_then(|t| t.trim().parse::<usize>().ok()) != Some(last.generation) {
+            if root.exists() {
+                std::fs::remove_dir_all(&root).map_err(|e| file_error(&root, e))?;
+            }
+            std::fs::create_dir_all(&root).map_err(|e| file_error(&root, e))?;
+            save(&tag, last.generation.to_string().as_bytes())?;
+        }
+        let mut jobs = Vec::new();
+        for (i, s) in ranked.iter().enumerate() {
+            let d = root.join(&s.id);
+            let job = Job {
+                id: s.id.clone(),
+                dir: d.clone(),
+                init_policy: Some(d.clone()),
+                net: self.cfg.net(),
+                task: self.cfg.task.clone(),
+                ppo: self.cfg.ppo.clone(),
+                steps: each,
+                seed: super::run::seeded(self.cfg.seed, u64::MAX - 4, i as u64),
+                score: None,
+            };
+            // A candidate whose screening did not finish starts it again from the search's policy.
+            if job.finished().is_none() {
+                copy_species(&gen_dir.join(&s.id), &d)?;
+            }
+            jobs.push(job);
+        }
+        let results = super::run::run_unfinished(exec, &jobs, &|_| {}, &|_| {})?;
+        let seed = super::run::seeded(self.cfg.seed, u64::MAX - 4, u64::MAX);
+        let episodes = self.cfg.eval_episodes.max(2);
+        let screened: Vec<Screened> = ranked
+            .iter()
+            .zip(&results)
+            .map(|(s, r)| {
+                let d = root.join(&s.id);
+                let eval = r.invalid.is_none().then(|| self.evaluate_dir(&d, seed, episodes)).flatten();
+                Screened {
+                    id: s.id.clone(),
+                    fitness: s.fitness,
+                    steps: r.steps,
+                    eval_steps: eval.as_ref().map_or(0, |(_, n)| *n),
+                    eval: eval.map(|(e, _)| e.mean_return).filter(|m| m.is_finite()),
+                }
+            })
+            .collect();
+        let best = screened
+            .iter()
+            .filter(|c| c.eval.is_some())
+            .max_by(|a, b| a.eval.partial_cmp(&b.eval).unwrap_or(std::cmp::Ordering::Equal));
+        Ok(Some(match best {
+            Some(c) => Pick { id: c.id.clone(), fitness: c.fitness, src: root.join(&c.id), screened: screened.clone() },
+            // Every candidate failed its screening: the search's best goes on from its own policy.
+            None => Pick { screened, ..pick(ranked[0]) },
+        }))
+    }
+
+    /// Copies the picked design into `final/` and writes its first record.
     fn start_final(
         &self,
         last: &GenerationRecord,
+        pick: Pick,
         target: usize,
         dir: &Path,
-    ) -> Result<Option<FinalRecord>, EvolveError> {
-        let Some(best) = last.best() else { return Ok(None) };
-        let src = self.dir.generation(last.generation).join(&best.id);
-        if dir.exists() {
-            std::fs::remove_dir_all(dir).map_err(|e| file_error(dir, e))?;
-        }
-        std::fs::create_dir_all(dir).map_err(|e| file_error(dir, e))?;
-        for f in ["species.xml", "policy.safetensors", "stats.json", OPTIMIZER_FILE] {
-            if f != OPTIMIZER_FILE || src.join(f).exists() {
-                std::fs::copy(src.join(f), dir.join(f)).map_err(|e| file_error(&src.join(f), e))?;
-            }
-        }
+    ) -> Result<FinalRecord, EvolveError> {
+        copy_species(&pick.src, dir)?;
         let rec = FinalRecord {
-            id: best.id.clone(),
+            id: pick.id,
             generation: last.generation,
             base_steps: trained_steps(dir),
-            target_steps: target,
+            target_steps: 0,
             steps: 0,
-            fitness: best.fitness,
+            fitness: pick.fitness,
             stopped: None,
             eval: None,
+            screened: pick.screened,
         };
+        let rec = FinalRecord { target_steps: target.saturating_sub(rec.screen_steps()), ..rec };
         write_final(dir, &rec)?;
-        Ok(Some(rec))
+        Ok(rec)
     }
 }

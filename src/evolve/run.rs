@@ -87,6 +87,7 @@ pub struct Evolution {
     pub dir: RunDir,
     graphs: HashMap<String, GraphTensors>,
     surrogate_loss: Option<f64>,
+    surrogate_secs: Option<f64>,
     _lock: super::rundir::FolderLock,
 }
 
@@ -96,6 +97,13 @@ pub(super) fn seeded(seed: u64, a: u64, b: u64) -> u64 {
         ChaCha8Rng::seed_from_u64(seed ^ a.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ b.wrapping_mul(0xBF58_476D_1CE4_E5B9));
     r.random()
 }
+
+/// Adam steps of a surrogate fit that starts from the previous selection's weights (a cold fit
+/// takes 200 + 2 per species, up to 500).
+const WARM_FIT_STEPS: usize = 100;
+
+/// The surrogate's weights after the selection that followed a generation, in its folder.
+const SURROGATE_FILE: &str = "surrogate.safetensors";
 
 fn species_id(n: usize) -> String {
     format!("s{n:05}")
@@ -123,7 +131,17 @@ impl Evolution {
         let marker = if finetune { "finetune" } else { "random" };
         save(&dir.root.join("start.kind"), marker.as_bytes())?;
         dir.write_config(&cfg)?;
-        Ok(Evolution { cfg, space, start, finetune, dir, graphs: HashMap::new(), surrogate_loss: None, _lock: lock })
+        Ok(Evolution {
+            cfg,
+            space,
+            start,
+            finetune,
+            dir,
+            graphs: HashMap::new(),
+            surrogate_loss: None,
+            surrogate_secs: None,
+            _lock: lock,
+        })
     }
 
     /// An existing run, as written by [`Evolution::create`].
@@ -141,6 +159,7 @@ impl Evolution {
             dir,
             graphs: HashMap::new(),
             surrogate_loss: None,
+            surrogate_secs: None,
             _lock: lock,
         })
     }
@@ -316,7 +335,7 @@ impl Evolution {
         let eval_steps = best_eval.as_ref().map_or(0, |(_, n)| *n as u64);
         let steps: u64 = results.iter().map(|r| r.steps as u64).sum::<u64>() + eval_steps;
         let before = history.last().map_or(0, |r| r.steps_total);
-        let surrogate_loss = self.surrogate_loss;
+        let (surrogate_loss, surrogate_secs) = (self.surrogate_loss, self.surrogate_secs);
         Ok(GenerationRecord {
             generation: g,
             species,
@@ -325,6 +344,7 @@ impl Evolution {
             secs: t0.elapsed().as_secs_f64(),
             driver_secs: pop_secs + t0.elapsed().as_secs_f64() - exec_secs,
             surrogate_loss,
+            surrogate_secs,
             best_eval: best_eval.map(|(e, _)| e),
         })
     }
@@ -504,6 +524,11 @@ impl Evolution {
         }
     }
 
+    /// Where the surrogate fitted after generation `g` is kept.
+    fn surrogate_file(&self, g: usize) -> PathBuf {
+        self.dir.generation(g).join(SURROGATE_FILE)
+    }
+
     /// The surrogate's predictions for the candidates, after fitting it on every evaluation so far
     /// (each species' latest fitness).
     fn rank(
@@ -521,6 +546,7 @@ impl Evolution {
                 }
             }
         }
+        let t0 = std::time::Instant::now();
         let mut ids: Vec<(String, usize, f64)> = latest.into_iter().map(|(id, (g, f))| (id, g, f)).collect();
         ids.sort_by(|a, b| a.0.cmp(&b.0));
         for (id, g, _) in &ids {
@@ -539,13 +565,25 @@ impl Evolution {
             ids.iter().filter_map(|(id, _, f)| self.graphs.get(id).map(|t| (t, *f))).collect();
         tch::manual_seed(rng.random::<i64>());
         let mut s = Surrogate::new();
-        // Each step sees at most FIT_BATCH graphs: the fit's cost is bounded however long the run.
-        let steps = 200 + 2 * data.len().min(150);
+        // The fit starts from the weights the last selection fitted (read from disk, so a resumed
+        // run fits exactly as an uninterrupted one) and needs fewer steps then; each step sees at
+        // most FIT_BATCH graphs, so the fit's cost is bounded however long the run.
+        let g = history.last().map(|r| r.generation);
+        let warm = g.and_then(|g| g.checked_sub(1)).is_some_and(|p| s.load(&self.surrogate_file(p)).is_ok());
+        let steps = if warm { WARM_FIT_STEPS } else { 200 + 2 * data.len().min(150) };
         self.surrogate_loss = Some(s.fit(&data, steps));
+        if let Some(p) = g.map(|g| self.surrogate_file(g)).filter(|p| !p.exists()) {
+            // A resumed selection that had saved its weights before the run stopped keeps them.
+            let tmp = p.with_extension("tmp");
+            s.save(&tmp).map_err(|e| file_error(&tmp, e))?;
+            std::fs::rename(&tmp, &p).map_err(|e| file_error(&p, e))?;
+        }
         let graphs: Vec<GraphTensors> =
             cands.iter().map(|c| graph_tensors(&c.doc, &self.cfg.task)).collect::<Result<_, _>>()?;
         let mask = (self.cfg.pruning == Pruning::GmUc).then(Surrogate::sample_mask);
-        Ok(s.predict(&graphs, mask.as_ref()))
+        let predicted = s.predict(&graphs, mask.as_ref());
+        self.surrogate_secs = Some(t0.elapsed().as_secs_f64());
+        Ok(predicted)
     }
 }
 
@@ -620,7 +658,7 @@ fn draw_op(mix: &crate::mjcf::space::MutationMix, rng: &mut ChaCha8Rng) -> Op {
 /// Runs the jobs whose folders do not already hold their result (a generation interrupted while
 /// its jobs ran, then resumed: what finished is kept, the rest runs once more); results in the
 /// order of `jobs`.
-fn run_unfinished(
+pub(super) fn run_unfinished(
     exec: &dyn Executor,
     jobs: &[Job],
     done: &(dyn Fn(&JobResult) + Sync),

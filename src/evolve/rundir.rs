@@ -159,6 +159,9 @@ pub struct GenerationRecord {
     pub driver_secs: f64,
     /// The surrogate's training loss before this generation's children were chosen.
     pub surrogate_loss: Option<f64>,
+    /// Seconds of the driver's time the surrogate took (its fit and the candidates' ranking).
+    #[serde(default)]
+    pub surrogate_secs: Option<f64>,
     /// The deterministic evaluation of the generation's best species (mean action, fixed seeds).
     #[serde(default)]
     pub best_eval: Option<BestEval>,
@@ -210,6 +213,7 @@ impl GenerationRecord {
         serde_json::json!({"type": "generation", "generation": self.generation, "best": best, "mean": mean,
             "worst": worst, "valid": f.len(), "invalid": self.species.len() - f.len(), "steps": self.steps,
             "steps_total": self.steps_total, "secs": self.secs, "driver_secs": self.driver_secs, "surrogate_loss": self.surrogate_loss,
+            "surrogate_secs": self.surrogate_secs,
             "best_eval": best_eval})
     }
 }

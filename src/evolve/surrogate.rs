@@ -19,7 +19,7 @@ const DROPOUT: f64 = 0.5;
 
 /// The surrogate network and its target statistics.
 pub struct Surrogate {
-    _vs: nn::VarStore,
+    vs: nn::VarStore,
     encode: Vec<nn::Linear>,
     message: nn::Linear,
     gru: GruCell,
@@ -49,7 +49,7 @@ impl Surrogate {
             encode,
             mean: 0.0,
             std: 1.0,
-            _vs: vs,
+            vs,
         }
     }
 
@@ -87,6 +87,16 @@ impl Surrogate {
             (None, false) => f,
         };
         self.output.forward(&f).squeeze_dim(-1)
+    }
+
+    /// Writes the network's weights (not its optimizer's moments: a fit starts a fresh Adam).
+    pub fn save(&self, path: &std::path::Path) -> Result<(), tch::TchError> {
+        self.vs.save(path)
+    }
+
+    /// Reads weights written by [`Surrogate::save`].
+    pub fn load(&mut self, path: &std::path::Path) -> Result<(), tch::TchError> {
+        self.vs.load(path)
     }
 
     /// A dropout mask (kept units scaled by 1 / (1 − p)).
