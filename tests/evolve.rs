@@ -308,6 +308,15 @@ fn the_surrogate_learns_to_rank_graphs_by_a_function_of_their_shape() {
     assert!(agree as f64 > 0.8 * pairs as f64, "ranked {agree} of {pairs} pairs right: {pred:?} vs {truth:?}");
     let m1 = s.predict(&tests, Some(&Surrogate::sample_mask()));
     assert!(m1.iter().zip(&pred).any(|(a, b)| (a - b).abs() > 1e-9), "a dropout mask changes predictions");
+    // Its weights read back into a fresh surrogate predict the same (a fit of no steps sets the
+    // targets' statistics, which a warm fit recomputes from its data anyway).
+    let dir = tempdir();
+    let path = dir.path().join("surrogate.safetensors");
+    s.save(&path).unwrap();
+    let mut back = Surrogate::new();
+    back.load(&path).unwrap();
+    back.fit(&data, 0);
+    assert_eq!(back.predict(&tests, None), pred);
 }
 
 #[test]
@@ -518,6 +527,12 @@ fn the_surrogate_fits_on_from_the_last_selection_and_a_resumed_run_predicts_the_
         assert!(whole.join(format!("generations/{g}/surrogate.safetensors")).is_file(), "generation {g}");
     }
     assert!(!whole.join("generations/3/surrogate.safetensors").exists());
+    // In the safetensors format (a little-endian header length, then a JSON header), which the
+    // next selection reads back; libtorch's own format would make every fit a cold one.
+    let bytes = std::fs::read(whole.join("generations/1/surrogate.safetensors")).unwrap();
+    let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+    let header: serde_json::Value = serde_json::from_slice(&bytes[8..8 + n]).expect("a safetensors header");
+    assert!(header.as_object().is_some_and(|o| o.keys().any(|k| k.contains("gru"))), "{header}");
     // The selection after generation 1 fitted from generation 0's weights: in the resumed run
     // they were read back from disk, and its children got the same predictions.
     let predictions = |run: &Path| -> Vec<(String, Option<f64>)> {

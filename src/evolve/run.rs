@@ -574,7 +574,8 @@ impl Evolution {
         self.surrogate_loss = Some(s.fit(&data, steps));
         if let Some(p) = g.map(|g| self.surrogate_file(g)).filter(|p| !p.exists()) {
             // A resumed selection that had saved its weights before the run stopped keeps them.
-            let tmp = p.with_extension("tmp");
+            // libtorch picks the format by the extension: the temporary name keeps it.
+            let tmp = p.with_extension("tmp.safetensors");
             s.save(&tmp).map_err(|e| file_error(&tmp, e))?;
             std::fs::rename(&tmp, &p).map_err(|e| file_error(&p, e))?;
         }
