@@ -211,17 +211,9 @@ impl Evolution {
         // checkpoint but before its record resumes with the right count).
         rec.steps = trained_steps(&dir).saturating_sub(rec.base_steps);
         while !rec.complete() {
-            let job = Job {
-                id: rec.id.clone(),
-                dir: dir.clone(),
-                init_policy: Some(dir.clone()),
-                net: self.cfg.net(),
-                task: self.cfg.task.clone(),
-                ppo: self.cfg.ppo.clone(),
-                steps: CHUNK.min(rec.target_steps - rec.steps),
-                seed: super::run::seeded(self.cfg.seed, u64::MAX - 3, rec.steps as u64),
-                score: None,
-            };
+            let steps = CHUNK.min(rec.target_steps - rec.steps);
+            let job =
+                self.train_on(&rec.id, &dir, steps, super::run::seeded(self.cfg.seed, u64::MAX - 3, rec.steps as u64));
             let r = exec.run(std::slice::from_ref(&job), &|_| {}, &|_| {})?.pop().ok_or_else(|| lost_job(&job.id))?;
             append_metrics(&dir, rec.steps)?;
             match r.invalid {
@@ -239,6 +231,21 @@ impl Evolution {
             write_final(&dir, &rec)?;
         }
         Ok(Some(rec))
+    }
+
+    /// A job that trains the species in folder `dir` on from the policy there.
+    fn train_on(&self, id: &str, dir: &Path, steps: usize, seed: u64) -> Job {
+        Job {
+            id: id.to_string(),
+            dir: dir.to_path_buf(),
+            init_policy: Some(dir.to_path_buf()),
+            net: self.cfg.net(),
+            task: self.cfg.task.clone(),
+            ppo: self.cfg.ppo.clone(),
+            steps,
+            seed,
+            score: None,
+        }
     }
 
     /// Picks the design of the final training: the last generation's best species, or, when the
@@ -269,17 +276,7 @@ impl Evolution {
         let mut jobs = Vec::new();
         for (i, s) in ranked.iter().enumerate() {
             let d = root.join(&s.id);
-            let job = Job {
-                id: s.id.clone(),
-                dir: d.clone(),
-                init_policy: Some(d.clone()),
-                net: self.cfg.net(),
-                task: self.cfg.task.clone(),
-                ppo: self.cfg.ppo.clone(),
-                steps: each,
-                seed: super::run::seeded(self.cfg.seed, u64::MAX - 4, i as u64),
-                score: None,
-            };
+            let job = self.train_on(&s.id, &d, each, super::run::seeded(self.cfg.seed, u64::MAX - 4, i as u64));
             // A candidate whose screening did not finish starts it again from the search's policy.
             if job.finished().is_none() {
                 copy_species(&gen_dir.join(&s.id), &d)?;
