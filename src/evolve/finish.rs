@@ -9,7 +9,9 @@
 //! each trains on from its own policy with an equal share of `final_screen` of the phase's
 //! steps (in `screen/`, in parallel on the executor), all are scored by their mean action on the
 //! same starts, and the winner gets the rest. A search's fitness ranks species after a few
-//! thousand steps each; which design learns best with many more is what the user takes home.
+//! thousand steps each; which design learns best with many more is what the user takes home
+//! (measured: on the walker and the cheetah the search's best also won every screening,
+//! docs/RESULTS.md, so the default is not to screen).
 
 use super::error::{EvolveError, file_error, lost_job};
 use super::job::{Executor, Job};
