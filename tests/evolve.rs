@@ -524,12 +524,12 @@ fn the_surrogate_fits_on_from_the_last_selection_and_a_resumed_run_predicts_the_
     let (whole, halves) = (dir.path().join("whole"), dir.path().join("halves"));
     // Every selection but the one after the last generation left its weights for the next.
     for g in 0..3 {
-        assert!(whole.join(format!("generations/{g}/surrogate.safetensors")).is_file(), "generation {g}");
+        assert!(whole.join(format!("surrogate/after-{g}.safetensors")).is_file(), "generation {g}");
     }
-    assert!(!whole.join("generations/3/surrogate.safetensors").exists());
+    assert!(!whole.join("surrogate/after-3.safetensors").exists());
     // In the safetensors format (a little-endian header length, then a JSON header), which the
     // next selection reads back; libtorch's own format would make every fit a cold one.
-    let bytes = std::fs::read(whole.join("generations/1/surrogate.safetensors")).unwrap();
+    let bytes = std::fs::read(whole.join("surrogate/after-1.safetensors")).unwrap();
     let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
     let header: serde_json::Value = serde_json::from_slice(&bytes[8..8 + n]).expect("a safetensors header");
     assert!(header.as_object().is_some_and(|o| o.keys().any(|k| k.contains("gru"))), "{header}");

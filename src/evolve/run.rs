@@ -102,8 +102,9 @@ pub(super) fn seeded(seed: u64, a: u64, b: u64) -> u64 {
 /// takes 200 + 2 per species, up to 500).
 const WARM_FIT_STEPS: usize = 100;
 
-/// The surrogate's weights after the selection that followed a generation, in its folder.
-const SURROGATE_FILE: &str = "surrogate.safetensors";
+/// The folder of the surrogate's weights after each selection (outside the generations' folders,
+/// which stay as they were committed).
+const SURROGATE_DIR: &str = "surrogate";
 
 fn species_id(n: usize) -> String {
     format!("s{n:05}")
@@ -526,7 +527,7 @@ impl Evolution {
 
     /// Where the surrogate fitted after generation `g` is kept.
     fn surrogate_file(&self, g: usize) -> PathBuf {
-        self.dir.generation(g).join(SURROGATE_FILE)
+        self.dir.root.join(SURROGATE_DIR).join(format!("after-{g}.safetensors"))
     }
 
     /// The surrogate's predictions for the candidates, after fitting it on every evaluation so far
@@ -576,6 +577,9 @@ impl Evolution {
             // A resumed selection that had saved its weights before the run stopped keeps them.
             // libtorch picks the format by the extension: the temporary name keeps it.
             let tmp = p.with_extension("tmp.safetensors");
+            if let Some(d) = p.parent() {
+                std::fs::create_dir_all(d).map_err(|e| file_error(d, e))?;
+            }
             s.save(&tmp).map_err(|e| file_error(&tmp, e))?;
             std::fs::rename(&tmp, &p).map_err(|e| file_error(&p, e))?;
         }
