@@ -303,15 +303,12 @@ impl Evolution {
                 }
             })
             .collect();
-        let best = screened
-            .iter()
-            .filter(|c| c.eval.is_some())
-            .max_by(|a, b| a.eval.partial_cmp(&b.eval).unwrap_or(std::cmp::Ordering::Equal));
-        Ok(Some(match best {
-            Some(c) => Pick { id: c.id.clone(), fitness: c.fitness, src: root.join(&c.id), screened: screened.clone() },
-            // Every candidate failed its screening: the search's best goes on from its own policy.
-            None => Pick { screened, ..pick(ranked[0]) },
-        }))
+        let best = (0..screened.len())
+            .filter(|&i| screened[i].eval.is_some())
+            .max_by(|&a, &b| screened[a].eval.partial_cmp(&screened[b].eval).unwrap_or(std::cmp::Ordering::Equal));
+        // Every candidate failed its screening: the search's best goes on from its own policy.
+        let won = best.map_or_else(|| pick(ranked[0]), |i| Pick { src: root.join(&ranked[i].id), ..pick(ranked[i]) });
+        Ok(Some(Pick { screened, ..won }))
     }
 
     /// Copies the picked design into `final/` and writes its first record.
@@ -323,7 +320,7 @@ impl Evolution {
         dir: &Path,
     ) -> Result<FinalRecord, EvolveError> {
         copy_species(&pick.src, dir)?;
-        let rec = FinalRecord {
+        let mut rec = FinalRecord {
             id: pick.id,
             generation: last.generation,
             base_steps: trained_steps(dir),
@@ -334,7 +331,8 @@ impl Evolution {
             eval: None,
             screened: pick.screened,
         };
-        let rec = FinalRecord { target_steps: target.saturating_sub(rec.screen_steps()), ..rec };
+        // The screening is paid from the phase's steps.
+        rec.target_steps = target.saturating_sub(rec.screen_steps());
         write_final(dir, &rec)?;
         Ok(rec)
     }

@@ -573,15 +573,9 @@ impl Evolution {
         let warm = g.and_then(|g| g.checked_sub(1)).is_some_and(|p| s.load(&self.surrogate_file(p)).is_ok());
         let steps = if warm { WARM_FIT_STEPS } else { 200 + 2 * data.len().min(150) };
         self.surrogate_loss = Some(s.fit(&data, steps));
+        // A resumed selection that had saved its weights before the run stopped keeps them.
         if let Some(p) = g.map(|g| self.surrogate_file(g)).filter(|p| !p.exists()) {
-            // A resumed selection that had saved its weights before the run stopped keeps them.
-            // libtorch picks the format by the extension: the temporary name keeps it.
-            let tmp = p.with_extension("tmp.safetensors");
-            if let Some(d) = p.parent() {
-                std::fs::create_dir_all(d).map_err(|e| file_error(d, e))?;
-            }
-            s.save(&tmp).map_err(|e| file_error(&tmp, e))?;
-            std::fs::rename(&tmp, &p).map_err(|e| file_error(&p, e))?;
+            s.save(&p).map_err(|e| file_error(&p, e))?;
         }
         let graphs: Vec<GraphTensors> =
             cands.iter().map(|c| graph_tensors(&c.doc, &self.cfg.task)).collect::<Result<_, _>>()?;

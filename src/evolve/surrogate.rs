@@ -89,9 +89,10 @@ impl Surrogate {
         self.output.forward(&f).squeeze_dim(-1)
     }
 
-    /// Writes the network's weights (not its optimizer's moments: a fit starts a fresh Adam).
-    pub fn save(&self, path: &std::path::Path) -> Result<(), tch::TchError> {
-        self.vs.save(path)
+    /// Writes the network's weights atomically as safetensors (not its optimizer's moments: a fit
+    /// starts a fresh Adam).
+    pub fn save(&self, path: &std::path::Path) -> Result<(), crate::policy::checkpoint::CheckpointError> {
+        crate::policy::checkpoint::save_weights(&self.vs, path)
     }
 
     /// Reads weights written by [`Surrogate::save`].

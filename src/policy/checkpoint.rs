@@ -57,6 +57,18 @@ fn io(path: &Path, e: impl std::fmt::Display) -> CheckpointError {
     CheckpointError::Io { path: path.display().to_string(), message: e.to_string() }
 }
 
+/// Writes a network's weights to `path` (a `.safetensors` name) atomically, creating its folder:
+/// a temporary file beside it, then a rename. The temporary name ends in `.safetensors` too, since
+/// libtorch picks the file's format by its extension.
+pub fn save_weights(vs: &tch::nn::VarStore, path: &Path) -> Result<(), CheckpointError> {
+    let dir = path.parent().unwrap_or(Path::new("."));
+    std::fs::create_dir_all(dir).map_err(|e| io(dir, e))?;
+    let stem = path.file_stem().map(|n| n.to_string_lossy().to_string()).unwrap_or_default();
+    let tmp = dir.join(format!(".{stem}.tmp.safetensors"));
+    vs.save(&tmp).map_err(|e| io(&tmp, e))?;
+    std::fs::rename(&tmp, path).map_err(|e| io(path, e))
+}
+
 /// Writes `policy.safetensors`, `optimizer.safetensors` and `stats.json` into `dir` (created if
 /// missing), atomically.
 pub fn save(
@@ -67,10 +79,7 @@ pub fn save(
     task: &TaskConfig,
 ) -> Result<(), CheckpointError> {
     std::fs::create_dir_all(dir).map_err(|e| io(dir, e))?;
-    let weights = dir.join("policy.safetensors");
-    let tmp = dir.join(".policy.tmp.safetensors");
-    trainer.vs.save(&tmp).map_err(|e| io(&tmp, e))?;
-    std::fs::rename(&tmp, &weights).map_err(|e| io(&weights, e))?;
+    save_weights(&trainer.vs, &dir.join("policy.safetensors"))?;
     let opt = dir.join(OPTIMIZER_FILE);
     let tmp = dir.join(".optimizer.tmp.safetensors");
     trainer.opt.save(&tmp).map_err(|e| io(&tmp, e))?;
