@@ -111,6 +111,11 @@ pub struct SearchArgs {
     /// grown body can adapt its inherited policy before it competes with its parent (0: none).
     #[arg(long, default_value_t = 0)]
     pub protect: usize,
+    /// Generations a child that grew (Add-Node or Add-Graph) cannot be eliminated, when longer
+    /// than --protect: a grown body loses most of its parent's return at birth and needs time to
+    /// re-learn its gait before it competes (0: only --protect).
+    #[arg(long, default_value_t = 0)]
+    pub protect_growth: usize,
     /// Let the surrogate choose the children among all candidates whatever their operator (the
     /// paper's GM-UC). By default each child's operator is drawn from the design space's mutation
     /// mix and the surrogate picks the best of that operator's candidates, so growing and
@@ -359,6 +364,7 @@ impl SearchArgs {
             population: self.population.unwrap_or(preset.population),
             eliminate: self.eliminate,
             protect: self.protect,
+            protect_growth: self.protect_growth,
             keep_mix: !self.free_mix,
             candidates: 0,
             generations,

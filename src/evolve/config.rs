@@ -103,6 +103,11 @@ pub struct RunConfig {
     /// trained longer (0: none, the paper's rule).
     #[serde(default)]
     pub protect: usize,
+    /// Generations a child whose mutation added bodies (Add-Node, Add-Graph) is safe from
+    /// elimination, when longer than `protect`: a grown body loses most of its parent's return at
+    /// birth to its new limb's physics and needs more than one generation to re-learn its gait.
+    #[serde(default)]
+    pub protect_growth: usize,
     /// Whether the children keep the design space's mutation mix through pruning: each child's
     /// operator is drawn from the mix and the surrogate picks the best of that operator's
     /// candidates (false: the surrogate picks among all candidates, the paper's GM-UC).

@@ -413,7 +413,8 @@ impl Evolution {
             (s.fitness.is_some()).then(|| PolicyRef { owner: s.id.clone(), dir: gen_dir.join(&s.id) })
         };
         let keep = if self.cfg.method.random_graphs() { 0 } else { self.cfg.population - self.cfg.eliminated() };
-        let ranked = survivors(&rec.species, keep, g, self.cfg.protect);
+        let protection = Protection { all: self.cfg.protect, growth: self.cfg.protect_growth };
+        let ranked = survivors(&rec.species, keep, g, protection);
         let mut pop = Vec::new();
         for s in &ranked {
             let policy = (self.cfg.method.survivors_keep_policy() && !reset).then(|| policy_of(s)).flatten();
@@ -606,13 +607,32 @@ pub fn graph_tensors(doc: &Document, task: &crate::sim::TaskConfig) -> Result<Gr
     Ok(GraphTensors::new(&graph, Aggregation::Mean))
 }
 
+/// How long newborn species are safe from elimination, in generations after their first
+/// evaluation: every child, and children that grew (Add-Node, Add-Graph).
+#[derive(Debug, Clone, Copy, Default)]
+pub(super) struct Protection {
+    /// Every child.
+    pub all: usize,
+    /// Children that grew bodies.
+    pub growth: usize,
+}
+
+impl Protection {
+    /// Whether species `s` is still protected in generation `g`.
+    fn covers(&self, s: &SpeciesRecord, g: usize) -> bool {
+        let grew = matches!(s.mutation, Lineage::Mutated { op: Op::AddNode | Op::AddGraph, .. });
+        let span = if grew { self.all.max(self.growth) } else { self.all };
+        g < s.born + span
+    }
+}
+
 /// The `keep` species of generation `g` that survive, best first: the valid species by fitness,
-/// except that those evaluated for the first time fewer than `protect` generations ago are kept
-/// ahead of older ones (the best of them, when they alone exceed `keep`).
-pub(super) fn survivors(species: &[SpeciesRecord], keep: usize, g: usize, protect: usize) -> Vec<&SpeciesRecord> {
+/// except that protected newborns are kept ahead of older ones (the best of them, when they alone
+/// exceed `keep`).
+pub(super) fn survivors(species: &[SpeciesRecord], keep: usize, g: usize, protect: Protection) -> Vec<&SpeciesRecord> {
     let mut ranked: Vec<&SpeciesRecord> = species.iter().filter(|s| s.fitness.is_some()).collect();
     ranked.sort_by(|a, b| b.fitness.partial_cmp(&a.fitness).unwrap());
-    let young = |s: &SpeciesRecord| g < s.born + protect;
+    let young = |s: &SpeciesRecord| protect.covers(s, g);
     let mut kept: Vec<&SpeciesRecord> = ranked.iter().copied().filter(|s| young(s)).take(keep).collect();
     let room = keep - kept.len();
     kept.extend(ranked.iter().copied().filter(|s| !young(s)).take(room));
@@ -737,13 +757,38 @@ mod tests {
     fn newborns_survive_their_protection_and_compete_after_it() {
         let gen5 = [record("old1", 0, 9.0), record("old2", 1, 8.0), record("old3", 2, 7.0), record("new", 5, 1.0)];
         // Without protection the weakest goes, whatever its age.
-        assert_eq!(ids(&survivors(&gen5, 3, 5, 0)), ["old1", "old2", "old3"]);
+        let none = Protection::default();
+        let one = Protection { all: 1, growth: 0 };
+        assert_eq!(ids(&survivors(&gen5, 3, 5, none)), ["old1", "old2", "old3"]);
         // Born this generation and protected for one: the weakest old species goes instead.
-        assert_eq!(ids(&survivors(&gen5, 3, 5, 1)), ["old1", "old2", "new"]);
+        assert_eq!(ids(&survivors(&gen5, 3, 5, one)), ["old1", "old2", "new"]);
         // A generation later, one generation of protection is over.
-        assert_eq!(ids(&survivors(&gen5, 3, 6, 1)), ["old1", "old2", "old3"]);
+        assert_eq!(ids(&survivors(&gen5, 3, 6, one)), ["old1", "old2", "old3"]);
         // More newborns than places: the best of them.
         let young = [record("a", 5, 1.0), record("b", 5, 3.0), record("c", 5, 2.0), record("o", 0, 9.0)];
-        assert_eq!(ids(&survivors(&young, 2, 5, 1)), ["b", "c"]);
+        assert_eq!(ids(&survivors(&young, 2, 5, one)), ["b", "c"]);
+    }
+
+    #[test]
+    fn grown_children_are_spared_longer_than_perturbed_ones() {
+        let mutated = |id: &str, born: usize, fitness: f64, op: Op| SpeciesRecord {
+            mutation: Lineage::Mutated { op, target: "torso".into(), mirrored: false },
+            ..record(id, born, fitness)
+        };
+        let species = [
+            record("old1", 0, 9.0),
+            record("old2", 1, 8.0),
+            mutated("pert", 5, 2.0, Op::PertGraph),
+            mutated("grown", 4, 1.0, Op::AddNode),
+            mutated("copied", 4, 1.5, Op::AddGraph),
+        ];
+        let p = Protection { all: 1, growth: 3 };
+        // Two generations after their birth both growth children are still spared; the perturbed
+        // child, one generation after its birth, is not.
+        assert_eq!(ids(&survivors(&species, 4, 6, p)), ["old1", "old2", "copied", "grown"]);
+        // Without growth protection they go first.
+        assert_eq!(ids(&survivors(&species, 3, 6, Protection { all: 1, growth: 0 })), ["old1", "old2", "pert"]);
+        // Three generations after their birth the protection is over.
+        assert_eq!(ids(&survivors(&species, 3, 7, p)), ["old1", "old2", "pert"]);
     }
 }
