@@ -177,6 +177,24 @@ fn plot_draws_fitness_against_steps_for_runs_and_train_folders() {
         .args(["--task-config", short.to_str().unwrap(), "--out", train.to_str().unwrap()]));
     assert!(rerun_cli(&["rrd", "verify"], &train.join("train.rrd")).contains("1 file verified"));
     assert!(rerun_cli(&["rrd", "print", "--verbose"], &train.join("train.rrd")).contains("/train/mean_return"));
+    // The run's line goes on through its final training, to the steps the whole run used.
+    let curve = nge::viz::plot::curve(&run).unwrap();
+    let last_gen: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("generations/1/generation.json")).unwrap()).unwrap();
+    let search = last_gen["steps_total"].as_f64().unwrap();
+    let fin: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("final/final.json")).unwrap()).unwrap();
+    let end = search + fin["steps"].as_f64().unwrap();
+    assert!(fin["steps"].as_f64().unwrap() > 0.0, "the tiny run trains its best design at the end");
+    assert_eq!(curve.points.last().unwrap().0, end, "the curve ends where the final training ended");
+    let updates = std::fs::read_to_string(run.join("final/metrics.jsonl"))
+        .unwrap()
+        .lines()
+        .filter(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["mean_return"].is_f64())
+        .count();
+    assert!(updates > 0);
+    assert_eq!(curve.points.iter().filter(|p| p.0 > search).count(), updates, "each final update is drawn");
+    assert_eq!(curve.eval.last().unwrap(), &(end, fin["eval"]["mean_return"].as_f64().unwrap()));
     let png = dir.path().join("plots/fitness.png");
     ok(nge().args(["plot", run.to_str().unwrap(), train.to_str().unwrap(), "-o", png.to_str().unwrap()]));
     assert!(is_png_with_content(&png));

@@ -1,7 +1,9 @@
 //! Fitness against environment steps as a PNG (plotters, bitmap backend): one line per run (the
 //! best fitness reached so far) and, for evolution runs, a dashed line of the deterministic
 //! evaluation of each generation's best species (its mean action); runs that differ only by their
-//! `-s<seed>` suffix share a color and a legend entry. Evolution runs and `nge train` folders can be mixed. Text uses the DejaVu
+//! `-s<seed>` suffix share a color and a legend entry. A run's line goes on through its final
+//! training (the design taken home, trained with the rest of the budget), so runs compare at the
+//! whole budget they used. Evolution runs and `nge train` folders can be mixed. Text uses the DejaVu
 //! Sans font of Debian's `fonts-dejavu-core` (installed by scripts/setup.sh).
 
 use super::error::{VizError, file_error};
@@ -56,23 +58,39 @@ pub fn curve(dir: &Path) -> Result<Curve, VizError> {
             .filter_map(|r| r.best_eval.as_ref().map(|e| (r.steps_total as f64, e.mean_return)))
             .filter(|p| p.1.is_finite())
             .collect();
-        running_max(
-            recs.iter().map(|r| (r.steps_total as f64, r.fitnesses().into_iter().fold(f64::NEG_INFINITY, f64::max))),
-        )
+        let search =
+            recs.iter().map(|r| (r.steps_total as f64, r.fitnesses().into_iter().fold(f64::NEG_INFINITY, f64::max)));
+        let (train, final_eval) = final_training(&run, recs.last().map_or(0, |r| r.steps_total));
+        eval.extend(final_eval);
+        running_max(search.chain(train))
     } else {
         let p = dir.join("metrics.jsonl");
         let text = std::fs::read_to_string(&p)
             .map_err(|e| file_error(&p, format!("{e} (neither a run nor a train folder)")))?;
-        running_max(
-            text.lines()
-                .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
-                .filter_map(|v| Some((v["steps"].as_f64()?, v["mean_return"].as_f64()?))),
-        )
+        running_max(returns(&text))
     };
     if points.is_empty() {
         return Err(VizError::Nothing { path: dir.to_path_buf(), message: "no fitness yet".into() });
     }
     Ok(Curve { group: group_of(dir), points, eval })
+}
+
+/// The final training's returns, at steps counted from the start of the run (after the search and
+/// any screening), and its design's mean-action evaluation at the end.
+fn final_training(run: &RunDir, search_steps: u64) -> (Vec<(f64, f64)>, Option<(f64, f64)>) {
+    let Some(rec) = crate::evolve::finish::read_final(run) else { return (vec![], None) };
+    let base = (search_steps + rec.screen_steps() as u64) as f64;
+    // metrics.jsonl has every chunk's updates, with steps counted from the final training's start.
+    let p = crate::evolve::finish::final_dir(run).join("metrics.jsonl");
+    let train = returns(&std::fs::read_to_string(p).unwrap_or_default()).map(|(x, y)| (base + x, y)).collect();
+    (train, rec.eval.map(|e| (base + rec.steps as f64, e.mean_return)).filter(|p| p.1.is_finite()))
+}
+
+/// (steps, mean return) of each PPO update line of a `train.jsonl` / `metrics.jsonl`.
+fn returns(text: &str) -> impl Iterator<Item = (f64, f64)> + '_ {
+    text.lines()
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+        .filter_map(|v| Some((v["steps"].as_f64()?, v["mean_return"].as_f64()?)))
 }
 
 fn load_font(output: &Path) -> Result<(), VizError> {
