@@ -11,6 +11,9 @@ use crate::evolve::RunDir;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
 
+/// (environment steps, value).
+type Point = (f64, f64);
+
 /// One run's curve.
 #[derive(Debug, Clone)]
 pub struct Curve {
@@ -77,7 +80,7 @@ pub fn curve(dir: &Path) -> Result<Curve, VizError> {
 
 /// The final training's returns, at steps counted from the start of the run (after the search and
 /// any screening), and its design's mean-action evaluation at the end.
-fn final_training(run: &RunDir, search_steps: u64) -> (Vec<(f64, f64)>, Option<(f64, f64)>) {
+fn final_training(run: &RunDir, search_steps: u64) -> (Vec<Point>, Option<Point>) {
     let Some(rec) = crate::evolve::finish::read_final(run) else { return (vec![], None) };
     let base = (search_steps + rec.screen_steps() as u64) as f64;
     // metrics.jsonl has every chunk's updates, with steps counted from the final training's start.
