@@ -57,16 +57,24 @@ fn io(path: &Path, e: impl std::fmt::Display) -> CheckpointError {
     CheckpointError::Io { path: path.display().to_string(), message: e.to_string() }
 }
 
-/// Writes a network's weights to `path` (a `.safetensors` name) atomically, creating its folder:
-/// a temporary file beside it, then a rename. The temporary name ends in `.safetensors` too, since
-/// libtorch picks the file's format by its extension.
+/// Writes `path` atomically: `write` fills a temporary file beside it (`.<stem>.tmp.<ext>`, the
+/// same extension, since libtorch picks a file's format by it), which is then renamed into place.
+fn atomically<E: std::fmt::Display>(
+    path: &Path,
+    write: impl FnOnce(&Path) -> Result<(), E>,
+) -> Result<(), CheckpointError> {
+    let dir = path.parent().unwrap_or(Path::new("."));
+    let name = |p: Option<&std::ffi::OsStr>| p.map(|n| n.to_string_lossy().to_string()).unwrap_or_default();
+    let tmp = dir.join(format!(".{}.tmp.{}", name(path.file_stem()), name(path.extension())));
+    write(&tmp).map_err(|e| io(&tmp, e))?;
+    std::fs::rename(&tmp, path).map_err(|e| io(path, e))
+}
+
+/// Writes a network's weights to `path` (a `.safetensors` name) atomically, creating its folder.
 pub fn save_weights(vs: &tch::nn::VarStore, path: &Path) -> Result<(), CheckpointError> {
     let dir = path.parent().unwrap_or(Path::new("."));
     std::fs::create_dir_all(dir).map_err(|e| io(dir, e))?;
-    let stem = path.file_stem().map(|n| n.to_string_lossy().to_string()).unwrap_or_default();
-    let tmp = dir.join(format!(".{stem}.tmp.safetensors"));
-    vs.save(&tmp).map_err(|e| io(&tmp, e))?;
-    std::fs::rename(&tmp, path).map_err(|e| io(path, e))
+    atomically(path, |tmp| vs.save(tmp))
 }
 
 /// Writes `policy.safetensors`, `optimizer.safetensors` and `stats.json` into `dir` (created if
@@ -80,10 +88,7 @@ pub fn save(
 ) -> Result<(), CheckpointError> {
     std::fs::create_dir_all(dir).map_err(|e| io(dir, e))?;
     save_weights(&trainer.vs, &dir.join("policy.safetensors"))?;
-    let opt = dir.join(OPTIMIZER_FILE);
-    let tmp = dir.join(".optimizer.tmp.safetensors");
-    trainer.opt.save(&tmp).map_err(|e| io(&tmp, e))?;
-    std::fs::rename(&tmp, &opt).map_err(|e| io(&opt, e))?;
+    atomically(&dir.join(OPTIMIZER_FILE), |tmp| trainer.opt.save(tmp))?;
     let stats = Stats {
         nge_version: env!("CARGO_PKG_VERSION").into(),
         net: trainer.net.config(),
@@ -95,9 +100,7 @@ pub fn save(
         task: task.clone(),
     };
     let text = serde_json::to_string_pretty(&stats).map_err(|e| io(dir, e))?;
-    let path = dir.join("stats.json");
-    let tmp = dir.join(".stats.json.tmp");
-    std::fs::write(&tmp, text).and_then(|_| std::fs::rename(&tmp, &path)).map_err(|e| io(&path, e))
+    atomically(&dir.join("stats.json"), |tmp| std::fs::write(tmp, text))
 }
 
 /// Reads a checkpoint into a trainer, with the optimizer's moments when they were saved.
