@@ -192,3 +192,22 @@ fn mirrored_limbs_get_different_attributes() {
         assert!(gap > 0.5, "{part}: the sides differ by {gap} only");
     }
 }
+
+#[test]
+fn a_limb_turned_by_its_frame_points_another_way_in_its_attributes() {
+    // Pert-Graph turns a limb by giving its body a quat: the limb's direction (A(u) 12..15) is
+    // read in the root's frame, so the turn shows; the geom alone did not change.
+    let doc = load(&root().join("assets/cheetah.xml"));
+    let turned =
+        doc.to_xml().replace(r#"name="bthigh" pos="-0.5 0 0""#, r#"name="bthigh" pos="-0.5 0 0" quat="0 0 1 0""#);
+    let turned = Document::parse_str(&turned, "turned.xml").unwrap();
+    let axis = |d: &Document| {
+        let g = graph_of(d);
+        g.nodes.iter().find(|n| n.name == "bthigh" && n.kind == NodeKind::Body).unwrap().attributes[12..15].to_vec()
+    };
+    let (before, after) = (axis(&doc), axis(&turned));
+    for i in 0..3 {
+        assert!((after[i] + before[i]).abs() < 1e-6, "turned half a circle about y: {before:?} -> {after:?}");
+    }
+    assert!(before[0].abs() + before[2].abs() > 0.5, "the thigh has a direction in the plane: {before:?}");
+}

@@ -360,3 +360,60 @@ fn a_robot_with_absurd_sizes_gets_an_error_not_a_design_space_of_infinities() {
     let space = DesignSpace::infer(&big, &view, &graph);
     assert!(space.as_ref().map_or(true, |s| s.bounds.radius[1].is_finite()), "{space:?}");
 }
+
+/// `pos` (or `quat`) of the body named `name`.
+fn body_nums(doc: &Document, name: &str, attr: &str) -> Option<Vec<f64>> {
+    let body = doc.root().descendants().into_iter().find(|e| e.tag() == "body" && e.attr("name") == Some(name))?;
+    Some(body.attr(attr)?.split_whitespace().map(|x| x.parse().unwrap()).collect())
+}
+
+#[test]
+fn new_limbs_attach_all_along_a_long_torso_on_its_surface() {
+    // The cheetah's torso: a capsule from x = -0.5 to 0.5, radius 0.046. A ray from its center
+    // hits the middle for almost every direction (|x| > 0.25 for about 1 in 20).
+    let template = nge::templates::get("cheetah").unwrap();
+    let (doc, space) = (template.document().unwrap(), template.space().unwrap());
+    let xs: Vec<f64> = (0..40)
+        .map(|seed| {
+            let (grown, m) = mutate(&doc, &space, with_op(Op::AddNode), &mut ChaCha8Rng::seed_from_u64(seed)).unwrap();
+            let p = body_nums(&grown, &m.added[0], "pos").unwrap();
+            let on_side = p[0].abs() <= 0.5 + 1e-9 && (p[2].abs() - 0.046).abs() < 1e-6;
+            let on_cap = p[0].abs() > 0.5 && ((p[0].abs() - 0.5).hypot(p[2]) - 0.046).abs() < 1e-6;
+            assert!(on_side || on_cap, "seed {seed}: {p:?} is on the torso's surface");
+            p[0]
+        })
+        .collect();
+    let far = xs.iter().filter(|x| x.abs() > 0.25).count();
+    assert!(far >= 12, "limbs attach toward the ends too: {far} of 40 beyond 0.25 m ({xs:?})");
+    assert!(xs.iter().any(|&x| x < -0.25) && xs.iter().any(|&x| x > 0.25), "both ends: {xs:?}");
+}
+
+#[test]
+fn pert_graph_slides_hips_along_the_torso_and_turns_limbs_in_the_plane() {
+    let path = root().join("assets/cheetah.xml");
+    let (doc, space) = (load(&path), space_for(&path));
+    let hips = ["bthigh", "fthigh"];
+    let (mut slid, mut turned) = (0, 0);
+    for seed in 0..30 {
+        let (p, _) = mutate(&doc, &space, with_op(Op::PertGraph), &mut ChaCha8Rng::seed_from_u64(seed)).unwrap();
+        compiles(&p, "pert-graph");
+        for hip in hips {
+            let (before, after) = (body_nums(&doc, hip, "pos").unwrap(), body_nums(&p, hip, "pos").unwrap());
+            if (after[0] - before[0]).abs() > 1e-6 {
+                slid += 1;
+                assert!(after[0].abs() <= 0.546 + 1e-9, "{hip} stays on the torso: {after:?}");
+                assert_eq!((after[1], after[2]), (before[1], before[2]), "{hip} moves along the axis only");
+            }
+        }
+        for body in ["bthigh", "bshin", "bfoot", "fthigh", "fshin", "ffoot"] {
+            if let Some(q) = body_nums(&p, body, "quat") {
+                turned += 1;
+                assert!(q[1].abs() < 1e-12 && q[3].abs() < 1e-12, "{body} turns about y only: {q:?}");
+                let angle = 2.0 * q[2].abs().asin();
+                assert!(angle > 1e-6 && angle < 0.6, "{body} turns a little: {angle} rad");
+            }
+        }
+    }
+    assert!(slid >= 5, "hips slide along the torso ({slid} of 30 perturbations)");
+    assert!(turned >= 10, "limbs turn ({turned})");
+}

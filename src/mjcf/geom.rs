@@ -164,6 +164,43 @@ impl GeomInfo {
         self.pos + axis * (sign * self.half_length())
     }
 
+    /// The point of the surface at `t` ∈ [-1, 1] of the way along the main axis (−1 and 1 are its
+    /// ends), on the side `side` points to (body frame; only its part across the main axis
+    /// counts), and the outward normal there; `None` when `side` runs along the axis. Capsules and
+    /// cylinders are exact, other shapes their bounding ellipsoid. A uniform `t` spreads points
+    /// along a long torso, where a ray from the center ([`GeomInfo::surface_point`]) hits its
+    /// middle for almost every direction.
+    pub fn surface_at(&self, t: f64, side: &Vector3<f64>) -> Option<(Vector3<f64>, Vector3<f64>)> {
+        let axis = self.main_axis();
+        let across = (side - axis * side.dot(&axis)).try_normalize(1e-9)?;
+        let t = t.clamp(-1.0, 1.0);
+        match self.shape {
+            Shape::Capsule | Shape::Cylinder => {
+                let (r, c) = (self.extents[0], self.extents[2]);
+                let x = t * c;
+                let straight = if self.shape == Shape::Capsule { (c - r).max(0.0) } else { c };
+                if x.abs() <= straight {
+                    return Some((self.pos + axis * x + across * r, across));
+                }
+                let cap = self.pos + axis * (straight * t.signum());
+                let u = x.abs() - straight;
+                let p = self.pos + axis * x + across * (r * r - u * u).max(0.0).sqrt();
+                Some((p, (p - cap).try_normalize(1e-12).unwrap_or(axis * t.signum())))
+            }
+            _ => {
+                let m = self.main_index();
+                let ext = self.extents.map(|x| x.max(1e-6));
+                let local = self.rot.inverse() * across;
+                let k = (0..3).filter(|&i| i != m).map(|i| (local[i] / ext[i]).powi(2)).sum::<f64>().sqrt();
+                let mut p = local * ((1.0 - t * t).max(0.0).sqrt() / k.max(1e-12));
+                p[m] = t * ext[m];
+                let n = Vector3::new(p.x / ext[0].powi(2), p.y / ext[1].powi(2), p.z / ext[2].powi(2));
+                let n = n.try_normalize(1e-12).unwrap_or(local);
+                Some((self.pos + self.rot * p, self.rot * n))
+            }
+        }
+    }
+
     /// A point on the geom's surface (approximated by its bounding ellipsoid) in direction `dir`
     /// (body frame) from the center.
     pub fn surface_point(&self, dir: &Vector3<f64>) -> Vector3<f64> {
@@ -184,4 +221,49 @@ fn from_to(e: ElementRef, ft: &[f64]) -> Result<(Vector3<f64>, UnitQuaternion<f6
     let rot = UnitQuaternion::rotation_between(&Vector3::z(), &d)
         .unwrap_or_else(|| UnitQuaternion::from_axis_angle(&Vector3::x_axis(), PI));
     Ok(((a + b) / 2.0, rot, d.norm() / 2.0))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn geom(shape: Shape, extents: [f64; 3], rot: UnitQuaternion<f64>) -> GeomInfo {
+        GeomInfo { shape, extents, pos: Vector3::new(0.1, 0.0, 0.0), rot, mass: 1.0 }
+    }
+
+    fn close(a: Vector3<f64>, b: Vector3<f64>) -> bool {
+        (a - b).norm() < 1e-9
+    }
+
+    #[test]
+    fn surface_points_run_along_a_capsule_and_round_its_ends() {
+        // A torso along x: fromto -0.5 0 0 0.5 0 0 shifted by 0.1, radius 0.05.
+        let along_x = UnitQuaternion::rotation_between(&Vector3::z(), &Vector3::x()).unwrap();
+        let g = geom(Shape::Capsule, [0.05, 0.05, 0.55], along_x);
+        let (p, n) = g.surface_at(0.0, &Vector3::new(0.3, 0.0, -1.0)).unwrap();
+        assert!(close(p, Vector3::new(0.1, 0.0, -0.05)) && close(n, -Vector3::z()), "{p} {n}");
+        let (p, n) = g.surface_at(-0.5, &Vector3::z()).unwrap();
+        assert!(close(p, Vector3::new(0.1 - 0.275, 0.0, 0.05)) && close(n, Vector3::z()), "{p} {n}");
+        let (p, n) = g.surface_at(1.0, &Vector3::z()).unwrap();
+        assert!(close(p, Vector3::new(0.65, 0.0, 0.0)) && close(n, Vector3::x()), "the far end: {p} {n}");
+        let (p, n) = g.surface_at(0.95, &Vector3::z()).unwrap();
+        let cap = Vector3::new(0.6, 0.0, 0.0);
+        assert!(((p - cap).norm() - 0.05).abs() < 1e-9 && close(n, (p - cap) / 0.05), "on the cap: {p} {n}");
+        assert!(g.surface_at(0.2, &Vector3::x()).is_none(), "a side along the axis has no point");
+    }
+
+    #[test]
+    fn surface_points_of_an_ellipsoid_lie_on_it_with_outward_normals() {
+        let g = geom(Shape::Ellipsoid, [0.3, 0.1, 0.05], UnitQuaternion::from_euler_angles(0.2, -0.4, 0.9));
+        for (i, t) in [-0.9, -0.3, 0.0, 0.6, 0.99].into_iter().enumerate() {
+            let side = Vector3::new(0.3 * i as f64 - 0.5, 1.0, -0.7);
+            let (p, n) = g.surface_at(t, &side).unwrap();
+            let local = g.rot.inverse() * (p - g.pos);
+            let level: f64 = (0..3).map(|k| (local[k] / g.extents[k]).powi(2)).sum();
+            assert!((level - 1.0).abs() < 1e-9, "t {t}: on the surface ({level})");
+            assert!((local.x / 0.3 - t).abs() < 1e-9, "t {t}: at that fraction of the main axis");
+            let grad = g.rot * Vector3::new(local.x / 0.09, local.y / 0.01, local.z / 0.0025);
+            assert!(close(n, grad.normalize()), "t {t}: the normal is the surface's");
+        }
+    }
 }

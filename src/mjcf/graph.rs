@@ -615,9 +615,11 @@ fn body_attrs(view: &View, c: &Contents, pose: &Pose, at: &Vector3<f64>) -> Resu
     let mut v = vec![0.0f32; BODY_ATTRS];
     if let Some(g) = main {
         v[g.shape.index()] = 1.0;
+        // The limb's direction in the root's frame: a limb turned by its body's frame differs.
+        let axis = pose.rot * g.main_axis();
         for i in 0..3 {
             v[6 + i] = norm_size(g.extents[i]);
-            v[12 + i] = g.main_axis()[i] as f32;
+            v[12 + i] = axis[i] as f32;
         }
     }
     for i in 0..3 {

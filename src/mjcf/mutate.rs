@@ -1,7 +1,8 @@
 //! The four mutation operators of NGE as edits of the document by element id: Add-Node (grow a limb from the
 //! design space's primitive), Add-Graph (copy a sub-tree, optionally mirrored about the symmetry
 //! plane), Del-Graph (remove a sub-tree) and Pert-Graph (Gaussian noise on a sub-tree's
-//! attributes, clipped to the bounds), each followed by the bookkeeping of [`super::refs`].
+//! attributes, clipped to the bounds, and on where its limbs sit: hips slide along their parent,
+//! limbs turn about their joints), each followed by the bookkeeping of [`super::refs`].
 //! Seeded and deterministic: the same document, space and seed give the same result.
 
 use super::doc::{Document, Element, ElementId, ElementRef, Node};
@@ -233,7 +234,9 @@ impl Ctx<'_> {
         GeomInfo::primary(self.view, doc.get(self.element(node)))
     }
 
-    /// Where a new limb attaches on a body, and the direction it grows in (body frame).
+    /// Where a new limb attaches on a body, and the direction it grows in (body frame): a limb's
+    /// tip in a space that attaches at tips, else a point of the surface uniform along the body's
+    /// main axis (on a random side), growing outward.
     fn attach_point(&self, doc: &Document, node: usize, rng: &mut impl Rng) -> Result<(Vector3<f64>, Vector3<f64>)> {
         let planar = self.space.limb.planar;
         let geom = self.primary_geom(doc, node)?;
@@ -245,8 +248,9 @@ impl Ctx<'_> {
             let tip = g.tip();
             (tip, (tip - g.pos).try_normalize(1e-9).unwrap_or(g.main_axis()))
         } else {
-            let d = direction(planar, rng);
-            (g.surface_point(&d), d)
+            let side = direction(planar, rng);
+            let t = rng.random_range(-1.0..=1.0);
+            g.surface_at(t, &side).unwrap_or_else(|| (g.surface_point(&side), side))
         };
         let mut dir = (outward + direction(planar, rng) * 0.7).try_normalize(1e-9).unwrap_or(outward);
         if planar {
@@ -447,6 +451,8 @@ impl Ctx<'_> {
         if let Some((old_tip, new_tip)) = moved_tip {
             move_children_at(doc, body, &old_tip, &new_tip);
         }
+        self.slide(doc, node, rng)?;
+        self.turn(doc, node, rng)?;
         for &(attr, _) in schema::STRENGTH {
             let bounds = if attr == "gear" { b.gear } else { b.kp };
             if let Some(bounds) = bounds {
@@ -455,6 +461,66 @@ impl Ctx<'_> {
         }
         Ok(())
     }
+}
+
+impl Ctx<'_> {
+    /// Pert-Graph's noise on where a limb sits on its parent's surface (a child of the root, or
+    /// any limb in a space that attaches on surfaces): it slides along the parent's main axis by
+    /// a Gaussian step of 2σ of the half-length, staying on the surface if it was on it. Without
+    /// it a limb's place is drawn once, at birth, and the search cannot move a hip.
+    fn slide(&self, doc: &mut Document, node: usize, rng: &mut impl Rng) -> Result<()> {
+        let body = self.element(node);
+        let Some(parent) = doc.get(body).parent().filter(|p| p.tag() == "body") else { return Ok(()) };
+        let on_root = self.graph.nodes.iter().any(|n| n.kind == NodeKind::Root && n.element == parent.id());
+        if !on_root && self.space.limb.attach == Attach::Tip {
+            return Ok(());
+        }
+        let Some(g) = GeomInfo::primary(self.view, parent)?.filter(|g| g.shape != Shape::Other) else { return Ok(()) };
+        let pos = body_pos(doc.get(body));
+        let axis = g.main_axis();
+        let half = g.extents[g.main_index()].max(1e-9);
+        let along = (pos - g.pos).dot(&axis);
+        let across = pos - g.pos - axis * along;
+        let t = along / half;
+        let t_new = (t + 2.0 * self.space.mutation.pert_sigma * gauss(rng)).clamp(-1.0, 1.0);
+        let on_surface = |t: f64| g.surface_at(t, &across).map(|(p, _)| p);
+        let new_pos = match (on_surface(t.clamp(-1.0, 1.0)), on_surface(t_new)) {
+            (Some(old), Some(new)) if (old - pos).norm() < 1e-3 + 0.05 * g.extents[0] => new,
+            _ => pos + axis * ((t_new - t) * half),
+        };
+        doc.set_attr(body, "pos", fmt_nums(new_pos.as_slice()));
+        Ok(())
+    }
+
+    /// Pert-Graph's noise on a limb's direction: its frame turns about its origin (the joint) by a
+    /// Gaussian angle of σ radians, about the plane's normal in a planar space, else about a
+    /// random axis; everything in it (geoms, joints, child limbs) turns along. A body oriented by
+    /// `euler`, `axisangle`, `xyaxes` or `zaxis` is left as it is.
+    fn turn(&self, doc: &mut Document, node: usize, rng: &mut impl Rng) -> Result<()> {
+        let body = self.element(node);
+        let e = doc.get(body);
+        if ["euler", "axisangle", "xyaxes", "zaxis"].iter().any(|a| e.attr(a).is_some()) {
+            return Ok(());
+        }
+        let q = match e.attr("quat").map(super::view::parse_nums) {
+            Some(Ok(q)) if q.len() == 4 => Quaternion::new(q[0], q[1], q[2], q[3]),
+            Some(_) => return Ok(()),
+            None => Quaternion::identity(),
+        };
+        let Some(q) = UnitQuaternion::try_new(q, 1e-9) else { return Ok(()) };
+        let axis = if self.space.limb.planar { Vector3::y() } else { direction(false, rng) };
+        let angle = self.space.mutation.pert_sigma * gauss(rng);
+        let turned = UnitQuaternion::from_axis_angle(&nalgebra::Unit::new_normalize(axis), angle) * q;
+        let c = turned.coords;
+        doc.set_attr(body, "quat", fmt_nums(&[c.w, c.x, c.y, c.z]));
+        Ok(())
+    }
+}
+
+/// A body's `pos` (zero when absent or unreadable).
+fn body_pos(e: ElementRef) -> Vector3<f64> {
+    let p = e.attr("pos").and_then(|p| super::view::parse_nums(p).ok()).filter(|p| p.len() >= 3);
+    p.map_or_else(Vector3::zeros, |p| Vector3::new(p[0], p[1], p[2]))
 }
 
 /// Names of the bodies in a sub-tree, in `descendants` order (the same for a tree and its copy).
