@@ -576,3 +576,30 @@ fn initial_limbs_make_a_first_population_of_several_sizes() {
     let o = evolve(dir.path(), "none", &["--generations", "1", "--initial-limbs", "0"]).output().unwrap();
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("--initial-limbs"));
 }
+
+#[test]
+fn evolve_takes_a_design_space_of_its_own_and_keeps_it_in_the_run() {
+    // The fish's space, with at most 2 bodies: every species of the search stays within it.
+    let dir = tempdir();
+    let fish = nge::templates::get("fish").unwrap().design;
+    let small = fish.replace("max_bodies = 10", "max_bodies = 2");
+    assert_ne!(small, fish, "the fish's space names its most bodies");
+    let space = write(dir.path(), "small.toml", &small);
+    ok(&mut evolve(dir.path(), "run", &["--generations", "3", "--space", space.to_str().unwrap()]));
+    let run = dir.path().join("run");
+    let kept = std::fs::read_to_string(run.join("design.toml")).unwrap();
+    assert!(kept.contains("max_bodies = 2"), "{kept}");
+    for g in generations(&run) {
+        for s in &g.species {
+            let xml = std::fs::read_to_string(
+                run.join("generations").join(g.generation.to_string()).join(&s.id).join("species.xml"),
+            );
+            let bodies = xml.unwrap().matches("<body").count();
+            assert!(bodies <= 2, "{} has {bodies} bodies", s.id);
+        }
+    }
+    let bad = write(dir.path(), "bad.toml", "max_bodies = \"many\"\n");
+    let o = evolve(dir.path(), "bad", &["--generations", "1", "--space", bad.to_str().unwrap()]).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("bad.toml"), "a bad space names its file: {err}");
+}

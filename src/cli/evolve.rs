@@ -299,6 +299,10 @@ pub struct EvolveArgs {
     /// population spans sizes instead of being mostly a root with one limb.
     #[arg(long, default_value_t = 1)]
     pub initial_limbs: usize,
+    /// Design space TOML (bounds, mutation mix, σ; the format of mjcf_templates/*/design.toml)
+    /// [default: the task's template's].
+    #[arg(long)]
+    pub space: Option<PathBuf>,
     /// Search settings.
     #[command(flatten)]
     pub search: SearchArgs,
@@ -412,7 +416,11 @@ pub fn run_evolve(a: EvolveArgs) -> Result<i32> {
         .with_context(|| format!("unknown task '{}': evolve grows creatures of fish, walker or cheetah", a.task))?;
     let task = a.search.task_config(&a.task)?;
     let cfg = a.search.config(task, a.initial_mutations, a.initial_limbs, false)?;
-    let evo = Evolution::create(dir, cfg, tpl.space()?, tpl.document()?, false)?;
+    let space = match &a.space {
+        Some(p) => DesignSpace::load(p)?,
+        None => tpl.space()?,
+    };
+    let evo = Evolution::create(dir, cfg, space, tpl.document()?, false)?;
     drive(evo, &a.search)
 }
 
