@@ -603,3 +603,54 @@ fn evolve_takes_a_design_space_of_its_own_and_keeps_it_in_the_run() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success() && err.contains("bad.toml"), "a bad space names its file: {err}");
 }
+
+/// A checkpoint's weights by name.
+fn weights(dir: &Path) -> Vec<(String, Vec<f32>)> {
+    let (t, _) = nge::policy::checkpoint::load(dir).unwrap();
+    let mut v: Vec<(String, Vec<f32>)> =
+        t.vs.variables().into_iter().map(|(n, x)| (n, Vec::<f32>::try_from(x.flatten(0, -1)).unwrap())).collect();
+    v.sort_by(|a, b| a.0.cmp(&b.0));
+    v
+}
+
+#[test]
+fn species_share_one_policy_along_chains_and_a_resumed_run_shares_the_same() {
+    let dir = tempdir();
+    let shared = ["--shared-chains", "2", "--workers", "1"];
+    ok(&mut evolve(dir.path(), "whole", &[&["--generations", "3"], &shared[..]].concat()));
+    let run = dir.path().join("whole");
+    let gens = generations(&run);
+    for (g, rec) in gens.iter().enumerate() {
+        let ids: Vec<&str> = rec.species.iter().map(|s| s.id.as_str()).collect();
+        let from: Vec<Option<&str>> = rec.species.iter().map(|s| s.policy_from.as_deref()).collect();
+        // Chain c holds species c, c + 2, ...: each starts from the one before it in its chain,
+        // the first of each from the generation's start (fresh at generation 0, then the average).
+        let start = if g == 0 { None } else { Some("shared") };
+        assert_eq!(from, vec![start, start, Some(ids[0]), Some(ids[1])], "generation {g}");
+    }
+    // The start of generation 1 is the average of generation 0's chain ends (species 2 and 3).
+    let g0 = run.join("generations/0");
+    let ends = [&gens[0].species[2].id, &gens[0].species[3].id].map(|id| weights(&g0.join(id)));
+    let avg = weights(&g0.join("shared"));
+    assert_eq!(avg.len(), ends[0].len());
+    for (i, (name, w)) in avg.iter().enumerate() {
+        let (a, b) = (&ends[0][i].1, &ends[1][i].1);
+        assert_eq!(name, &ends[0][i].0);
+        assert!(w.iter().zip(a.iter().zip(b)).all(|(w, (a, b))| (w - (a + b) / 2.0).abs() < 1e-6), "{name}");
+    }
+    assert!(ends[0] != ends[1], "the two chains trained apart");
+    // Interrupted after a generation and resumed: the same chains, the same species, the same
+    // fitness.
+    ok(&mut evolve(dir.path(), "halves", &[&["--generations", "1"], &shared[..]].concat()));
+    ok(&mut evolve(dir.path(), "halves", &["--resume", "--generations", "3", "--workers", "1"]));
+    let summary = |run: &Path| -> Vec<(String, Option<String>, Option<f64>)> {
+        let recs = generations(run);
+        recs.iter().flat_map(|r| r.species.iter().map(|s| (s.id.clone(), s.policy_from.clone(), s.fitness))).collect()
+    };
+    assert_eq!(summary(&run), summary(&dir.path().join("halves")));
+    // An MLP cannot be shared between bodies.
+    let o = evolve(dir.path(), "mlp", &["--generations", "1", "--method", "ess-sims", "--shared-chains", "2"])
+        .output()
+        .unwrap();
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("--shared-chains"));
+}

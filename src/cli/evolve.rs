@@ -116,6 +116,12 @@ pub struct SearchArgs {
     /// re-learn its gait before it competes (0: only --protect).
     #[arg(long, default_value_t = 0)]
     pub protect_growth: usize,
+    /// Share one policy among all species, passed along C chains (one per worker is fastest):
+    /// each species trains it on its own body in turn, and each generation starts from the
+    /// chains' average, so designs are compared under a controller trained on the whole search's
+    /// steps instead of their lineage's 1/N (0: each lineage its own policy, the paper's sharing).
+    #[arg(long, default_value_t = 0)]
+    pub shared_chains: usize,
     /// Let the surrogate choose the children among all candidates whatever their operator (the
     /// paper's GM-UC). By default each child's operator is drawn from the design space's mutation
     /// mix and the surrogate picks the best of that operator's candidates, so growing and
@@ -369,6 +375,7 @@ impl SearchArgs {
             eliminate: self.eliminate,
             protect: self.protect,
             protect_growth: self.protect_growth,
+            shared_chains: self.shared_chains,
             keep_mix: !self.free_mix,
             candidates: 0,
             generations,

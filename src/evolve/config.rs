@@ -98,6 +98,13 @@ pub struct RunConfig {
     pub eliminate: f64,
     /// Children proposed per generation before pruning (C ≥ K).
     pub candidates: usize,
+    /// Chains along which the species share one policy (0: each lineage its own, the paper's
+    /// policy sharing): job i of a generation is in chain i mod C and starts from the policy the
+    /// species before it in its chain trained, the first from the generation's start, and the
+    /// next generation starts from the chains' average. Every design is then judged with a
+    /// policy trained on the whole search's steps, not on its lineage's 1/N of them.
+    #[serde(default)]
+    pub shared_chains: usize,
     /// Generations a newborn species is safe from elimination after its first evaluation, so a
     /// changed body has time to adapt its inherited policy before it competes with parents that
     /// trained longer (0: none, the paper's rule).
@@ -217,6 +224,12 @@ impl RunConfig {
         }
         if self.net.is_some_and(|n| n == NetKind::Mlp || !self.method.children_inherit()) {
             return fail("--net picks the graph network of nge or ess-bodyshare (a graph network, not mlp)");
+        }
+        if self.shared_chains > self.population {
+            return fail("--shared-chains must be at most --population");
+        }
+        if self.shared_chains > 0 && (self.net() == NetKind::Mlp || !self.method.children_inherit()) {
+            return fail("--shared-chains shares a graph network between bodies: it needs nge or ess-bodyshare");
         }
         if !(self.final_fraction.is_finite() && (0.0..=0.95).contains(&self.final_fraction)) {
             return fail("--final-fraction must be in 0..=0.95");

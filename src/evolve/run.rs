@@ -312,12 +312,21 @@ impl Evolution {
         }
         on(Event::GenerationStart { generation: g, species: jobs.len() });
         let t_exec = std::time::Instant::now();
-        let results = run_unfinished(exec, &jobs, &|r| on(Event::SpeciesDone(r)), &|s| on(Event::Queue(s)))?;
+        let results = match self.cfg.shared_chains {
+            0 => run_unfinished(exec, &jobs, &|r| on(Event::SpeciesDone(r)), &|s| on(Event::Queue(s)))?,
+            chains => run_chains(exec, &mut jobs, chains, on)?,
+        };
         let exec_secs = t_exec.elapsed().as_secs_f64();
+        // Along shared chains a species starts from the one before it, named by its folder.
+        let started_from = |m: &Species, j: &Job| match self.cfg.shared_chains {
+            0 => m.policy.as_ref().map(|p| p.owner.clone()),
+            _ => j.init_policy.as_ref().and_then(|d| d.file_name()).map(|n| n.to_string_lossy().to_string()),
+        };
         let species: Vec<SpeciesRecord> = pop
             .iter()
             .zip(&results)
-            .map(|(m, r)| SpeciesRecord {
+            .zip(&jobs)
+            .map(|((m, r), j)| SpeciesRecord {
                 id: m.id.clone(),
                 parent: m.parent.clone(),
                 mutation: m.lineage.clone(),
@@ -327,7 +336,7 @@ impl Evolution {
                 train_return: r.train_return,
                 invalid: r.invalid.clone(),
                 predicted: m.predicted,
-                policy_from: m.policy.as_ref().map(|p| p.owner.clone()),
+                policy_from: started_from(m, j),
                 steps: r.steps,
                 secs: r.secs,
             })
@@ -412,6 +421,12 @@ impl Evolution {
         let policy_of = |s: &SpeciesRecord| {
             (s.fitness.is_some()).then(|| PolicyRef { owner: s.id.clone(), dir: gen_dir.join(&s.id) })
         };
+        let shared = match self.cfg.shared_chains {
+            0 => None,
+            chains => shared_start(&rec.species, chains, &gen_dir)?,
+        };
+        let sharing = self.cfg.shared_chains > 0;
+        let policy_of = |s: &SpeciesRecord| if sharing { shared.clone() } else { policy_of(s) };
         let keep = if self.cfg.method.random_graphs() { 0 } else { self.cfg.population - self.cfg.eliminated() };
         let protection = Protection { all: self.cfg.protect, growth: self.cfg.protect_growth };
         let ranked = survivors(&rec.species, keep, g, protection);
@@ -689,6 +704,58 @@ pub(super) fn run_unfinished(
     let mut ran = exec.run(&todo, done, status)?.into_iter();
     kept.into_iter().zip(jobs).map(|(k, j)| k.or_else(|| ran.next()).ok_or_else(|| lost_job(&j.id))).collect()
 }
+
+/// Runs a generation's jobs along the shared policy's chains, in waves of one job per chain: job
+/// i is in chain i mod `chains` and starts from the policy of the last valid species before it
+/// in its chain (the first from the generation's start). Results in the order of `jobs`.
+fn run_chains(
+    exec: &dyn Executor,
+    jobs: &mut [Job],
+    chains: usize,
+    on: &(dyn Fn(Event) + Sync),
+) -> Result<Vec<JobResult>, EvolveError> {
+    let mut last: Vec<Option<PathBuf>> = jobs.iter().take(chains).map(|j| j.init_policy.clone()).collect();
+    let mut results = Vec::with_capacity(jobs.len());
+    for wave in jobs.chunks_mut(chains) {
+        for (job, start) in wave.iter_mut().zip(&last) {
+            job.init_policy = start.clone();
+        }
+        let done = run_unfinished(exec, wave, &|r| on(Event::SpeciesDone(r)), &|s| on(Event::Queue(s)))?;
+        for ((job, r), start) in wave.iter().zip(&done).zip(last.iter_mut()) {
+            if r.fitness.is_finite() && r.invalid.is_none() {
+                *start = Some(job.dir.clone());
+            }
+        }
+        results.extend(done);
+    }
+    Ok(results)
+}
+
+/// The policy the next generation starts from when the species share one: the end of each
+/// chain (its last valid species), averaged into `shared/` of the generation's folder when there
+/// are several; `None` (fresh policies) when no species was valid.
+fn shared_start(
+    species: &[SpeciesRecord],
+    chains: usize,
+    gen_dir: &std::path::Path,
+) -> Result<Option<PolicyRef>, EvolveError> {
+    let ends: Vec<&SpeciesRecord> = (0..chains)
+        .filter_map(|c| species.iter().skip(c).step_by(chains).rfind(|s| s.fitness.is_some() && s.invalid.is_none()))
+        .collect();
+    match ends.as_slice() {
+        [] => Ok(None),
+        [one] => Ok(Some(PolicyRef { owner: one.id.clone(), dir: gen_dir.join(&one.id) })),
+        many => {
+            let dirs: Vec<PathBuf> = many.iter().map(|s| gen_dir.join(&s.id)).collect();
+            let out = gen_dir.join(SHARED_DIR);
+            crate::policy::checkpoint::average(&dirs, &out)?;
+            Ok(Some(PolicyRef { owner: SHARED_DIR.into(), dir: out }))
+        }
+    }
+}
+
+/// The folder, in a generation's, of the average of its chains' policies (`--shared-chains`).
+pub const SHARED_DIR: &str = "shared";
 
 /// Removes species folders of an interrupted generation that the population does not have.
 fn remove_strangers(tmp: &std::path::Path, pop: &[Species]) {

@@ -109,6 +109,24 @@ impl Adam {
         });
     }
 
+    /// Sets the moments to the mean of `all`'s (optimizers over the same variables; one of
+    /// another size is an error) and the step count to their largest.
+    pub fn average(&mut self, all: &[&Adam]) -> Result<(), String> {
+        if all.iter().any(|a| a.m.size() != self.m.size()) {
+            return Err("optimizer states of different networks".into());
+        }
+        let n = all.len().max(1) as f64;
+        let mean =
+            |pick: fn(&Adam) -> &Tensor| all.iter().fold(Tensor::zeros_like(pick(self)), |acc, a| acc + pick(a)) / n;
+        let (m, v) = (mean(|a| &a.m), mean(|a| &a.v));
+        tch::no_grad(|| {
+            self.m.copy_(&m);
+            self.v.copy_(&v);
+        });
+        self.step = all.iter().map(|a| a.step).max().unwrap_or(self.step);
+        Ok(())
+    }
+
     /// Writes the moments and the step count as safetensors.
     pub fn save(&self, path: &Path) -> Result<(), tch::TchError> {
         let mut named: Vec<(String, Tensor)> = Vec::new();

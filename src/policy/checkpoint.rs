@@ -117,3 +117,35 @@ pub fn load(dir: &Path) -> Result<(Trainer, Stats), CheckpointError> {
     trainer.set_lr(stats.lr);
     Ok((trainer, stats))
 }
+
+/// Averages checkpoints of one network into `out`: the weights, Adam's moments and the
+/// normalizers' statistics (an equal-weight mixture), the learning rate; steps and updates are
+/// their largest. The policies several species trained in turn from one start average into the
+/// start of the next round (the shared policy of `nge evolve --shared-chains`).
+pub fn average(dirs: &[std::path::PathBuf], out: &Path) -> Result<(), CheckpointError> {
+    let loaded: Vec<(Trainer, Stats)> = dirs.iter().map(|d| load(d)).collect::<Result<_, _>>()?;
+    let Some(((first, stats), rest)) = loaded.split_first() else {
+        return Err(io(out, "no checkpoint to average"));
+    };
+    let mismatch = |d: &Path| io(d, "another network than the first checkpoint's: cannot average");
+    let mut avg = Trainer::new(stats.net.clone(), stats.ppo.clone());
+    let n = loaded.len() as f64;
+    let vars = avg.vs.variables();
+    for (name, mut var) in vars {
+        let mut sum = first.vs.variables().get(&name).map(|t| t.copy()).ok_or_else(|| mismatch(&dirs[0]))?;
+        for ((t, _), d) in rest.iter().zip(&dirs[1..]) {
+            let theirs = t.vs.variables().get(&name).filter(|x| x.size() == sum.size()).map(|x| x.copy());
+            sum += theirs.ok_or_else(|| mismatch(d))?;
+        }
+        tch::no_grad(|| var.copy_(&(sum / n)));
+    }
+    let opts: Vec<&super::adam::Adam> = loaded.iter().map(|(t, _)| &t.opt).collect();
+    avg.opt.average(&opts).map_err(|m| io(out, m))?;
+    avg.norms = (0..first.norms.len())
+        .map(|k| RunningNorm::mixture(&loaded.iter().map(|(t, _)| &t.norms[k]).collect::<Vec<_>>()))
+        .collect::<Option<_>>()
+        .ok_or_else(|| mismatch(&dirs[0]))?;
+    avg.set_lr(loaded.iter().map(|(t, _)| t.lr).sum::<f64>() / n);
+    let most = |f: fn(&Stats) -> usize| loaded.iter().map(|(_, s)| f(s)).max().unwrap_or(0);
+    save(out, &avg, most(|s| s.steps), most(|s| s.updates), &stats.task)
+}

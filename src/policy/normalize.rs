@@ -46,6 +46,22 @@ impl RunningNorm {
         self.count += n;
     }
 
+    /// The equal-weight mixture of statistics over the same features: the mean of the means,
+    /// the mixture's variance, the mean count (`None` when `all` is empty or the features differ).
+    pub fn mixture(all: &[&RunningNorm]) -> Option<RunningNorm> {
+        let first = *all.first()?;
+        let f = first.mean.len();
+        if all.iter().any(|r| r.mean.len() != f) {
+            return None;
+        }
+        let n = all.len() as f64;
+        let mean: Vec<f64> = (0..f).map(|j| all.iter().map(|r| r.mean[j]).sum::<f64>() / n).collect();
+        let second = |j: usize| all.iter().map(|r| r.var[j] + r.mean[j] * r.mean[j]).sum::<f64>() / n;
+        let var = (0..f).map(|j| (second(j) - mean[j] * mean[j]).max(0.0)).collect();
+        let count = all.iter().map(|r| r.count).sum::<f64>() / n;
+        Some(RunningNorm { count, mean, var, ..first.clone() })
+    }
+
     /// Normalizes rows in place.
     pub fn apply(&self, data: &mut [f32]) {
         let f = self.mean.len();
@@ -91,5 +107,20 @@ mod tests {
         n.apply(&mut x);
         assert!((x[0] - 0.5).abs() < 1e-5, "variance floor 1e-2: (1.05 - 1) / 0.1 = 0.5, got {}", x[0]);
         assert_eq!(&x[1..], &[5.0, -5.0]);
+    }
+
+    #[test]
+    fn the_mixture_of_two_equal_samples_is_their_pooled_statistics() {
+        // Two samples of 4 rows each: their mixture's mean and variance are the pooled 8 rows'.
+        let (a, b) = ([1.0f32, 2.0, 3.0, 4.0], [10.0f32, 20.0, 30.0, 40.0]);
+        let (mut na, mut nb, mut all) = (RunningNorm::new(1), RunningNorm::new(1), RunningNorm::new(1));
+        na.update(&a);
+        nb.update(&b);
+        all.update(&[a, b].concat());
+        let m = RunningNorm::mixture(&[&na, &nb]).unwrap();
+        assert!((m.mean[0] - all.mean[0]).abs() < 1e-9 && (m.var[0] - all.var[0]).abs() < 1e-9, "{m:?} {all:?}");
+        assert_eq!(m.count, 4.0);
+        assert!(RunningNorm::mixture(&[&na, &RunningNorm::new(2)]).is_none(), "other features");
+        assert!(RunningNorm::mixture(&[]).is_none());
     }
 }
