@@ -54,8 +54,12 @@ fn ok(c: &mut Command) -> String {
 #[test]
 fn nge_writes_the_run_directory_with_lineage_and_shared_policies() {
     let dir = tempdir();
-    let v: serde_json::Value =
-        serde_json::from_str(&ok(&mut evolve(dir.path(), "run", &["--generations", "3", "--json"]))).unwrap();
+    let v: serde_json::Value = serde_json::from_str(&ok(&mut evolve(
+        dir.path(),
+        "run",
+        &["--generations", "3", "--json", "--shared-chains", "0"],
+    )))
+    .unwrap();
     assert_eq!(v["generations"], 3);
     let run = dir.path().join("run");
     for f in ["run.toml", "design.toml", "start.xml", "genealogy.jsonl", "metrics.jsonl"] {
@@ -104,7 +108,8 @@ fn nge_writes_the_run_directory_with_lineage_and_shared_policies() {
 fn every_baseline_runs_in_the_same_loop() {
     let dir = tempdir();
     for method in ["rgs", "ess-sims", "ess-sims-af", "ess-gm-uc", "ess-bodyshare"] {
-        ok(&mut evolve(dir.path(), method, &["--generations", "2", "--method", method]));
+        // Each lineage its own policy: the paper's rules of which policy a species starts from.
+        ok(&mut evolve(dir.path(), method, &["--generations", "2", "--method", method, "--shared-chains", "0"]));
         let gens = generations(&dir.path().join(method));
         assert_eq!(gens.len(), 2, "{method}");
         let second = &gens[1].species;
@@ -121,7 +126,7 @@ fn every_baseline_runs_in_the_same_loop() {
         let predicted = second.iter().any(|s| s.predicted.is_some());
         assert_eq!(predicted, method == "ess-gm-uc", "{method}: only surrogate methods predict");
     }
-    ok(&mut evolve(dir.path(), "reset", &["--generations", "3", "--reset-every", "2"]));
+    ok(&mut evolve(dir.path(), "reset", &["--generations", "3", "--reset-every", "2", "--shared-chains", "0"]));
     let gens = generations(&dir.path().join("reset"));
     assert!(gens[1].species.iter().all(|s| s.policy_from.is_some()), "no reset after generation 0");
     assert!(gens[2].species.iter().all(|s| s.policy_from.is_none()), "every controller reset after generation 1");
@@ -381,6 +386,7 @@ fn presets_set_every_default_and_flags_override_them() {
     assert!(fast.get("net").is_none(), "nge's own network: the hypernetwork");
     assert_eq!(fast["final_fraction"].as_float(), Some(0.5), "half the budget trains the best design");
     assert_eq!(fast["fitness_episodes"].as_integer(), Some(0), "the paper's amortized fitness");
+    assert_eq!(fast["shared_chains"].as_integer(), Some(2), "nge's species share one policy along 2 chains");
     let gens = generations(&dir.path().join("fast"));
     let eval = gens[0].best_eval.as_ref().expect("the best species is evaluated with its mean action");
     assert_eq!(eval.returns.len(), 2);
@@ -396,6 +402,9 @@ fn presets_set_every_default_and_flags_override_them() {
     assert_eq!(reference["task"]["episode_steps"].as_integer(), Some(50), "the file overrides the preset");
     assert_eq!(reference["final_fraction"].as_float(), Some(0.0));
     assert_eq!(reference["fitness_episodes"].as_integer(), Some(0));
+    assert_eq!(reference["shared_chains"].as_integer(), Some(0), "the paper's policy sharing along lineages");
+    let sims = run("sims", &[&["--method", "ess-sims"][..], &small].concat());
+    assert_eq!(sims["shared_chains"].as_integer(), Some(0), "a baseline keeps its own rules");
     // Scored species: the fitness is a mean-action score, the training return kept beside it,
     // the scoring's episodes counted in the generation's steps.
     let scored = run("scored", &[&["--fitness-episodes", "2"][..], &small].concat());

@@ -16,8 +16,8 @@ use std::sync::Mutex;
 pub enum Preset {
     /// The settings that measured best on this machine (docs/BENCHMARKS.md): the graph
     /// hypernetwork, 16 species of 4 environments, 250-step episodes, one PPO update of 2000
-    /// steps (minibatch 512, 4 epochs) per species and generation, and half the budget kept for
-    /// training the best design at the end.
+    /// steps (minibatch 512, 4 epochs) per species and generation, nge's species sharing one
+    /// policy along 2 chains, and half the budget kept for training the best design at the end.
     Fast,
     /// The reference implementation's: NerveNet++, 64 species of 8 environments, 1000-step
     /// episodes, 16000 steps per species and generation in updates of 2000 (minibatch 64, 10
@@ -36,6 +36,7 @@ struct PresetValues {
     final_fraction: f64,
     final_candidates: usize,
     fitness_episodes: usize,
+    shared_chains: usize,
 }
 
 impl Preset {
@@ -51,6 +52,7 @@ impl Preset {
                 final_fraction: 0.5,
                 final_candidates: 1,
                 fitness_episodes: 0,
+                shared_chains: 2,
             },
             Preset::Reference => PresetValues {
                 population: 64,
@@ -62,6 +64,7 @@ impl Preset {
                 final_fraction: 0.0,
                 final_candidates: 1,
                 fitness_episodes: 0,
+                shared_chains: 0,
             },
         }
     }
@@ -119,9 +122,11 @@ pub struct SearchArgs {
     /// Share one policy among all species, passed along C chains (one per worker is fastest):
     /// each species trains it on its own body in turn, and each generation starts from the
     /// chains' average, so designs are compared under a controller trained on the whole search's
-    /// steps instead of their lineage's 1/N (0: each lineage its own policy, the paper's sharing).
-    #[arg(long, default_value_t = 0)]
-    pub shared_chains: usize,
+    /// steps instead of their lineage's 1/N (0: each lineage its own policy, the paper's sharing)
+    /// [default: the preset's for nge, 2 / 0, and one per species with --executor slurm or ray,
+    /// whose jobs then run at once; 0 for the baselines].
+    #[arg(long)]
+    pub shared_chains: Option<usize>,
     /// Let the surrogate choose the children among all candidates whatever their operator (the
     /// paper's GM-UC). By default each child's operator is drawn from the design space's mutation
     /// mix and the surrogate picks the best of that operator's candidates, so growing and
@@ -375,7 +380,9 @@ impl SearchArgs {
             eliminate: self.eliminate,
             protect: self.protect,
             protect_growth: self.protect_growth,
-            shared_chains: self.shared_chains,
+            shared_chains: self.shared_chains.unwrap_or_else(|| {
+                self.default_chains(preset.shared_chains, self.population.unwrap_or(preset.population))
+            }),
             keep_mix: !self.free_mix,
             candidates: 0,
             generations,
@@ -399,6 +406,18 @@ impl SearchArgs {
         cfg.candidates = self.candidates.unwrap_or(5 * cfg.eliminated());
         cfg.check()?;
         Ok(cfg)
+    }
+
+    /// Shared chains when not given: the preset's for nge on this machine; on a cluster one chain
+    /// per species (each generation's species all start from the last one's average, and run
+    /// at once); none for the baselines.
+    fn default_chains(&self, preset: usize, population: usize) -> usize {
+        match (self.method, self.cluster.executor) {
+            (Method::Nge, _) if preset == 0 => 0,
+            (Method::Nge, ExecutorKind::Local) => preset,
+            (Method::Nge, _) => population,
+            _ => 0,
+        }
     }
 
     fn out(&self, task: &str) -> PathBuf {
