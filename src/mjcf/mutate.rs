@@ -780,10 +780,7 @@ impl Noise<'_> {
 
 /// Child bodies that sat at the old far end of a geom move to its new far end.
 fn move_children_at(doc: &mut Document, body: ElementId, old: &Vector3<f64>, new: &Vector3<f64>) {
-    let at_tip = |c: &ElementRef| {
-        let p = c.attr("pos").and_then(|p| super::view::parse_nums(p).ok()).filter(|p| p.len() >= 3);
-        p.is_some_and(|p| (Vector3::new(p[0], p[1], p[2]) - old).norm() < 1e-4 + 1e-3 * old.norm())
-    };
+    let at_tip = |c: &ElementRef| (body_pos(*c) - old).norm() < 1e-4 + 1e-3 * old.norm();
     let moved: Vec<ElementId> =
         doc.get(body).elements().iter().filter(|c| c.tag() == "body" && at_tip(c)).map(|c| c.id()).collect();
     for c in moved {

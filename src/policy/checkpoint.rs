@@ -130,12 +130,11 @@ pub fn average(dirs: &[std::path::PathBuf], out: &Path) -> Result<(), Checkpoint
     let mismatch = |d: &Path| io(d, "another network than the first checkpoint's: cannot average");
     let mut avg = Trainer::new(stats.net.clone(), stats.ppo.clone());
     let n = loaded.len() as f64;
-    let vars = avg.vs.variables();
-    for (name, mut var) in vars {
-        let mut sum = first.vs.variables().get(&name).map(|t| t.copy()).ok_or_else(|| mismatch(&dirs[0]))?;
-        for ((t, _), d) in rest.iter().zip(&dirs[1..]) {
-            let theirs = t.vs.variables().get(&name).filter(|x| x.size() == sum.size()).map(|x| x.copy());
-            sum += theirs.ok_or_else(|| mismatch(d))?;
+    let (mine, theirs) = (first.vs.variables(), rest.iter().map(|(t, _)| t.vs.variables()).collect::<Vec<_>>());
+    for (name, mut var) in avg.vs.variables() {
+        let mut sum = mine.get(&name).map(|t| t.copy()).ok_or_else(|| mismatch(&dirs[0]))?;
+        for (other, d) in theirs.iter().zip(&dirs[1..]) {
+            sum += other.get(&name).filter(|x| x.size() == sum.size()).ok_or_else(|| mismatch(d))?;
         }
         tch::no_grad(|| var.copy_(&(sum / n)));
     }
