@@ -388,6 +388,53 @@ fn new_limbs_attach_all_along_a_long_torso_on_its_surface() {
     assert!(xs.iter().any(|&x| x < -0.25) && xs.iter().any(|&x| x > 0.25), "both ends: {xs:?}");
 }
 
+/// The direction of the limb geom grown in body `name` (its `fromto`'s far end, unit).
+fn limb_direction(doc: &Document, name: &str) -> Vector3<f64> {
+    let body =
+        doc.root().descendants().into_iter().find(|e| e.tag() == "body" && e.attr("name") == Some(name)).unwrap();
+    let geom = body.elements().into_iter().find(|e| e.tag() == "geom").unwrap();
+    let f: Vec<f64> = geom.attr("fromto").unwrap().split_whitespace().map(|x| x.parse().unwrap()).collect();
+    Vector3::new(f[3] - f[0], f[4] - f[1], f[5] - f[2]).normalize()
+}
+
+#[test]
+fn limbs_grown_on_a_body_in_gravity_are_legs_under_it_as_often_as_its_space_says() {
+    // The walker's torso stands (a capsule along z from 0.3 to -0.3, radius 0.07); the cheetah's
+    // lies along x. Their spaces give `down = 0.5`: half the limbs grown on the root are born
+    // under it pointing down, the rest anywhere on its surface, pointing outward.
+    for (task, below) in [("walker", -0.36), ("cheetah", -0.04)] {
+        let under = |p: &[f64]| p[2] < below;
+        let template = nge::templates::get(task).unwrap();
+        let (doc, space) = (template.document().unwrap(), template.space().unwrap());
+        assert_eq!(space.limb.down, 0.5, "{task}");
+        let legs = (0..60u64)
+            .filter(|&seed| {
+                let (grown, m) =
+                    mutate(&doc, &space, with_op(Op::AddNode), &mut ChaCha8Rng::seed_from_u64(seed)).unwrap();
+                compiles(&grown, task);
+                let p = body_nums(&grown, &m.added[0], "pos").unwrap();
+                under(&p) && limb_direction(&grown, &m.added[0]).z < -0.7
+            })
+            .count();
+        assert!((24..=54).contains(&legs), "{task}: {legs} of 60 limbs are legs under the torso");
+        let mut off = space.clone();
+        off.limb.down = 0.0;
+        let side_legs = (0..60u64)
+            .filter(|&seed| {
+                let (grown, m) =
+                    mutate(&doc, &off, with_op(Op::AddNode), &mut ChaCha8Rng::seed_from_u64(seed)).unwrap();
+                under(&body_nums(&grown, &m.added[0], "pos").unwrap()) && limb_direction(&grown, &m.added[0]).z < -0.7
+            })
+            .count();
+        assert!(side_legs < legs, "{task}: without the bias fewer legs ({side_legs} against {legs})");
+    }
+    let fish = nge::templates::get("fish").unwrap().space().unwrap();
+    assert_eq!(fish.limb.down, 0.0, "a fish has no down");
+    let mut bad = fish.clone();
+    bad.limb.down = 1.5;
+    assert!(bad.check().unwrap_err().contains("limb.down"), "a chance above 1 is refused");
+}
+
 #[test]
 fn pert_graph_slides_hips_along_the_torso_and_turns_limbs_in_the_plane() {
     let path = root().join("assets/cheetah.xml");

@@ -244,9 +244,12 @@ impl Ctx<'_> {
         let Some(g) = geom else {
             return Ok((Vector3::zeros(), direction(planar, rng)));
         };
+        let down = self.space.limb.down;
         let (point, outward) = if self.space.limb.attach == Attach::Tip && !is_root {
             let tip = g.tip();
             (tip, (tip - g.pos).try_normalize(1e-9).unwrap_or(g.main_axis()))
+        } else if is_root && down > 0.0 && rng.random_bool(down) {
+            self.underside(doc, node, &g, rng)?
         } else {
             let side = direction(planar, rng);
             let t = rng.random_range(-1.0..=1.0);
@@ -258,6 +261,24 @@ impl Ctx<'_> {
             dir = dir.try_normalize(1e-9).unwrap_or(Vector3::x());
         }
         Ok((point, dir))
+    }
+
+    /// A point under the root's geom, facing the world's down: anywhere along a lying geom's
+    /// underside, the lower end of a standing one.
+    fn underside(
+        &self,
+        doc: &Document,
+        node: usize,
+        g: &GeomInfo,
+        rng: &mut impl Rng,
+    ) -> Result<(Vector3<f64>, Vector3<f64>)> {
+        let rot = self.view.orientation(doc.get(self.element(node)))?;
+        let down = rot.inverse() * -Vector3::z();
+        if g.main_axis().dot(&down).abs() > 0.9 {
+            return Ok((g.surface_point(&down), down));
+        }
+        let t = rng.random_range(-1.0..=1.0);
+        Ok(g.surface_at(t, &down).unwrap_or_else(|| (g.surface_point(&down), down)))
     }
 
     fn add_node(&mut self, doc: &mut Document, rng: &mut impl Rng) -> Result<Mutation> {

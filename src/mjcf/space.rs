@@ -55,6 +55,11 @@ pub struct Limb {
     pub planar: bool,
     /// Where limbs attach.
     pub attach: Attach,
+    /// Chance that a limb grown on the root is born under it, pointing down (the −z of the
+    /// world, read in the root's frame): legs for a body that stands in gravity, where a limb
+    /// born on the side or on top can only wave. 0: every side alike (the fish, imported robots).
+    #[serde(default)]
+    pub down: f64,
     /// Extra geom attributes (density, rgba, contype, ...).
     #[serde(default)]
     pub geom_attrs: BTreeMap<String, String>,
@@ -151,6 +156,9 @@ impl DesignSpace {
         if let Some(k) = self.bounds.kp {
             ordered("kp", k)?;
         }
+        if !(0.0..=1.0).contains(&self.limb.down) {
+            return Err(format!("limb.down {} must be a probability in 0..=1", self.limb.down));
+        }
         if self.min_bodies < 1 || self.min_bodies > self.max_bodies {
             return Err(format!("min_bodies {} / max_bodies {} are not ordered", self.min_bodies, self.max_bodies));
         }
@@ -203,6 +211,7 @@ impl DesignSpace {
                 joint_axes,
                 planar,
                 attach: if matches!(shape, Shape::Capsule | Shape::Cylinder) { Attach::Tip } else { Attach::Surface },
+                down: 0.0,
                 geom_attrs: BTreeMap::new(),
                 joint_attrs: BTreeMap::new(),
                 actuator,
