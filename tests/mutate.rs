@@ -361,10 +361,14 @@ fn a_robot_with_absurd_sizes_gets_an_error_not_a_design_space_of_infinities() {
     assert!(space.as_ref().map_or(true, |s| s.bounds.radius[1].is_finite()), "{space:?}");
 }
 
+/// The body named `name`.
+fn body_named<'a>(doc: &'a Document, name: &str) -> Option<nge::mjcf::ElementRef<'a>> {
+    doc.root().descendants().into_iter().find(|e| e.tag() == "body" && e.attr("name") == Some(name))
+}
+
 /// `pos` (or `quat`) of the body named `name`.
 fn body_nums(doc: &Document, name: &str, attr: &str) -> Option<Vec<f64>> {
-    let body = doc.root().descendants().into_iter().find(|e| e.tag() == "body" && e.attr("name") == Some(name))?;
-    Some(body.attr(attr)?.split_whitespace().map(|x| x.parse().unwrap()).collect())
+    Some(body_named(doc, name)?.attr(attr)?.split_whitespace().map(|x| x.parse().unwrap()).collect())
 }
 
 #[test]
@@ -390,9 +394,7 @@ fn new_limbs_attach_all_along_a_long_torso_on_its_surface() {
 
 /// The direction of the limb geom grown in body `name` (its `fromto`'s far end, unit).
 fn limb_direction(doc: &Document, name: &str) -> Vector3<f64> {
-    let body =
-        doc.root().descendants().into_iter().find(|e| e.tag() == "body" && e.attr("name") == Some(name)).unwrap();
-    let geom = body.elements().into_iter().find(|e| e.tag() == "geom").unwrap();
+    let geom = body_named(doc, name).unwrap().elements().into_iter().find(|e| e.tag() == "geom").unwrap();
     let f: Vec<f64> = geom.attr("fromto").unwrap().split_whitespace().map(|x| x.parse().unwrap()).collect();
     Vector3::new(f[3] - f[0], f[4] - f[1], f[5] - f[2]).normalize()
 }
@@ -403,29 +405,26 @@ fn limbs_grown_on_a_body_in_gravity_are_legs_under_it_as_often_as_its_space_says
     // lies along x. Their spaces give `down = 0.5`: half the limbs grown on the root are born
     // under it pointing down, the rest anywhere on its surface, pointing outward.
     for (task, below) in [("walker", -0.36), ("cheetah", -0.04)] {
-        let under = |p: &[f64]| p[2] < below;
         let template = nge::templates::get(task).unwrap();
         let (doc, space) = (template.document().unwrap(), template.space().unwrap());
         assert_eq!(space.limb.down, 0.5, "{task}");
-        let legs = (0..60u64)
-            .filter(|&seed| {
-                let (grown, m) =
-                    mutate(&doc, &space, with_op(Op::AddNode), &mut ChaCha8Rng::seed_from_u64(seed)).unwrap();
-                compiles(&grown, task);
-                let p = body_nums(&grown, &m.added[0], "pos").unwrap();
-                under(&p) && limb_direction(&grown, &m.added[0]).z < -0.7
-            })
-            .count();
+        // Of 60 limbs grown on the root, those under it (below z = `below`) pointing down.
+        let legs_in = |space: &DesignSpace| {
+            (0..60u64)
+                .filter(|&seed| {
+                    let (grown, m) =
+                        mutate(&doc, space, with_op(Op::AddNode), &mut ChaCha8Rng::seed_from_u64(seed)).unwrap();
+                    compiles(&grown, task);
+                    let p = body_nums(&grown, &m.added[0], "pos").unwrap();
+                    p[2] < below && limb_direction(&grown, &m.added[0]).z < -0.7
+                })
+                .count()
+        };
+        let legs = legs_in(&space);
         assert!((24..=54).contains(&legs), "{task}: {legs} of 60 limbs are legs under the torso");
         let mut off = space.clone();
         off.limb.down = 0.0;
-        let side_legs = (0..60u64)
-            .filter(|&seed| {
-                let (grown, m) =
-                    mutate(&doc, &off, with_op(Op::AddNode), &mut ChaCha8Rng::seed_from_u64(seed)).unwrap();
-                under(&body_nums(&grown, &m.added[0], "pos").unwrap()) && limb_direction(&grown, &m.added[0]).z < -0.7
-            })
-            .count();
+        let side_legs = legs_in(&off);
         assert!(side_legs < legs, "{task}: without the bias fewer legs ({side_legs} against {legs})");
     }
     let fish = nge::templates::get("fish").unwrap().space().unwrap();
