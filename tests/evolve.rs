@@ -133,7 +133,8 @@ fn every_baseline_runs_in_the_same_loop() {
 }
 
 /// Every file of generations `0..gens` with its bytes, but the optimizer states (which a run
-/// prunes from a generation once the next one is complete).
+/// prunes from a generation once the next one is complete) and the shared policy's average
+/// (`shared/`, which the next generation writes, whole or not at all, when it starts).
 fn snapshot(run: &Path, gens: usize) -> Vec<(PathBuf, Vec<u8>)> {
     let mut files = Vec::new();
     for g in 0..gens {
@@ -142,7 +143,9 @@ fn snapshot(run: &Path, gens: usize) -> Vec<(PathBuf, Vec<u8>)> {
         while let Some(d) = stack.pop() {
             for e in std::fs::read_dir(&d).unwrap().flatten() {
                 if e.path().is_dir() {
-                    stack.push(e.path());
+                    if e.file_name() != "shared" {
+                        stack.push(e.path());
+                    }
                 } else if e.file_name() != "optimizer.safetensors" {
                     files.push((e.path(), std::fs::read(e.path()).unwrap()));
                 }
@@ -188,7 +191,13 @@ fn a_run_killed_mid_generation_resumes_and_loses_nothing_and_a_second_process_is
         std::fs::read_to_string(run.join("genealogy.jsonl")).unwrap().lines().map(str::to_string).collect();
     ok(&mut evolve(dir.path(), "run", &["--resume"]));
     assert_eq!(generations(&run).len(), 6);
-    assert_eq!(snapshot(&run, done), before, "complete generations are untouched by resume");
+    let now = snapshot(&run, done);
+    let changed: Vec<&PathBuf> = now.iter().filter(|f| !before.contains(f)).map(|(p, _)| p).collect();
+    let gone: Vec<&PathBuf> = before.iter().filter(|f| !now.contains(f)).map(|(p, _)| p).collect();
+    assert!(
+        changed.is_empty() && gone.is_empty(),
+        "complete generations are untouched by resume: {changed:?} {gone:?}"
+    );
     let after: Vec<String> =
         std::fs::read_to_string(run.join("genealogy.jsonl")).unwrap().lines().map(str::to_string).collect();
     assert_eq!(after.len(), 6 * 4, "one genealogy line per species and generation, none doubled");

@@ -748,7 +748,15 @@ fn shared_start(
         many => {
             let dirs: Vec<PathBuf> = many.iter().map(|s| gen_dir.join(&s.id)).collect();
             let out = gen_dir.join(SHARED_DIR);
-            crate::policy::checkpoint::average(&dirs, &out)?;
+            if !out.is_dir() {
+                // Written beside the complete generation and renamed into it whole, so a run
+                // killed meanwhile leaves that generation as it was (resume writes it again).
+                let name = gen_dir.file_name().map_or_else(String::new, |n| n.to_string_lossy().into_owned());
+                let tmp = gen_dir.with_file_name(format!(".{name}-{SHARED_DIR}.tmp"));
+                let _ = std::fs::remove_dir_all(&tmp);
+                crate::policy::checkpoint::average(&dirs, &tmp)?;
+                std::fs::rename(&tmp, &out).map_err(|e| file_error(&out, e))?;
+            }
             Ok(Some(PolicyRef { owner: SHARED_DIR.into(), dir: out }))
         }
     }
