@@ -435,6 +435,45 @@ fn limbs_grown_on_a_body_in_gravity_are_legs_under_it_as_often_as_its_space_says
 }
 
 #[test]
+fn legs_born_under_the_torso_have_as_many_segments_as_the_space_allows_each_on_the_last_ones_tip() {
+    let template = nge::templates::get("walker").unwrap();
+    let task = sim::TaskConfig::named("walker", None).unwrap();
+    let (doc, mut space) = (template.document().unwrap(), template.space().unwrap());
+    (space.limb.down, space.limb.leg_segments) = (1.0, 3);
+    let mut counts = [0usize; 4];
+    for seed in 0..40u64 {
+        let (grown, m) = mutate(&doc, &space, with_op(Op::AddNode), &mut ChaCha8Rng::seed_from_u64(seed)).unwrap();
+        compiles(&grown, "a leg");
+        // As evolution does: a leg that reaches below the floor lifts the torso onto it.
+        let grown = sim::plausible::lift_onto_floor(&doc, &grown, &task).unwrap();
+        let reasons = sim::plausible::judge(&doc, &grown, &task).unwrap();
+        assert!(reasons.is_empty(), "seed {seed}: a leg of {} segments is implausible: {reasons:?}", m.added.len());
+        counts[m.added.len()] += 1;
+        for pair in m.added.windows(2) {
+            let child = body_named(&grown, &pair[1]).unwrap();
+            assert_eq!(child.parent().and_then(|p| p.attr("name")), Some(pair[0].as_str()), "a chain: {pair:?}");
+            let (up, down) = (limb_direction(&grown, &pair[0]), limb_direction(&grown, &pair[1]));
+            assert!(up.dot(&down) > 0.7, "a segment continues the last one ({up:?} then {down:?})");
+            let tip = body_named(&grown, &pair[0]).unwrap().elements().into_iter().find(|e| e.tag() == "geom");
+            let end: Vec<f64> =
+                tip.unwrap().attr("fromto").unwrap().split_whitespace().map(|x| x.parse().unwrap()).collect();
+            let pos = body_nums(&grown, &pair[1], "pos").unwrap();
+            assert!((0..3).all(|i| (pos[i] - end[3 + i]).abs() < 1e-6), "born on the tip: {pos:?} against {end:?}");
+        }
+    }
+    assert_eq!(counts[0], 0);
+    assert!(counts[1..].iter().all(|&c| c >= 5), "one, two and three segments all drawn: {counts:?}");
+    // No room for a chain: one body.
+    space.max_bodies = BodyGraph::build(&doc, &View::new(&doc).unwrap()).unwrap().body_count() + 1;
+    for seed in 0..10u64 {
+        let (_, m) = mutate(&doc, &space, with_op(Op::AddNode), &mut ChaCha8Rng::seed_from_u64(seed)).unwrap();
+        assert_eq!(m.added.len(), 1, "max_bodies is kept");
+    }
+    space.limb.leg_segments = 0;
+    assert!(space.check().unwrap_err().contains("leg_segments"), "a leg of no segments is refused");
+}
+
+#[test]
 fn pert_graph_slides_hips_along_the_torso_and_turns_limbs_in_the_plane() {
     let path = root().join("assets/cheetah.xml");
     let (doc, space) = (load(&path), space_for(&path));

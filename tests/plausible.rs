@@ -204,14 +204,39 @@ fn a_robot_whose_limbs_do_not_reach_the_floor_is_lowered_onto_it_and_a_small_dro
     let task = forward();
     // Legs of 0.7 m: the feet are 5 cm above the floor, a small drop, kept as the author wrote it.
     let standing = biped("");
-    assert_eq!(lift_onto_floor(&standing, &task).unwrap().to_xml(), standing.to_xml());
+    assert_eq!(lift_onto_floor(&standing, &standing, &task).unwrap().to_xml(), standing.to_xml());
     // Legs of 0.2 m: the feet hover 0.55 m up (more than a quarter of the torso's 1 m), so the
     // robot would drop and count as fallen; it is lowered until its feet touch the floor.
     let xml = biped_legs(0.2, "").to_xml().replace("0 0 0 0 0 -0.7", "0 0 0 0 0 -0.2");
     let hovering = Document::parse_str(&xml, "short").unwrap();
-    let lowered = lift_onto_floor(&hovering, &task).unwrap();
+    let lowered = lift_onto_floor(&hovering, &hovering, &task).unwrap();
     let torso = lowered.root().descendants().into_iter().find(|e| e.attr("name") == Some("torso")).unwrap();
     let z: f64 = torso.attr("pos").unwrap().split_whitespace().nth(2).unwrap().parse().unwrap();
     assert!((z - 0.45).abs() < 1e-3, "the torso is lowered from 1.0 to 0.45, not {z}");
     assert!(nge::sim::plausible::inspect(&lowered, &task).unwrap().iter().all(|r| !r.contains("inside")));
+}
+
+/// The height of a robot's body named `torso`.
+fn torso_z(doc: &Document) -> f64 {
+    let torso = doc.root().descendants().into_iter().find(|e| e.attr("name") == Some("torso")).unwrap();
+    torso.attr("pos").unwrap().split_whitespace().nth(2).unwrap().parse().unwrap()
+}
+
+#[test]
+fn a_leg_grown_under_a_robot_that_stood_lifts_it_as_far_as_the_leg_needs() {
+    use nge::sim::plausible::lift_onto_floor;
+    let task = forward();
+    // The biped stands (feet 5 cm up); its left leg grows from 0.7 m to 1.5 m and reaches 0.75 m
+    // below the floor, three quarters of the torso's height: the robot is lifted onto it.
+    let (parent, child) = (biped(""), biped_legs(1.5, ""));
+    let lifted = lift_onto_floor(&parent, &child, &task).unwrap();
+    assert!((torso_z(&lifted) - 1.75).abs() < 2e-3, "lifted by 0.75 m: torso at {}", torso_z(&lifted));
+    assert_eq!(judge(&parent, &lifted, &task).unwrap(), Vec::<String>::new());
+    // A robot whose own legs are 0.55 m in the floor (its parent's too) is lifted by a quarter of
+    // its height at most: it is left as it is, and the check names the floor.
+    let deep = biped_legs(1.3, "").to_xml().replace("0 0 0 0 0 -0.7", "0 0 0 0 0 -1.3");
+    let deep = Document::parse_str(&deep, "deep").unwrap();
+    assert_eq!(lift_onto_floor(&deep, &deep, &task).unwrap().to_xml(), deep.to_xml());
+    let reasons = nge::sim::plausible::inspect(&deep, &task).unwrap();
+    assert!(reasons.iter().any(|r| r.contains("inside") && r.contains("floor")), "{reasons:?}");
 }

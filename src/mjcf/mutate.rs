@@ -206,6 +206,25 @@ fn direction(planar: bool, rng: &mut impl Rng) -> Vector3<f64> {
     }
 }
 
+/// `dir` turned by a random direction scaled by `amount`, kept unit (and in the x-z plane when
+/// planar).
+fn spread(dir: Vector3<f64>, amount: f64, planar: bool, rng: &mut impl Rng) -> Vector3<f64> {
+    let mut d = (dir + direction(planar, rng) * amount).try_normalize(1e-9).unwrap_or(dir);
+    if planar {
+        d.y = 0.0;
+        d = d.try_normalize(1e-9).unwrap_or(Vector3::x());
+    }
+    d
+}
+
+/// Where a new limb is born on its parent (body frame) and how.
+struct Attachment {
+    point: Vector3<f64>,
+    dir: Vector3<f64>,
+    /// Born under the root, pointing down.
+    leg: bool,
+}
+
 impl Ctx<'_> {
     fn body_nodes(&self, with_root: bool) -> Vec<usize> {
         let keep = |k: NodeKind| k == NodeKind::Body || (with_root && k == NodeKind::Root);
@@ -234,33 +253,29 @@ impl Ctx<'_> {
         GeomInfo::primary(self.view, doc.get(self.element(node)))
     }
 
-    /// Where a new limb attaches on a body, and the direction it grows in (body frame): a limb's
-    /// tip in a space that attaches at tips, else a point of the surface uniform along the body's
-    /// main axis (on a random side), growing outward.
-    fn attach_point(&self, doc: &Document, node: usize, rng: &mut impl Rng) -> Result<(Vector3<f64>, Vector3<f64>)> {
+    /// Where a new limb attaches on a body, the direction it grows in (body frame), and whether
+    /// it is a leg (born under the root): a limb's tip in a space that attaches at tips, else a
+    /// point of the surface uniform along the body's main axis (on a random side), growing outward.
+    fn attach_point(&self, doc: &Document, node: usize, rng: &mut impl Rng) -> Result<Attachment> {
         let planar = self.space.limb.planar;
         let geom = self.primary_geom(doc, node)?;
         let is_root = self.graph.nodes[node].kind == NodeKind::Root;
         let Some(g) = geom else {
-            return Ok((Vector3::zeros(), direction(planar, rng)));
+            return Ok(Attachment { point: Vector3::zeros(), dir: direction(planar, rng), leg: false });
         };
         let down = self.space.limb.down;
+        let leg = is_root && down > 0.0 && rng.random_bool(down);
         let (point, outward) = if self.space.limb.attach == Attach::Tip && !is_root {
             let tip = g.tip();
             (tip, (tip - g.pos).try_normalize(1e-9).unwrap_or(g.main_axis()))
-        } else if is_root && down > 0.0 && rng.random_bool(down) {
+        } else if leg {
             self.underside(doc, node, &g, rng)?
         } else {
             let side = direction(planar, rng);
             let t = rng.random_range(-1.0..=1.0);
             g.surface_at(t, &side).unwrap_or_else(|| (g.surface_point(&side), side))
         };
-        let mut dir = (outward + direction(planar, rng) * 0.7).try_normalize(1e-9).unwrap_or(outward);
-        if planar {
-            dir.y = 0.0;
-            dir = dir.try_normalize(1e-9).unwrap_or(Vector3::x());
-        }
-        Ok((point, dir))
+        Ok(Attachment { point, dir: spread(outward, 0.7, planar, rng), leg })
     }
 
     /// A point under the root's geom, facing the world's down: anywhere along a lying geom's
@@ -282,13 +297,15 @@ impl Ctx<'_> {
     }
 
     fn add_node(&mut self, doc: &mut Document, rng: &mut impl Rng) -> Result<Mutation> {
-        if self.graph.body_count() >= self.space.max_bodies {
+        let room = self.space.max_bodies.saturating_sub(self.graph.body_count());
+        if room == 0 {
             return Err(fail("add-node", format!("the robot has the most bodies allowed ({})", self.space.max_bodies)));
         }
         let parent = pick(&self.body_nodes(true), rng).ok_or_else(|| fail("add-node", "no body"))?;
-        let (point, dir) = self.attach_point(doc, parent, rng)?;
-        let name = self.names.fresh("limb");
-        let (body, actuators) = self.new_limb(&name, point, dir, rng);
+        let at = self.attach_point(doc, parent, rng)?;
+        let most = if at.leg { self.space.limb.leg_segments.min(room) } else { 1 };
+        let segments = if most > 1 { rng.random_range(1..=most) } else { 1 };
+        let (body, actuators, added) = self.new_chain(segments, at.point, at.dir, rng);
         doc.append(self.element(parent), body);
         let section = doc.section("actuator");
         for a in actuators {
@@ -298,20 +315,42 @@ impl Ctx<'_> {
             op: Op::AddNode,
             mirrored: false,
             target: self.name_of(parent),
-            added: vec![name],
+            added,
             removed: vec![],
             copied_from: vec![],
         })
     }
 
-    /// A limb body (geom, joints) and the actuators of its joints.
+    /// A chain of `segments` limbs, each born on the last one's tip and continuing it (a leg's
+    /// thigh, shin, ...), its actuators, and the names of its bodies.
+    fn new_chain(
+        &mut self,
+        segments: usize,
+        point: Vector3<f64>,
+        dir: Vector3<f64>,
+        rng: &mut impl Rng,
+    ) -> (Element, Vec<Element>, Vec<String>) {
+        let name = self.names.fresh("limb");
+        let (mut body, mut actuators, tip) = self.new_limb(&name, point, dir, rng);
+        let mut names = vec![name];
+        if segments > 1 {
+            let dir = spread(dir, 0.3, self.space.limb.planar, rng);
+            let (child, acts, more) = self.new_chain(segments - 1, tip, dir, rng);
+            body.children.push(Node::Element(child));
+            actuators.extend(acts);
+            names.extend(more);
+        }
+        (body, actuators, names)
+    }
+
+    /// A limb body (geom, joints), the actuators of its joints, and its geom's far end (body frame).
     fn new_limb(
         &mut self,
         name: &str,
         point: Vector3<f64>,
         dir: Vector3<f64>,
         rng: &mut impl Rng,
-    ) -> (Element, Vec<Element>) {
+    ) -> (Element, Vec<Element>, Vector3<f64>) {
         let limb = &self.space.limb;
         let b = &self.space.bounds;
         let mut body = Element::new("body").with("name", name).with("pos", fmt_nums(point.as_slice()));
@@ -339,11 +378,13 @@ impl Ctx<'_> {
             }
             actuators.push(act);
         }
-        body.children.push(Node::Element(self.limb_geom(name, dir, rng)));
-        (body, actuators)
+        let (geom, tip) = self.limb_geom(name, dir, rng);
+        body.children.push(Node::Element(geom));
+        (body, actuators, tip)
     }
 
-    fn limb_geom(&mut self, name: &str, dir: Vector3<f64>, rng: &mut impl Rng) -> Element {
+    /// A new limb's geom growing along `dir` from its body's origin, and its far end.
+    fn limb_geom(&mut self, name: &str, dir: Vector3<f64>, rng: &mut impl Rng) -> (Element, Vector3<f64>) {
         let b = &self.space.bounds;
         let shape = self.space.limb.geom.clone();
         let h = uniform(b.length, rng);
@@ -364,7 +405,7 @@ impl Ctx<'_> {
         for (k, v) in &self.space.limb.geom_attrs {
             g.set_attr(k, v.clone());
         }
-        g
+        (g, dir * (2.0 * h))
     }
 
     fn del_graph(&mut self, doc: &mut Document, rng: &mut impl Rng) -> Result<Mutation> {
@@ -410,7 +451,7 @@ impl Ctx<'_> {
             let targets: Vec<usize> =
                 self.body_nodes(true).into_iter().filter(|&b| !self.in_subtree(doc, b, src)).collect();
             let t = pick(&targets, rng).ok_or_else(|| fail("add-graph", "no body to attach to"))?;
-            (self.element(t), Some(self.attach_point(doc, t, rng)?.0))
+            (self.element(t), Some(self.attach_point(doc, t, rng)?.point))
         };
         let copy = doc.copy(original, target);
         let mut renames = rename_subtree(doc, copy, &mut self.names);

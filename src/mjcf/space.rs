@@ -60,6 +60,10 @@ pub struct Limb {
     /// born on the side or on top can only wave. 0: every side alike (the fish, imported robots).
     #[serde(default)]
     pub down: f64,
+    /// Most segments a leg born under the root has (drawn 1 to this many, each on the last one's
+    /// tip, continuing it: thigh, shin, ...); 1 or absent: one body per leg.
+    #[serde(default = "one")]
+    pub leg_segments: usize,
     /// Extra geom attributes (density, rgba, contype, ...).
     #[serde(default)]
     pub geom_attrs: BTreeMap<String, String>,
@@ -159,6 +163,9 @@ impl DesignSpace {
         if !(0.0..=1.0).contains(&self.limb.down) {
             return Err(format!("limb.down {} must be a probability in 0..=1", self.limb.down));
         }
+        if self.limb.leg_segments < 1 {
+            return Err("limb.leg_segments must be at least 1".into());
+        }
         if self.min_bodies < 1 || self.min_bodies > self.max_bodies {
             return Err(format!("min_bodies {} / max_bodies {} are not ordered", self.min_bodies, self.max_bodies));
         }
@@ -212,6 +219,7 @@ impl DesignSpace {
                 planar,
                 attach: if matches!(shape, Shape::Capsule | Shape::Cylinder) { Attach::Tip } else { Attach::Surface },
                 down: 0.0,
+                leg_segments: 1,
                 geom_attrs: BTreeMap::new(),
                 joint_attrs: BTreeMap::new(),
                 actuator,
@@ -394,4 +402,9 @@ fn symmetry_normal(doc: &Document, view: &View, graph: &BodyGraph, planar: bool)
     let candidates: &[usize] = if planar { &[1, 0] } else { &[1, 0, 2] };
     let best = candidates.iter().copied().max_by_key(|&a| (score(a), a == 1)).unwrap_or(1);
     Ok(Vector3::ith(best, 1.0).into())
+}
+
+/// Serde's default for counts that start at one.
+fn one() -> usize {
+    1
 }

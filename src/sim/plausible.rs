@@ -295,44 +295,51 @@ pub fn judge(parent: &Document, child: &Document, task: &TaskConfig) -> Result<V
     Ok(reasons)
 }
 
-/// The robot raised so that it stands on the floor instead of in it, when its limbs dig into a
-/// floor plane by less than [`MAX_LIFT`] of its root's height (a leg grown longer lifts the robot);
-/// deeper than that, it is returned as it is, for the judge to refuse. A robot whose lowest geom
-/// hovers above the floor by more than [`MAX_LIFT`] of its root's height (a torso whose limbs do
-/// not reach down, born at the template's standing height) is lowered until it touches it: else
-/// it falls at once, every such design counts as fallen within a few steps, and the search has
-/// nothing to select between. A small gap (a robot spawned to drop a little) is left as it is.
-pub fn lift_onto_floor(doc: &Document, task: &TaskConfig) -> Result<Document, SimError> {
-    let mut p = match pose(doc, task) {
-        Ok(p) => p,
-        Err(SimError::Compile { .. }) => return Ok(doc.clone()),
-        Err(e) => return Err(e),
+/// The child raised so that it stands on the floor instead of in it, when its limbs dig into a
+/// floor plane. When only geoms the mutation made or changed dig in (a leg grown, or grown
+/// longer, under a robot that stood), it is lifted as far as they need: that is what a longer
+/// leg does. When its parent's own geoms dig in too, it is lifted by at most [`MAX_LIFT`] of its
+/// root's height; deeper than that, it is returned as it is, for the judge to refuse. A robot
+/// whose lowest geom hovers above the floor by more than [`MAX_LIFT`] of its root's height (a
+/// torso whose limbs do not reach down, born at the template's standing height) is lowered until
+/// it touches it: else it falls at once, every such design counts as fallen within a few steps,
+/// and the search has nothing to select between. A small gap (a robot spawned to drop a little)
+/// is left as it is.
+pub fn lift_onto_floor(parent: &Document, child: &Document, task: &TaskConfig) -> Result<Document, SimError> {
+    let (before, mut p) = match (pose(parent, task), pose(child, task)) {
+        (Ok(b), Ok(p)) => (b, p),
+        (_, Err(SimError::Compile { .. })) => return Ok(child.clone()),
+        (Err(e), _) | (_, Err(e)) => return Err(e),
     };
-    let depth = p
-        .data
-        .contact()
-        .iter()
-        .filter(|c| c.exclude == 0)
-        .filter(|c| {
-            let (a, b) = (&p.geoms[c.geom[0] as usize], &p.geoms[c.geom[1] as usize]);
-            let plane = |g: &Geom| g.body == 0 && g.kind == MjtGeomBase::mjGEOM_PLANE;
-            (plane(a) && b.body != 0) || (plane(b) && a.body != 0)
-        })
-        .map(|c| -c.dist)
-        .fold(0.0f64, f64::max);
-    let root = super::Species::new(doc, task)?.layout.root_body;
-    let Some(floor) = super::health::floor_height(&p.model, &p.data) else { return Ok(doc.clone()) };
+    let changed = changed_geoms(&before.geoms, &p.geoms);
+    let (mut new_depth, mut old_depth) = (0.0f64, 0.0f64);
+    for c in p.data.contact().iter().filter(|c| c.exclude == 0) {
+        let (a, b) = (c.geom[0] as usize, c.geom[1] as usize);
+        let plane = |g: usize| p.geoms[g].body == 0 && p.geoms[g].kind == MjtGeomBase::mjGEOM_PLANE;
+        let limb = match (plane(a) && p.geoms[b].body != 0, plane(b) && p.geoms[a].body != 0) {
+            (true, _) => b,
+            (_, true) => a,
+            _ => continue,
+        };
+        let depth = if changed[limb] { &mut new_depth } else { &mut old_depth };
+        *depth = depth.max(-c.dist);
+    }
+    let root = super::Species::new(child, task)?.layout.root_body;
+    let Some(floor) = super::health::floor_height(&p.model, &p.data) else { return Ok(child.clone()) };
     let height = p.data.xpos()[root][2] - floor;
-    if depth > 5e-4 && depth <= MAX_LIFT * height {
-        return Ok(crate::mjcf::mutate::raise_root(doc, depth)?);
+    let depth = new_depth.max(old_depth);
+    let allowed = if old_depth <= 5e-4 { f64::INFINITY } else { MAX_LIFT * height };
+    if depth > 5e-4 && depth <= allowed {
+        return Ok(crate::mjcf::mutate::raise_root(child, depth)?);
     }
     match p.hover(height) {
-        Some(gap) if depth <= 5e-4 && gap > MAX_LIFT * height => Ok(crate::mjcf::mutate::raise_root(doc, -gap)?),
-        _ => Ok(doc.clone()),
+        Some(gap) if depth <= 5e-4 && gap > MAX_LIFT * height => Ok(crate::mjcf::mutate::raise_root(child, -gap)?),
+        _ => Ok(child.clone()),
     }
 }
 
-/// The largest lift [`lift_onto_floor`] makes, as a fraction of the root's height above the floor.
+/// The largest lift [`lift_onto_floor`] makes for a robot whose parent's own geoms dig into the
+/// floor, and the largest gap it leaves, as fractions of the root's height above the floor.
 pub const MAX_LIFT: f64 = 0.25;
 
 /// Why a robot as it stands is implausible: every violation among all its geoms (the checks of
@@ -358,7 +365,7 @@ pub fn mutate_plausibly(
     let mut last = Vec::new();
     for _ in 0..REDRAWS {
         let (child, m) = mutate(doc, space, req, rng)?;
-        let child = lift_onto_floor(&child, task)?;
+        let child = lift_onto_floor(doc, &child, task)?;
         let reasons = match judge(doc, &child, task) {
             Ok(r) => r,
             // A proposal MuJoCo refuses is a bug of the operator; it is redrawn like any other.
