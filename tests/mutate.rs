@@ -176,10 +176,19 @@ fn mirrored_copies_are_exact_reflections_in_mujoco() {
             let root = BodyGraph::build(&out, &View::new(&out).unwrap()).unwrap().nodes[0].mj_id;
             let n = pr.inverse() * (frame(&frames[root]).1 * Vector3::from(space.symmetry_normal).normalize());
             let mirror = Matrix3::identity() - 2.0 * n * n.transpose();
+            // A planar robot's limb in its own plane, its own image, has its copy moved beside it
+            // along the normal (the whole copied sub-tree alike).
+            let at = |name: &str| pr.inverse() * (frame(&frames[id(name)]).0 - pp);
+            let (src0, copy0) = (at(&m.copied_from[0]), at(&m.added[0]));
+            let shift = copy0 - mirror * src0;
+            if shift.norm() > 1e-7 {
+                assert!(space.limb.planar && (mirror * src0 - src0).norm() < 1e-9, "{}: moved copy", path.display());
+                assert!(shift.cross(&n).norm() < 1e-7 && shift.dot(&n) > 0.0, "{}: beside along n", path.display());
+            }
             for (src, copy) in m.copied_from.iter().zip(&m.added) {
                 let (sp, sr) = frame(&frames[id(src)]);
                 let (cp, cr) = frame(&frames[id(copy)]);
-                let expected = mirror * (pr.inverse() * (sp - pp));
+                let expected = mirror * (pr.inverse() * (sp - pp)) + shift;
                 let got = pr.inverse() * (cp - pp);
                 assert!((got - expected).norm() < 1e-7, "{}: {copy} at {got:?}, expected {expected:?}", path.display());
                 let want_rot = mirror * (pr.inverse() * sr).to_rotation_matrix().matrix() * mirror;

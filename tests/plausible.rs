@@ -240,3 +240,38 @@ fn a_leg_grown_under_a_robot_that_stood_lifts_it_as_far_as_the_leg_needs() {
     let reasons = nge::sim::plausible::inspect(&deep, &task).unwrap();
     assert!(reasons.iter().any(|r| r.contains("inside") && r.contains("floor")), "{reasons:?}");
 }
+
+#[test]
+fn a_planar_legs_mirror_image_is_itself_so_its_copy_goes_beside_it_and_a_partners_place_stays_taken() {
+    let task = TaskConfig::named("walker", None).unwrap();
+    let template = nge::templates::get("walker").unwrap();
+    let space = template.space().unwrap();
+    let mirror = Request { op: Some(Op::AddGraph), mirror: Some(true), keep_topology: false };
+    // The template's torso standing on one leg in its own plane (y = 0).
+    let torso = r#"<geom name="torso" type="capsule" fromto="0 0 0.3 0 0 -0.3" size="0.07"/>"#;
+    let leg = r#"<body name="leg" pos="0 0 -0.37"><joint name="hip" type="hinge" axis="0 1 0" range="-60 60"/>
+        <geom name="leg" type="capsule" fromto="0 0 0 0 0 -0.5" size="0.05"/></body>"#;
+    let xml = template.document().unwrap().to_xml().replace(torso, &format!("{torso}{leg}"));
+    let doc = Document::parse_str(&xml.replace(r#"pos="0 0 1.3""#, r#"pos="0 0 0.92""#), "one leg").unwrap();
+    let (two, m) = nge::mjcf::mutate::mutate(&doc, &space, mirror, &mut ChaCha8Rng::seed_from_u64(0)).unwrap();
+    assert_eq!(m.copied_from, vec!["leg".to_string()]);
+    assert_eq!(judge(&doc, &two, &task).unwrap(), Vec::<String>::new(), "a second leg beside the first");
+    let copy = two.root().descendants().into_iter().find(|e| e.attr("name") == Some(m.added[0].as_str())).unwrap();
+    let pos: Vec<f64> = copy.attr("pos").unwrap().split_whitespace().map(|x| x.parse().unwrap()).collect();
+    assert!(pos[0].abs() < 1e-9 && (pos[2] + 0.37).abs() < 1e-9, "at the same hip in x-z: {pos:?}");
+    assert!(pos[1] >= 0.1, "beside it, at least two radii across the plane: {pos:?}");
+    // The hand walker's thighs are a pair already (y = ±0.05): a thigh's mirrored copy lands on
+    // the other thigh and is refused.
+    let hand = load(&root().join("assets/walker.xml"));
+    let mut refused = 0;
+    for seed in 0..40 {
+        let (child, m) =
+            nge::mjcf::mutate::mutate(&hand, &space, mirror, &mut ChaCha8Rng::seed_from_u64(seed)).unwrap();
+        if m.copied_from[0].ends_with("_thigh") {
+            let reasons = judge(&hand, &child, &task).unwrap();
+            assert!(reasons.iter().any(|r| r.contains("lands on")), "seed {seed}: {reasons:?}");
+            refused += 1;
+        }
+    }
+    assert!(refused >= 3, "thighs drawn as sources ({refused} of 40)");
+}

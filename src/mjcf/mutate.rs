@@ -459,7 +459,9 @@ impl Ctx<'_> {
             Some(point) => doc.set_attr(copy, "pos", fmt_nums(point.as_slice())),
             None => {
                 let rot = self.graph.pose_in_root(doc, self.view, target)?.1;
-                mirror_subtree(doc, copy, self.view, &(rot.inverse() * self.space.normal()))?;
+                let n = rot.inverse() * self.space.normal();
+                mirror_subtree(doc, copy, self.view, &n)?;
+                self.beside_if_on_itself(doc, original, copy, &n)?;
             }
         }
         let (added, copied_from) = (body_names(doc.get(copy)), body_names(doc.get(original)));
@@ -467,6 +469,32 @@ impl Ctx<'_> {
         duplicate_actuators(doc, &renames, &mut self.names);
         let target = doc.get(target).attr("name").unwrap_or("world").to_string();
         Ok(Mutation { op: Op::AddGraph, mirrored, target, added, removed: vec![], copied_from })
+    }
+
+    /// A planar robot's limb in its own plane is its own mirror image (a 2D walker's mirror
+    /// normal is across the plane it moves in): its mirrored copy goes beside it instead, along the
+    /// normal, far enough that no copied geom coincides with or overlaps its original; the two are
+    /// then a pair of legs side by side, like a hand biped's. Other copies stay where they are.
+    fn beside_if_on_itself(
+        &self,
+        doc: &mut Document,
+        original: ElementId,
+        copy: ElementId,
+        n: &Vector3<f64>,
+    ) -> Result<()> {
+        let pos = body_pos(doc.get(original));
+        if !self.space.limb.planar || self.space.normal().y.abs() < 0.99 || pos.dot(n).abs() > 1e-9 {
+            return Ok(());
+        }
+        let mut offset = 0.0f64;
+        for g in doc.get(original).descendants().into_iter().filter(|e| e.tag() == "geom") {
+            let info = GeomInfo::read(self.view, g)?;
+            let radius = info.limb_radii().into_iter().fold(0.0, f64::max);
+            let reach = info.extents.iter().copied().fold(0.0, f64::max);
+            offset = offset.max(2.0 * radius).max(0.3 * reach);
+        }
+        doc.set_attr(copy, "pos", fmt_nums((pos + n * (1.05 * offset)).as_slice()));
+        Ok(())
     }
 
     fn pert_graph(&mut self, doc: &mut Document, rng: &mut impl Rng) -> Result<Mutation> {
