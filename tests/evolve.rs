@@ -444,7 +444,7 @@ fn the_best_design_is_trained_with_the_rest_of_the_budget_and_exported() {
     assert_eq!((f.id.as_str(), f.generation), (last.best().unwrap().id.as_str(), last.generation));
     assert!(f.base_steps > 0, "it continues from the species' own trained policy");
     let eval = f.eval.as_ref().expect("the final design's mean action is evaluated");
-    assert!(eval.returns.len() >= 2 && eval.mean_return.is_finite());
+    assert!(eval.returns.len() >= nge::evolve::FINAL_EVAL_EPISODES && eval.mean_return.is_finite());
     assert_eq!(v["final"]["steps"].as_u64(), Some(f.steps as u64));
     assert_eq!(v["steps"].as_u64(), Some(last.steps_total + f.steps as u64));
     // The policy in final/ carries the steps of both phases.

@@ -35,3 +35,6 @@ evaluate() { # evaluate POLICY_DIR ROBOT TASK: eval.json with mean-action and sa
   stoch=$("$NGE" rollout "$2" --task "$3" --task-config "$OUT/short.toml" --policy "$1" --episodes 4 --seed 100 --json --stochastic)
   printf '{"greedy": %s, "stochastic": %s}\n' "$greedy" "$stoch" > "$1/eval.json"
 }
+score() { # score RUN TASK: the final design of a search scored like a fixed design (evaluate), in RUN/final/eval.json
+  evaluate "$1/final" "$1/final/species.xml" "$2"
+}

@@ -49,8 +49,12 @@ def train_curve(run):
 
 
 def evolution_eval(run):
-    """The mean-action return of the final design after its final training, else of the last
-    generation's best species, if recorded."""
+    """The mean-action return of the final design after its final training (final/eval.json,
+    written by common.sh's `score` with the fixed designs' protocol, else final.json's own
+    evaluation), else of the last generation's best species, if recorded."""
+    scored = fixed_eval(os.path.join(run, "final"))
+    if scored is not None:
+        return scored
     fin = final_record(run)
     if fin and fin.get("eval"):
         return fin["eval"]["mean_return"]

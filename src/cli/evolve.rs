@@ -85,7 +85,7 @@ pub struct SearchArgs {
     #[arg(long, value_enum)]
     pub axis: Option<crate::sim::Axis>,
     /// Episodes of the deterministic evaluation (mean action, fixed seeds) of each generation's
-    /// best species; 0 turns it off.
+    /// best species; 0 turns it off. The final design's evaluation runs at least 8.
     #[arg(long, default_value_t = 2)]
     pub eval_episodes: usize,
     /// Score every species by its trained policy's mean action on this many episodes (one seed

@@ -24,6 +24,10 @@ use std::path::{Path, PathBuf};
 /// Environment steps of one chunk of the final training (a checkpoint between chunks).
 const CHUNK: usize = 50_000;
 
+/// The fewest episodes the final design's deterministic evaluation runs (each from its own seeded
+/// start): with two, one unlucky start that tips a biped over halved its score.
+pub const FINAL_EVAL_EPISODES: usize = 8;
+
 /// What `final/final.json` records.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FinalRecord {
@@ -228,7 +232,7 @@ impl Evolution {
             on(Event::FinalProgress(&rec));
         }
         if rec.eval.is_none() {
-            let eval = self.evaluate_dir(&dir, u64::MAX - 2, self.cfg.eval_episodes.max(2));
+            let eval = self.evaluate_dir(&dir, u64::MAX - 2, self.cfg.eval_episodes.max(FINAL_EVAL_EPISODES));
             rec.eval = eval.map(|(e, _)| BestEval { id: rec.id.clone(), ..e });
             write_final(&dir, &rec)?;
         }

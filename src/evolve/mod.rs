@@ -15,7 +15,7 @@ pub mod surrogate;
 
 pub use config::{Method, Pruning, RunConfig};
 pub use error::EvolveError;
-pub use finish::FinalRecord;
+pub use finish::{FINAL_EVAL_EPISODES, FinalRecord};
 pub use job::{Executor, Job, JobResult, LocalExecutor, Scoring, run_job};
 pub use run::{Event, Evolution};
 pub use rundir::{GenerationRecord, RunDir, SpeciesRecord};
