@@ -36,5 +36,6 @@ evaluate() { # evaluate POLICY_DIR ROBOT TASK: eval.json with mean-action and sa
   printf '{"greedy": %s, "stochastic": %s}\n' "$greedy" "$stoch" > "$1/eval.json"
 }
 score() { # score RUN TASK: the final design of a search scored like a fixed design (evaluate), in RUN/final/eval.json
+  grep -q '"eval": {' "$1/final/final.json" 2>/dev/null || { echo "score: $1 has not finished its final training" >&2; return 1; }
   evaluate "$1/final" "$1/final/species.xml" "$2"
 }
