@@ -390,22 +390,27 @@ impl Ctx<'_> {
         let h = uniform(b.length, rng);
         let r = uniform(b.radius, rng);
         let mut g = Element::new("geom").with("name", self.names.fresh(&format!("{name}_geom"))).with("type", &shape);
-        match Shape::parse(&shape) {
+        let tip = match Shape::parse(&shape) {
             Shape::Capsule | Shape::Cylinder => {
                 let end = dir * (2.0 * h);
                 g = g.with("fromto", fmt_nums(&[0.0, 0.0, 0.0, end.x, end.y, end.z])).with("size", fmt_num(r));
+                end
             }
-            Shape::Sphere => g = g.with("pos", fmt_nums((dir * h).as_slice())).with("size", fmt_num(r)),
+            Shape::Sphere => {
+                g = g.with("pos", fmt_nums((dir * h).as_slice())).with("size", fmt_num(r));
+                dir * (h + r)
+            }
             _ => {
                 let r2 = uniform(b.radius, rng);
                 g = g.with("pos", fmt_nums((dir * h).as_slice())).with("zaxis", fmt_nums(dir.as_slice()));
                 g = g.with("size", fmt_nums(&[r, r2, h]));
+                dir * (2.0 * h)
             }
-        }
+        };
         for (k, v) in &self.space.limb.geom_attrs {
             g.set_attr(k, v.clone());
         }
-        (g, dir * (2.0 * h))
+        (g, tip)
     }
 
     fn del_graph(&mut self, doc: &mut Document, rng: &mut impl Rng) -> Result<Mutation> {
