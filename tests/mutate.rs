@@ -482,6 +482,64 @@ fn legs_born_under_the_torso_have_as_many_segments_as_the_space_allows_each_on_t
     assert!(space.check().unwrap_err().contains("leg_segments"), "a leg of no segments is refused");
 }
 
+/// The `range` of the joint in the body named `body`.
+fn joint_range(doc: &Document, body: &str) -> [f64; 2] {
+    let joint = body_named(doc, body).unwrap().elements().into_iter().find(|e| e.tag() == "joint").unwrap();
+    let r: Vec<f64> = joint.attr("range").unwrap().split_whitespace().map(|x| x.parse().unwrap()).collect();
+    [r[0], r[1]]
+}
+
+#[test]
+fn knees_fold_one_way_from_where_they_were_born_as_often_as_the_space_says_and_keep_their_stop() {
+    // Two-segment legs under the walker's torso: the thigh grows on the root (centred range),
+    // the shin on the thigh (one-sided with `one_sided = 1`, centred with 0).
+    let template = nge::templates::get("walker").unwrap();
+    let (doc, mut space) = (template.document().unwrap(), template.space().unwrap());
+    assert_eq!(space.limb.one_sided, 0.0, "the template's knees are centred unless its space says otherwise");
+    (space.limb.down, space.limb.leg_segments) = (1.0, 2);
+    let (mut folds_back, mut folds_forward) = (0, 0);
+    for one_sided in [0.0, 1.0] {
+        space.limb.one_sided = one_sided;
+        for seed in 0..30u64 {
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            let (grown, m) = mutate(&doc, &space, with_op(Op::AddNode), &mut rng).unwrap();
+            compiles(&grown, "a leg with a knee");
+            let thigh = joint_range(&grown, &m.added[0]);
+            assert!((thigh[0] + thigh[1]).abs() < 1e-9, "a limb on the root is centred: {thigh:?}");
+            let Some(shin) = m.added.get(1) else { continue };
+            let knee = joint_range(&grown, shin);
+            let width = knee[1] - knee[0];
+            let b = space.bounds.joint_range_deg;
+            assert!(b[0] - 1e-9 <= width && width <= b[1] + 1e-9, "the width stays in the bounds: {knee:?}");
+            if one_sided == 0.0 {
+                assert!((knee[0] + knee[1]).abs() < 1e-9, "seed {seed}: centred without one_sided: {knee:?}");
+            } else if knee[0] == 0.0 {
+                folds_back += 1;
+            } else {
+                assert_eq!(knee[1], 0.0, "seed {seed}: a one-sided knee stops at its born direction: {knee:?}");
+                folds_forward += 1;
+            }
+        }
+    }
+    assert!(folds_back >= 3 && folds_forward >= 3, "both ways drawn: {folds_back} and {folds_forward}");
+    // Pert-Graph keeps a stop where it is: the hand walker's knees (0 to 120) stay one-sided, its
+    // hips (-100 to 20) keep their centre.
+    let path = root().join("assets/walker.xml");
+    let (hand, space) = (load(&path), space_for(&path));
+    let mut changed = 0;
+    for seed in 0..20u64 {
+        let (p, _) = mutate(&hand, &space, with_op(Op::PertGraph), &mut ChaCha8Rng::seed_from_u64(seed)).unwrap();
+        let (knee, hip) = (joint_range(&p, "right_leg"), joint_range(&p, "right_thigh"));
+        assert_eq!(knee[0], 0.0, "seed {seed}: the knee's stop stays at 0: {knee:?}");
+        assert!((hip[0] + hip[1] + 80.0).abs() < 1e-6, "seed {seed}: the hip keeps its centre (-40): {hip:?}");
+        changed += usize::from((knee[1] - 120.0).abs() > 1e-6);
+    }
+    assert!(changed > 0, "Pert-Graph changed some knee's width");
+    let mut bad = space;
+    bad.limb.one_sided = -0.1;
+    assert!(bad.check().unwrap_err().contains("one_sided"), "a negative chance is refused");
+}
+
 #[test]
 fn pert_graph_slides_hips_along_the_torso_and_turns_limbs_in_the_plane() {
     let path = root().join("assets/cheetah.xml");

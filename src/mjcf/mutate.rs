@@ -305,7 +305,8 @@ impl Ctx<'_> {
         let at = self.attach_point(doc, parent, rng)?;
         let most = if at.leg { self.space.limb.leg_segments.min(room) } else { 1 };
         let segments = if most > 1 { rng.random_range(1..=most) } else { 1 };
-        let (body, actuators, added) = self.new_chain(segments, at.point, at.dir, rng);
+        let on_limb = self.graph.nodes[parent].kind != NodeKind::Root;
+        let (body, actuators, added) = self.new_chain(segments, on_limb, at.point, at.dir, rng);
         doc.append(self.element(parent), body);
         let section = doc.section("actuator");
         for a in actuators {
@@ -322,20 +323,22 @@ impl Ctx<'_> {
     }
 
     /// A chain of `segments` limbs, each born on the last one's tip and continuing it (a leg's
-    /// thigh, shin, ...), its actuators, and the names of its bodies.
+    /// thigh, shin, ...), its actuators, and the names of its bodies; `on_limb`: its first
+    /// segment grows on a limb, not on the root.
     fn new_chain(
         &mut self,
         segments: usize,
+        on_limb: bool,
         point: Vector3<f64>,
         dir: Vector3<f64>,
         rng: &mut impl Rng,
     ) -> (Element, Vec<Element>, Vec<String>) {
         let name = self.names.fresh("limb");
-        let (mut body, mut actuators, tip) = self.new_limb(&name, point, dir, rng);
+        let (mut body, mut actuators, tip) = self.new_limb(&name, on_limb, point, dir, rng);
         let mut names = vec![name];
         if segments > 1 {
             let dir = spread(dir, 0.3, self.space.limb.planar, rng);
-            let (child, acts, more) = self.new_chain(segments - 1, tip, dir, rng);
+            let (child, acts, more) = self.new_chain(segments - 1, true, tip, dir, rng);
             body.children.push(Node::Element(child));
             actuators.extend(acts);
             names.extend(more);
@@ -347,6 +350,7 @@ impl Ctx<'_> {
     fn new_limb(
         &mut self,
         name: &str,
+        on_limb: bool,
         point: Vector3<f64>,
         dir: Vector3<f64>,
         rng: &mut impl Rng,
@@ -357,11 +361,10 @@ impl Ctx<'_> {
         let mut actuators = Vec::new();
         for (i, axis) in limb.joint_axes.iter().enumerate() {
             let jname = self.names.fresh(&format!("{name}_joint"));
-            let half = uniform(b.joint_range_deg, rng) / 2.0;
-            let half = if self.view.compiler.degrees { half } else { half.to_radians() };
+            let range = self.new_range(on_limb, rng);
             let axis = if limb.planar { [0.0, 1.0, 0.0] } else { *axis };
             let mut j = Element::new("joint").with("name", &jname).with("type", "hinge").with("pos", "0 0 0");
-            j = j.with("axis", fmt_nums(&axis)).with("range", fmt_nums(&[-half, half]));
+            j = j.with("axis", fmt_nums(&axis)).with("range", fmt_nums(&range));
             if !self.view.compiler.autolimits {
                 j.set_attr("limited", "true");
             }
@@ -381,6 +384,22 @@ impl Ctx<'_> {
         let (geom, tip) = self.limb_geom(name, dir, rng);
         body.children.push(Node::Element(geom));
         (body, actuators, tip)
+    }
+
+    /// A new hinge's range in the document's angle unit: a width from the bounds, centred on the
+    /// direction the limb was born in, or, for a limb on a limb as often as the space's
+    /// `one_sided` says, from that direction to one side (a knee's stop).
+    fn new_range(&self, on_limb: bool, rng: &mut impl Rng) -> [f64; 2] {
+        let width = uniform(self.space.bounds.joint_range_deg, rng);
+        let width = if self.view.compiler.degrees { width } else { width.to_radians() };
+        let one_sided = on_limb && self.space.limb.one_sided > 0.0 && rng.random_bool(self.space.limb.one_sided);
+        if !one_sided {
+            [-width / 2.0, width / 2.0]
+        } else if rng.random_bool(0.5) {
+            [0.0, width]
+        } else {
+            [-width, 0.0]
+        }
     }
 
     /// A new limb's geom growing along `dir` from its body's origin, and its far end.
@@ -856,7 +875,8 @@ impl Noise<'_> {
         }
     }
 
-    /// Perturbs a hinge's range width around its centre.
+    /// Perturbs a hinge's range width: around its centre, or, for a hinge that stops at the
+    /// direction it was built in (an end at 0, a knee's), keeping that stop.
     fn range(&self, doc: &mut Document, id: ElementId, rng: &mut impl Rng) -> Result<()> {
         let (view, b, sigma) = (self.view, self.bounds, self.sigma);
         let e = doc.get(id);
@@ -866,9 +886,17 @@ impl Noise<'_> {
         let Some(r) = view.nums(e, "range")?.filter(|r| r.len() >= 2 && r[1] > r[0]) else { return Ok(()) };
         let to_deg = |x: f64| if view.compiler.degrees { x } else { x.to_degrees() };
         let from_deg = |x: f64| if view.compiler.degrees { x } else { x.to_radians() };
-        let center = (r[0] + r[1]) / 2.0;
         let width = from_deg(noisy(to_deg(r[1] - r[0]), sigma, b.joint_range_deg, rng));
-        doc.set_attr(id, "range", fmt_nums(&[center - width / 2.0, center + width / 2.0]));
+        let stop = 1e-9 * (r[1] - r[0]);
+        let range = if r[0].abs() <= stop {
+            [r[0], r[0] + width]
+        } else if r[1].abs() <= stop {
+            [r[1] - width, r[1]]
+        } else {
+            let center = (r[0] + r[1]) / 2.0;
+            [center - width / 2.0, center + width / 2.0]
+        };
+        doc.set_attr(id, "range", fmt_nums(&range));
         Ok(())
     }
 }

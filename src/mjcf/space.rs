@@ -64,6 +64,12 @@ pub struct Limb {
     /// tip, continuing it: thigh, shin, ...); 1 or absent: one body per leg.
     #[serde(default = "one")]
     pub leg_segments: usize,
+    /// Chance that a limb grown on another limb (a knee, an ankle) gets hinges that stop at the
+    /// direction it was born in and fold one way only, as the knees of hand-made walkers do
+    /// (range 0 to w, or −w to 0): a straight leg then rests against its stop instead of folding
+    /// both ways. 0 or absent: every hinge centred on the direction it was born in.
+    #[serde(default)]
+    pub one_sided: f64,
     /// Extra geom attributes (density, rgba, contype, ...).
     #[serde(default)]
     pub geom_attrs: BTreeMap<String, String>,
@@ -163,6 +169,9 @@ impl DesignSpace {
         if !(0.0..=1.0).contains(&self.limb.down) {
             return Err(format!("limb.down {} must be a probability in 0..=1", self.limb.down));
         }
+        if !(0.0..=1.0).contains(&self.limb.one_sided) {
+            return Err(format!("limb.one_sided {} must be a probability in 0..=1", self.limb.one_sided));
+        }
         if self.limb.leg_segments < 1 {
             return Err("limb.leg_segments must be at least 1".into());
         }
@@ -220,6 +229,7 @@ impl DesignSpace {
                 attach: if matches!(shape, Shape::Capsule | Shape::Cylinder) { Attach::Tip } else { Attach::Surface },
                 down: 0.0,
                 leg_segments: 1,
+                one_sided: 0.0,
                 geom_attrs: BTreeMap::new(),
                 joint_attrs: BTreeMap::new(),
                 actuator,
