@@ -482,11 +482,15 @@ fn legs_born_under_the_torso_have_as_many_segments_as_the_space_allows_each_on_t
     assert!(space.check().unwrap_err().contains("leg_segments"), "a leg of no segments is refused");
 }
 
+fn parse_pair(text: &str) -> [f64; 2] {
+    let r: Vec<f64> = text.split_whitespace().map(|x| x.parse().unwrap()).collect();
+    [r[0], r[1]]
+}
+
 /// The `range` of the joint in the body named `body`.
 fn joint_range(doc: &Document, body: &str) -> [f64; 2] {
     let joint = body_named(doc, body).unwrap().elements().into_iter().find(|e| e.tag() == "joint").unwrap();
-    let r: Vec<f64> = joint.attr("range").unwrap().split_whitespace().map(|x| x.parse().unwrap()).collect();
-    [r[0], r[1]]
+    parse_pair(joint.attr("range").unwrap())
 }
 
 #[test]
@@ -535,6 +539,26 @@ fn knees_fold_one_way_from_where_they_were_born_as_often_as_the_space_says_and_k
         changed += usize::from((knee[1] - 120.0).abs() > 1e-6);
     }
     assert!(changed > 0, "Pert-Graph changed some knee's width");
+    // On every asset, a hinge whose range held the rest pose (0) holds it after Pert-Graph, even
+    // with noise wide enough to narrow an off-centre range past 0 (the cheetah's thighs).
+    for path in assets() {
+        let (doc, mut space) = (load(&path), space_for(&path));
+        space.mutation.pert_sigma = 1.0;
+        let ranges = |d: &Document| -> Vec<(String, [f64; 2])> {
+            let joints = d.root().descendants().into_iter().filter(|e| e.tag() == "joint");
+            let ranged = joints.filter_map(|j| Some((j.attr("name")?.to_string(), j.attr("range")?.to_string())));
+            ranged.map(|(n, r)| (n, parse_pair(&r))).collect()
+        };
+        let before = ranges(&doc);
+        for seed in 0..20u64 {
+            let (p, _) = mutate(&doc, &space, with_op(Op::PertGraph), &mut ChaCha8Rng::seed_from_u64(seed)).unwrap();
+            for (name, r) in ranges(&p) {
+                let Some((_, r0)) = before.iter().find(|(n, _)| *n == name) else { continue };
+                let holds = |r: [f64; 2]| r[0] <= 0.0 && 0.0 <= r[1];
+                assert!(!holds(*r0) || holds(r), "{}: {name} {r0:?} became {r:?}", path.display());
+            }
+        }
+    }
     let mut bad = space;
     bad.limb.one_sided = -0.1;
     assert!(bad.check().unwrap_err().contains("one_sided"), "a negative chance is refused");

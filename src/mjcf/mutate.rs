@@ -876,7 +876,8 @@ impl Noise<'_> {
     }
 
     /// Perturbs a hinge's range width: around its centre, or, for a hinge that stops at the
-    /// direction it was built in (an end at 0, a knee's), keeping that stop.
+    /// direction it was built in (an end at 0, a knee's), keeping that stop; a range that held
+    /// the rest pose keeps holding it.
     fn range(&self, doc: &mut Document, id: ElementId, rng: &mut impl Rng) -> Result<()> {
         let (view, b, sigma) = (self.view, self.bounds, self.sigma);
         let e = doc.get(id);
@@ -894,10 +895,22 @@ impl Noise<'_> {
             [r[1] - width, r[1]]
         } else {
             let center = (r[0] + r[1]) / 2.0;
-            [center - width / 2.0, center + width / 2.0]
+            keep_rest([center - width / 2.0, center + width / 2.0], r[0] <= 0.0 && 0.0 <= r[1])
         };
         doc.set_attr(id, "range", fmt_nums(&range));
         Ok(())
+    }
+}
+
+/// A range that held the rest pose (0) still holds it: narrowed past it, it moves until 0 is its
+/// nearer end (else the robot would start outside its own joint limit).
+fn keep_rest(r: [f64; 2], held: bool) -> [f64; 2] {
+    if !held || (r[0] <= 0.0 && 0.0 <= r[1]) {
+        r
+    } else if r[0] > 0.0 {
+        [0.0, r[1] - r[0]]
+    } else {
+        [r[0] - r[1], 0.0]
     }
 }
 
