@@ -43,11 +43,13 @@ impl Drop for Cluster {
 }
 
 /// The small search every executor runs: 3 fish, 2 generations, 50-step episodes, one shared
-/// policy chain per species (the cluster's default, given so the local run is the same search).
+/// policy chain per species (the cluster's default, given so the local run is the same search),
+/// every species' policy kept to compare them.
 fn search(out: &Path, steps: &str, short: &Path) -> Command {
     let mut c = nge();
     c.args(["evolve", "--task", "fish", "--population", "3", "--envs", "2", "--generations", "2", "--epochs", "1"])
         .args(["--steps-per-generation", steps, "--final-fraction", "0", "--seed", "7", "--shared-chains", "3"])
+        .args(["--keep-policies", "all"])
         .arg("--task-config")
         .arg(short)
         .arg("--out")

@@ -72,8 +72,12 @@ fn nge_writes_the_run_directory_with_lineage_and_shared_policies() {
         for s in &rec.species {
             let d = run.join("generations").join(rec.generation.to_string()).join(&s.id);
             assert!(d.join("species.xml").is_file());
+            // By default (--keep-policies best) a generation keeps only its best's policy once
+            // the next one is complete; the last keeps every one (resume, final training).
+            let kept = rec.generation == gens.len() - 1 || rec.best().is_some_and(|b| b.id == s.id);
             if s.fitness.is_some() {
-                assert!(d.join("policy.safetensors").is_file() && d.join("stats.json").is_file());
+                assert_eq!(d.join("policy.safetensors").is_file(), kept, "{}", d.display());
+                assert!(d.join("stats.json").is_file());
                 assert_eq!(s.fitness, s.train_return, "unscored, the fitness is the training return: {s:?}");
                 // Only the last generation's optimizer states are kept: nothing reads older ones.
                 let last = rec.generation == gens.len() - 1;
@@ -102,6 +106,43 @@ fn nge_writes_the_run_directory_with_lineage_and_shared_policies() {
     assert!(kinds.iter().any(|k| k == "update"));
     let again = evolve(dir.path(), "run", &["--generations", "3"]).output().unwrap();
     assert_eq!(again.status.code(), Some(1), "a second run into the same folder is refused");
+    // A species eliminated before the last generation, not its generation's best: its policy is gone.
+    let last_seen = |id: &str| gens.iter().rev().find_map(|r| r.species.iter().find(|s| s.id == id).map(|s| (r, s)));
+    let all: Vec<_> = gens.iter().flat_map(|r| &r.species).collect();
+    let pruned = all.iter().find(|s| {
+        let (r, latest) = last_seen(&s.id).unwrap();
+        r.generation < gens.len() - 1 && latest.fitness.is_some() && r.best().is_some_and(|b| b.id != s.id)
+    });
+    let pruned = pruned.expect("a valid species eliminated before the last generation, not its generation's best");
+    let export = |id: &str| {
+        let xml = dir.path().join(format!("{id}.xml"));
+        let pol = dir.path().join(format!("{id}-policy"));
+        nge()
+            .args(["export", run.to_str().unwrap(), "--species", id, "-o", xml.to_str().unwrap()])
+            .args(["--policy-out", pol.to_str().unwrap()])
+            .output()
+            .unwrap()
+    };
+    let o = export(&pruned.id);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("--keep-policies"), "the error says why the policy is gone: {err}");
+    assert!(export(&gens[0].best().unwrap().id).status.success(), "a generation's best keeps its policy");
+}
+
+#[test]
+fn keep_policies_all_keeps_every_species_policy() {
+    let dir = tempdir();
+    ok(&mut evolve(dir.path(), "run", &["--generations", "2", "--keep-policies", "all"]));
+    let run = dir.path().join("run");
+    let gens = generations(&run);
+    let valid: Vec<_> = gens[0].species.iter().filter(|s| s.fitness.is_some()).collect();
+    assert!(valid.len() > 1, "{:?}", gens[0]);
+    for s in valid {
+        let d = run.join("generations/0").join(&s.id);
+        assert!(d.join("policy.safetensors").is_file(), "{}", d.display());
+        assert!(!d.join("optimizer.safetensors").is_file(), "{}", d.display());
+    }
 }
 
 #[test]
@@ -193,7 +234,16 @@ fn a_run_killed_mid_generation_resumes_and_loses_nothing_and_a_second_process_is
     assert_eq!(generations(&run).len(), 6);
     let now = snapshot(&run, done);
     let changed: Vec<&PathBuf> = now.iter().filter(|f| !before.contains(f)).map(|(p, _)| p).collect();
-    let gone: Vec<&PathBuf> = before.iter().filter(|f| !now.contains(f)).map(|(p, _)| p).collect();
+    // Only what a later generation prunes is gone: the policies of the last complete
+    // generation's species but its best (--keep-policies best).
+    let gens = generations(&run);
+    let pruned = |p: &Path| {
+        let (sid, g) = (p.parent().unwrap(), p.parent().unwrap().parent().unwrap());
+        let rec = &gens[g.file_name().unwrap().to_str().unwrap().parse::<usize>().unwrap()];
+        p.file_name().unwrap() == "policy.safetensors"
+            && rec.best().is_none_or(|b| sid.file_name().unwrap() != b.id.as_str())
+    };
+    let gone: Vec<&PathBuf> = before.iter().filter(|f| !now.contains(f) && !pruned(&f.0)).map(|(p, _)| p).collect();
     assert!(
         changed.is_empty() && gone.is_empty(),
         "complete generations are untouched by resume: {changed:?} {gone:?}"
@@ -635,7 +685,9 @@ fn weights(dir: &Path) -> Vec<(String, Vec<f32>)> {
 fn species_share_one_policy_along_chains_and_a_resumed_run_shares_the_same() {
     let dir = tempdir();
     let shared = ["--shared-chains", "2", "--workers", "1"];
-    ok(&mut evolve(dir.path(), "whole", &[&["--generations", "3"], &shared[..]].concat()));
+    // Every policy kept, to read the chains' weights of generation 0.
+    let all = ["--keep-policies", "all"];
+    ok(&mut evolve(dir.path(), "whole", &[&["--generations", "3"], &shared[..], &all[..]].concat()));
     let run = dir.path().join("whole");
     let gens = generations(&run);
     for (g, rec) in gens.iter().enumerate() {

@@ -2,7 +2,9 @@
 //! population from the user's robot), both resumable, with a progress display per generation.
 
 use super::train::PpoArgs;
-use crate::evolve::{Event, Evolution, Executor, GenerationRecord, LocalExecutor, Method, Pruning, RunConfig, RunDir};
+use crate::evolve::{
+    Event, Evolution, Executor, GenerationRecord, KeepPolicies, LocalExecutor, Method, Pruning, RunConfig, RunDir,
+};
 use crate::mjcf::{BodyGraph, DesignSpace, Document, View};
 use crate::policy::train::PpoConfig;
 use crate::sim::TaskConfig;
@@ -157,6 +159,13 @@ pub struct SearchArgs {
     /// Fraction of the final training's steps the screening shares out among the candidates.
     #[arg(long, default_value_t = 0.2)]
     pub final_screen: f64,
+    /// Which species' policies stay on disk once a later generation is complete: best (each
+    /// generation's best and the whole last generation: what export, the replays, resuming and
+    /// the final training read; a 5M-step walker search then writes about 0.2 GB instead of 1.6)
+    /// or all (every species of every generation, for `nge export --species` of any species
+    /// with its policy).
+    #[arg(long, value_enum, default_value_t = KeepPolicies::Best)]
+    pub keep_policies: KeepPolicies,
     /// PPO environment steps per species per generation [default: the preset's, 2000 / 2 × envs
     /// × episode steps].
     #[arg(long)]
@@ -400,6 +409,7 @@ impl SearchArgs {
             final_fraction: self.final_fraction.unwrap_or(preset.final_fraction),
             final_candidates: self.final_candidates.unwrap_or(preset.final_candidates),
             final_screen: self.final_screen,
+            keep_policies: self.keep_policies,
             task,
             ppo,
         };

@@ -202,6 +202,18 @@ fn choose(history: &[GenerationRecord], id: Option<&str>) -> Result<SpeciesRecor
     })
 }
 
+/// `s`, or its latest evaluation whose policy is still on disk when a run that keeps only each
+/// generation's best policies (`--keep-policies best`) has removed `s`'s.
+fn with_policy(dir: &RunDir, history: &[GenerationRecord], s: SpeciesRecord) -> SpeciesRecord {
+    let has_policy = |r: &SpeciesRecord| dir.generation(r.generation).join(&r.id).join("policy.safetensors").is_file();
+    if has_policy(&s) {
+        return s;
+    }
+    let earlier =
+        history.iter().rev().flat_map(|r| &r.species).find(|r| r.id == s.id && r.fitness.is_some() && has_policy(r));
+    earlier.cloned().unwrap_or(s)
+}
+
 /// The run's complete generations.
 pub fn history(dir: &RunDir) -> Result<Vec<GenerationRecord>> {
     Ok(dir.complete_generations().into_iter().map(|g| dir.read_generation(g)).collect::<Result<_, _>>()?)
@@ -211,7 +223,11 @@ pub fn history(dir: &RunDir) -> Result<Vec<GenerationRecord>> {
 pub fn run_export(a: ExportArgs) -> Result<i32> {
     let dir = RunDir::new(&a.run);
     let cfg = dir.read_config().context("not a run directory")?;
-    let s = choose(&history(&dir)?, a.species.as_deref())?;
+    let history = history(&dir)?;
+    let mut s = choose(&history, a.species.as_deref())?;
+    if a.policy_out.is_some() {
+        s = with_policy(&dir, &history, s);
+    }
     let mut sdir = dir.generation(s.generation).join(&s.id);
     let mut what = format!("{} of generation {}", s.id, s.generation);
     let mut fitness = s.fitness;
@@ -232,7 +248,11 @@ pub fn run_export(a: ExportArgs) -> Result<i32> {
     let fitness = fitness.map_or("invalid".to_string(), |f| format!("{f:.3}"));
     println!("wrote {} ({what}, fitness {fitness})", a.output.display());
     if let Some(out) = &a.policy_out {
-        anyhow::ensure!(sdir.join("policy.safetensors").is_file(), "{what} has no trained policy");
+        anyhow::ensure!(
+            sdir.join("policy.safetensors").is_file(),
+            "{what} has no trained policy on disk (an invalid species, or a run with --keep-policies best, which keeps \
+             each generation's best and the last generation's policies)"
+        );
         export_policy(&sdir, out, &doc, &cfg.task)?;
         println!("wrote the policy and its manifest to {}", out.display());
     }

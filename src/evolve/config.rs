@@ -83,6 +83,20 @@ pub enum Pruning {
     None,
 }
 
+/// Which species' policies a run keeps once a later generation no longer reads them.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum KeepPolicies {
+    /// Every species' policy of every generation (about 1.5 MB each with the default network:
+    /// 1.6 GB for a 5M-step walker search). Runs from before this setting keep all.
+    #[default]
+    All,
+    /// The best species' policy of every generation and every policy of the last complete one
+    /// (what `nge export`, the replays, a resumed run and the final training read); the other
+    /// species keep their design, statistics and training log.
+    Best,
+}
+
 /// Every setting of a run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RunConfig {
@@ -162,6 +176,9 @@ pub struct RunConfig {
     /// Fraction of the final training's steps the screening shares out among the candidates.
     #[serde(default = "final_screen")]
     pub final_screen: f64,
+    /// Which policies stay on disk once a later generation is complete.
+    #[serde(default)]
+    pub keep_policies: KeepPolicies,
     /// The task.
     pub task: TaskConfig,
     /// PPO settings (environments per species in `ppo.envs`).

@@ -178,6 +178,10 @@ impl Evolution {
         self.dir.remove_unfinished(done.last().map_or(0, |g| g + 1))?;
         let mut history: Vec<GenerationRecord> =
             done.iter().map(|&g| self.dir.read_generation(g)).collect::<Result<_, _>>()?;
+        // A run killed between committing a generation and pruning the one before prunes it now.
+        if let [.., before, _] = history.as_slice() {
+            self.dir.prune_generation(before, self.cfg.keep_policies);
+        }
         match history.last() {
             Some(last) => self.dir.repair_logs(last.generation)?,
             None => {
@@ -197,8 +201,8 @@ impl Evolution {
             let rec = self.evaluate(g, &pop, &history, exec, on, pop_secs)?;
             self.dir.commit_generation(&rec)?;
             self.dir.append_logs(&rec)?;
-            if let Some(before) = g.checked_sub(1) {
-                self.dir.prune_optimizers(before);
+            if let Some(before) = history.last() {
+                self.dir.prune_generation(before, self.cfg.keep_policies);
             }
             on(Event::GenerationDone(&rec));
             history.push(rec);

@@ -12,10 +12,10 @@
 //! generation folder that exists is complete. The logs are appended after the rename and repaired
 //! on resume from the generation folders.
 
-use super::config::RunConfig;
+use super::config::{KeepPolicies, RunConfig};
 use super::error::{EvolveError, file_error};
 use crate::mjcf::{Mutation, Op};
-use crate::policy::checkpoint::OPTIMIZER_FILE;
+use crate::policy::checkpoint::{OPTIMIZER_FILE, POLICY_FILE};
 use serde::{Deserialize, Serialize};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -350,15 +350,20 @@ impl RunDir {
         std::fs::rename(&tmp, &dst).map_err(|e| file_error(&dst, e))
     }
 
-    /// Removes the optimizer states of generation `g`'s species (2 of every 3.5 MB a species
-    /// folder holds with the default network). Once generation `g + 1` is complete nothing reads
-    /// them: children and survivors start from the latest generation's checkpoints, the final
-    /// training from the last generation's best, a resumed run from the last complete
-    /// generation. Policies are kept (export, replays).
-    pub fn prune_optimizers(&self, g: usize) {
-        let Ok(rd) = std::fs::read_dir(self.generation(g)) else { return };
+    /// Removes what nothing reads once the generation after `rec`'s is complete: the optimizer
+    /// states of its species (2 of every 3.5 MB a species folder holds with the default network),
+    /// and with [`KeepPolicies::Best`] the policies of all but its best species. Children and
+    /// survivors start from the latest generation's checkpoints, the final training from the
+    /// last generation's, a resumed run from the last complete generation; `nge export` and the
+    /// replays read a generation's best.
+    pub fn prune_generation(&self, rec: &GenerationRecord, keep: KeepPolicies) {
+        let best = rec.best().map(|s| s.id.as_str());
+        let Ok(rd) = std::fs::read_dir(self.generation(rec.generation)) else { return };
         for e in rd.flatten().filter(|e| e.path().is_dir()) {
             let _ = std::fs::remove_file(e.path().join(OPTIMIZER_FILE));
+            if keep == KeepPolicies::Best && best != e.file_name().to_str() {
+                let _ = std::fs::remove_file(e.path().join(POLICY_FILE));
+            }
         }
     }
 

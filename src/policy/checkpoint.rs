@@ -11,6 +11,8 @@ use std::path::Path;
 
 /// The optimizer state's file in a checkpoint folder (absent: training resumes with fresh moments).
 pub const OPTIMIZER_FILE: &str = "optimizer.safetensors";
+/// The policy's weights in a checkpoint folder.
+pub const POLICY_FILE: &str = "policy.safetensors";
 
 /// Errors of reading or writing a checkpoint.
 #[derive(Debug, thiserror::Error)]
@@ -87,7 +89,7 @@ pub fn save(
     task: &TaskConfig,
 ) -> Result<(), CheckpointError> {
     std::fs::create_dir_all(dir).map_err(|e| io(dir, e))?;
-    save_weights(&trainer.vs, &dir.join("policy.safetensors"))?;
+    save_weights(&trainer.vs, &dir.join(POLICY_FILE))?;
     atomically(&dir.join(OPTIMIZER_FILE), |tmp| trainer.opt.save(tmp))?;
     let stats = Stats {
         nge_version: env!("CARGO_PKG_VERSION").into(),
@@ -107,7 +109,7 @@ pub fn save(
 pub fn load(dir: &Path) -> Result<(Trainer, Stats), CheckpointError> {
     let stats = read_stats(dir)?;
     let mut trainer = Trainer::new(stats.net.clone(), stats.ppo.clone());
-    let weights = dir.join("policy.safetensors");
+    let weights = dir.join(POLICY_FILE);
     trainer.vs.load(&weights).map_err(|e| io(&weights, e))?;
     let opt = dir.join(OPTIMIZER_FILE);
     if opt.is_file() {
