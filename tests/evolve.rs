@@ -337,6 +337,25 @@ fn finetune_starts_from_the_users_robot_and_keep_topology_only_perturbs() {
 }
 
 #[test]
+fn finetune_keep_start_keeps_the_users_robot_in_every_generation() {
+    let dir = tempdir();
+    let short = write(dir.path(), "short.toml", "episode_steps = 50\n");
+    let out = dir.path().join("ft");
+    ok(nge()
+        .args(["finetune", assets()[2].to_str().unwrap(), "--task", "cheetah", "--keep-start", "--population", "3"])
+        .args(["--eliminate", "0.67", "--envs", "2", "--steps-per-generation", "100", "--generations", "5"])
+        .args(["--epochs", "1", "--final-fraction", "0", "--task-config", short.to_str().unwrap()])
+        .args(["--out", out.to_str().unwrap()]));
+    assert!(std::fs::read_to_string(out.join("run.toml")).unwrap().contains("keep_start = true"));
+    let start = &generations(&out)[0].species[0];
+    assert_eq!(start.mutation, Lineage::Start);
+    // Two of three species go each generation; the start stays, and is a parent.
+    for rec in generations(&out) {
+        assert!(rec.species.iter().any(|s| s.id == start.id && s.mutation == Lineage::Start), "{rec:?}");
+    }
+}
+
+#[test]
 fn the_surrogate_learns_to_rank_graphs_by_a_function_of_their_shape() {
     tch::manual_seed(0);
     let tpl = nge::templates::get("fish").unwrap();

@@ -339,6 +339,11 @@ pub struct FinetuneArgs {
     /// Only perturb attributes (Pert-Graph): the topology stays the user's.
     #[arg(long)]
     pub keep_topology: bool,
+    /// Keep the robot itself (unmutated) in every generation, whatever its fitness, as a parent
+    /// and a candidate for the final training (otherwise it competes like any species, and is
+    /// judged early, when no policy walks yet).
+    #[arg(long)]
+    pub keep_start: bool,
     /// Design space TOML [default: the task's template's, else inferred from the robot].
     #[arg(long)]
     pub space: Option<PathBuf>,
@@ -393,6 +398,7 @@ impl SearchArgs {
                 self.default_chains(preset.shared_chains, self.population.unwrap_or(preset.population))
             }),
             keep_mix: !self.free_mix,
+            keep_start: false,
             candidates: 0,
             generations,
             budget_steps,
@@ -479,7 +485,7 @@ pub fn run_finetune(a: FinetuneArgs) -> Result<i32> {
             DesignSpace::infer(&doc, &view, &BodyGraph::build(&doc, &view)?)?
         }
     };
-    let cfg = a.search.config(task, 0, 1, a.keep_topology)?;
+    let cfg = RunConfig { keep_start: a.keep_start, ..a.search.config(task, 0, 1, a.keep_topology)? };
     let evo = Evolution::create(dir, cfg, space, doc, true)?;
     drive(evo, &a.search)
 }

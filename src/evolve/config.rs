@@ -129,6 +129,12 @@ pub struct RunConfig {
     /// birth to its new limb's physics and needs more than one generation to re-learn its gait.
     #[serde(default)]
     pub protect_growth: usize,
+    /// Whether a fine-tuning keeps the user's robot (unmutated, its lineage `start`) in every
+    /// generation, whatever its fitness: it is then a parent of children all along and a
+    /// candidate for the final training, instead of being judged once, early, under a policy that
+    /// has not learned yet.
+    #[serde(default)]
+    pub keep_start: bool,
     /// Whether the children keep the design space's mutation mix through pruning: each child's
     /// operator is drawn from the mix and the surrogate picks the best of that operator's
     /// candidates (false: the surrogate picks among all candidates, the paper's GM-UC).

@@ -432,7 +432,8 @@ impl Evolution {
         let sharing = self.cfg.shared_chains > 0;
         let policy_of = |s: &SpeciesRecord| if sharing { shared.clone() } else { policy_of(s) };
         let keep = if self.cfg.method.random_graphs() { 0 } else { self.cfg.population - self.cfg.eliminated() };
-        let protection = Protection { all: self.cfg.protect, growth: self.cfg.protect_growth };
+        let protection =
+            Protection { all: self.cfg.protect, growth: self.cfg.protect_growth, start: self.cfg.keep_start };
         let ranked = survivors(&rec.species, keep, g, protection);
         let mut pop = Vec::new();
         for s in &ranked {
@@ -634,11 +635,16 @@ pub(super) struct Protection {
     pub all: usize,
     /// Children that grew bodies.
     pub growth: usize,
+    /// The user's robot a fine-tuning started from (`keep_start`): never eliminated.
+    pub start: bool,
 }
 
 impl Protection {
     /// Whether species `s` is still protected in generation `g`.
     fn covers(&self, s: &SpeciesRecord, g: usize) -> bool {
+        if self.start && s.mutation == Lineage::Start {
+            return true;
+        }
         let grew = matches!(s.mutation, Lineage::Mutated { op: Op::AddNode | Op::AddGraph, .. });
         let span = if grew { self.all.max(self.growth) } else { self.all };
         g < s.born + span
@@ -837,7 +843,7 @@ mod tests {
         let gen5 = [record("old1", 0, 9.0), record("old2", 1, 8.0), record("old3", 2, 7.0), record("new", 5, 1.0)];
         // Without protection the weakest goes, whatever its age.
         let none = Protection::default();
-        let one = Protection { all: 1, growth: 0 };
+        let one = Protection { all: 1, growth: 0, start: false };
         assert_eq!(ids(&survivors(&gen5, 3, 5, none)), ["old1", "old2", "old3"]);
         // Born this generation and protected for one: the weakest old species goes instead.
         assert_eq!(ids(&survivors(&gen5, 3, 5, one)), ["old1", "old2", "new"]);
@@ -861,13 +867,29 @@ mod tests {
             mutated("grown", 4, 1.0, Op::AddNode),
             mutated("copied", 4, 1.5, Op::AddGraph),
         ];
-        let p = Protection { all: 1, growth: 3 };
+        let p = Protection { all: 1, growth: 3, start: false };
         // Two generations after their birth both growth children are still spared; the perturbed
         // child, one generation after its birth, is not.
         assert_eq!(ids(&survivors(&species, 4, 6, p)), ["old1", "old2", "copied", "grown"]);
         // Without growth protection they go first.
-        assert_eq!(ids(&survivors(&species, 3, 6, Protection { all: 1, growth: 0 })), ["old1", "old2", "pert"]);
+        assert_eq!(
+            ids(&survivors(&species, 3, 6, Protection { all: 1, growth: 0, start: false })),
+            ["old1", "old2", "pert"]
+        );
         // Three generations after their birth the protection is over.
         assert_eq!(ids(&survivors(&species, 3, 7, p)), ["old1", "old2", "pert"]);
+    }
+
+    #[test]
+    fn a_kept_start_survives_every_generation_however_it_scores() {
+        let start = SpeciesRecord { mutation: Lineage::Start, ..record("start", 0, -5.0) };
+        let species = [record("a", 3, 9.0), record("b", 4, 8.0), start];
+        let keep = Protection { start: true, ..Protection::default() };
+        assert_eq!(ids(&survivors(&species, 2, 40, keep)), ["a", "start"]);
+        // Without keep_start the user's robot competes like any other.
+        assert_eq!(ids(&survivors(&species, 2, 40, Protection::default())), ["a", "b"]);
+        // An invalid start (no fitness) is not kept.
+        let invalid = SpeciesRecord { fitness: None, ..species[2].clone() };
+        assert_eq!(ids(&survivors(&[species[0].clone(), invalid], 1, 40, keep)), ["a"]);
     }
 }
