@@ -342,17 +342,36 @@ fn finetune_keep_start_keeps_the_users_robot_in_every_generation() {
     let short = write(dir.path(), "short.toml", "episode_steps = 50\n");
     let out = dir.path().join("ft");
     ok(nge()
-        .args(["finetune", assets()[2].to_str().unwrap(), "--task", "cheetah", "--keep-start", "--population", "3"])
+        .args(["finetune", assets()[2].to_str().unwrap(), "--task", "cheetah", "--population", "3"])
         .args(["--eliminate", "0.67", "--envs", "2", "--steps-per-generation", "100", "--generations", "5"])
         .args(["--epochs", "1", "--final-fraction", "0", "--task-config", short.to_str().unwrap()])
         .args(["--out", out.to_str().unwrap()]));
     assert!(std::fs::read_to_string(out.join("run.toml")).unwrap().contains("keep_start = true"));
     let start = &generations(&out)[0].species[0];
     assert_eq!(start.mutation, Lineage::Start);
-    // Two of three species go each generation; the start stays, and is a parent.
+    // Two of three species go each generation; the start stays (the default).
     for rec in generations(&out) {
         assert!(rec.species.iter().any(|s| s.id == start.id && s.mutation == Lineage::Start), "{rec:?}");
     }
+    // With --keep-start false it competes like any species: this seed's goes after generation 0.
+    let free = dir.path().join("free");
+    ok(nge()
+        .args(["finetune", assets()[2].to_str().unwrap(), "--task", "cheetah", "--keep-start", "false"])
+        .args(["--population", "3", "--eliminate", "0.67", "--envs", "2", "--steps-per-generation", "100"])
+        .args([
+            "--generations",
+            "5",
+            "--epochs",
+            "1",
+            "--final-fraction",
+            "0",
+            "--task-config",
+            short.to_str().unwrap(),
+        ])
+        .args(["--out", free.to_str().unwrap()]));
+    assert!(std::fs::read_to_string(free.join("run.toml")).unwrap().contains("keep_start = false"));
+    let kept = generations(&free).iter().filter(|r| r.species.iter().any(|s| s.id == start.id)).count();
+    assert!(kept < 5, "the start is not kept without --keep-start: in {kept} of 5 generations");
 }
 
 #[test]
@@ -464,7 +483,7 @@ fn presets_set_every_default_and_flags_override_them() {
     assert!(fast.get("net").is_none(), "nge's own network: the hypernetwork");
     assert_eq!(fast["final_fraction"].as_float(), Some(0.5), "half the budget trains the best design");
     assert_eq!(fast["fitness_episodes"].as_integer(), Some(0), "the paper's amortized fitness");
-    assert_eq!(fast["shared_chains"].as_integer(), Some(2), "nge's species share one policy along 2 chains");
+    assert_eq!(fast["shared_chains"].as_integer(), Some(1), "nge's species share one policy along one chain");
     let gens = generations(&dir.path().join("fast"));
     let eval = gens[0].best_eval.as_ref().expect("the best species is evaluated with its mean action");
     assert_eq!(eval.returns.len(), 2);

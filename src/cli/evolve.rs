@@ -19,7 +19,7 @@ pub enum Preset {
     /// The settings that measured best on this machine (docs/BENCHMARKS.md): the graph
     /// hypernetwork, 16 species of 4 environments, 250-step episodes, one PPO update of 2000
     /// steps (minibatch 512, 4 epochs) per species and generation, nge's species sharing one
-    /// policy along 2 chains, and half the budget kept for training the best design at the end.
+    /// policy along one chain, and half the budget kept for training the best design at the end.
     Fast,
     /// The reference implementation's: NerveNet++, 64 species of 8 environments, 1000-step
     /// episodes, 16000 steps per species and generation in updates of 2000 (minibatch 64, 10
@@ -54,7 +54,7 @@ impl Preset {
                 final_fraction: 0.5,
                 final_candidates: 1,
                 fitness_episodes: 0,
-                shared_chains: 2,
+                shared_chains: 1,
             },
             Preset::Reference => PresetValues {
                 population: 64,
@@ -121,12 +121,14 @@ pub struct SearchArgs {
     /// re-learn its gait before it competes (0: only --protect).
     #[arg(long, default_value_t = 0)]
     pub protect_growth: usize,
-    /// Share one policy among all species, passed along C chains (one per worker is fastest):
-    /// each species trains it on its own body in turn, and each generation starts from the
-    /// chains' average, so designs are compared under a controller trained on the whole search's
-    /// steps instead of their lineage's 1/N (0: each lineage its own policy, the paper's sharing)
-    /// [default: the preset's for nge, 2 / 0, and one per species with --executor slurm or ray,
-    /// whose jobs then run at once; 0 for the baselines].
+    /// Share one policy among all species, passed along C chains: each species trains it on its
+    /// own body in turn, and with C > 1 each generation starts from the chains' average, so
+    /// designs are compared under a controller trained on the whole search's steps instead of
+    /// their lineage's 1/N (0: each lineage its own policy, the paper's sharing). One chain runs
+    /// one species at a time; C chains run C at once, but averaging them each generation costs
+    /// learning (16 copies of our walker: 1064 after 5M steps with 2 chains, 1768 with 1,
+    /// docs/RESULTS.md) [default: the preset's for nge, 1 / 0, and one per species with
+    /// --executor slurm or ray, whose jobs then run at once; 0 for the baselines].
     #[arg(long)]
     pub shared_chains: Option<usize>,
     /// Let the surrogate choose the children among all candidates whatever their operator (the
@@ -340,9 +342,11 @@ pub struct FinetuneArgs {
     #[arg(long)]
     pub keep_topology: bool,
     /// Keep the robot itself (unmutated) in every generation, whatever its fitness, as a parent
-    /// and a candidate for the final training (otherwise it competes like any species, and is
-    /// judged early, when no policy walks yet).
-    #[arg(long)]
+    /// and a candidate for the final training; `--keep-start false` lets it compete like any
+    /// species (the paper's rule: our walker was then eliminated at generation 1 or 2, judged
+    /// before any policy walked). Measured on the walker at 5M: 1348 / 1347 with it against
+    /// 1203 / 1275 without (docs/RESULTS.md).
+    #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
     pub keep_start: bool,
     /// Design space TOML [default: the task's template's, else inferred from the robot].
     #[arg(long)]
