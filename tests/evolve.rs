@@ -483,7 +483,7 @@ fn presets_set_every_default_and_flags_override_them() {
     assert!(fast.get("net").is_none(), "nge's own network: the hypernetwork");
     assert_eq!(fast["final_fraction"].as_float(), Some(0.5), "half the budget trains the best design");
     assert_eq!(fast["fitness_episodes"].as_integer(), Some(0), "the paper's amortized fitness");
-    assert_eq!(fast["shared_chains"].as_integer(), Some(1), "nge's species share one policy along one chain");
+    assert_eq!(fast["shared_chains"].as_integer(), Some(2), "nge's species share one policy along 2 chains");
     let gens = generations(&dir.path().join("fast"));
     let eval = gens[0].best_eval.as_ref().expect("the best species is evaluated with its mean action");
     assert_eq!(eval.returns.len(), 2);

@@ -19,7 +19,7 @@ pub enum Preset {
     /// The settings that measured best on this machine (docs/BENCHMARKS.md): the graph
     /// hypernetwork, 16 species of 4 environments, 250-step episodes, one PPO update of 2000
     /// steps (minibatch 512, 4 epochs) per species and generation, nge's species sharing one
-    /// policy along one chain, and half the budget kept for training the best design at the end.
+    /// policy along 2 chains, and half the budget kept for training the best design at the end.
     Fast,
     /// The reference implementation's: NerveNet++, 64 species of 8 environments, 1000-step
     /// episodes, 16000 steps per species and generation in updates of 2000 (minibatch 64, 10
@@ -54,7 +54,7 @@ impl Preset {
                 final_fraction: 0.5,
                 final_candidates: 1,
                 fitness_episodes: 0,
-                shared_chains: 1,
+                shared_chains: 2,
             },
             Preset::Reference => PresetValues {
                 population: 64,
@@ -126,9 +126,11 @@ pub struct SearchArgs {
     /// designs are compared under a controller trained on the whole search's steps instead of
     /// their lineage's 1/N (0: each lineage its own policy, the paper's sharing). One chain runs
     /// one species at a time; C chains run C at once, but averaging them each generation costs
-    /// learning (16 copies of our walker: 1064 after 5M steps with 2 chains, 1768 with 1,
-    /// docs/RESULTS.md) [default: the preset's for nge, 1 / 0, and one per species with
-    /// --executor slurm or ray, whose jobs then run at once; 0 for the baselines].
+    /// the policy learning (16 copies of our walker: 1064 after 5M steps with 2 chains, 1768
+    /// with 1), though not, measured, the searches' designs (walker from scratch 944 / 524 with
+    /// 1 against 1023 / 1194 with 2; fine-tuned 1324 against 1347; docs/RESULTS.md) [default:
+    /// the preset's for nge, 2 / 0, and one per species with --executor slurm or ray, whose
+    /// jobs then run at once; 0 for the baselines].
     #[arg(long)]
     pub shared_chains: Option<usize>,
     /// Let the surrogate choose the children among all candidates whatever their operator (the
