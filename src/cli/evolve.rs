@@ -128,9 +128,9 @@ pub struct SearchArgs {
     /// one species at a time; C chains run C at once, but averaging them each generation costs
     /// the policy learning (16 copies of our walker: 1064 after 5M steps with 2 chains, 1768
     /// with 1), though not, measured, the searches' designs (walker from scratch 944 / 524 with
-    /// 1 against 1023 / 1194 with 2; fine-tuned 962 / 1324 against 1348 / 1347; docs/RESULTS.md) [default:
-    /// the preset's for nge, 2 / 0, and one per species with --executor slurm or ray, whose
-    /// jobs then run at once; 0 for the baselines].
+    /// 1 against 1023 / 1194 with 2; fine-tuned 962 / 1324 against 1348 / 1347;
+    /// docs/RESULTS.md) [default: the preset's for nge, 2 / 0, and one per species with
+    /// --executor slurm or ray, whose jobs then run at once; 0 for the baselines].
     #[arg(long)]
     pub shared_chains: Option<usize>,
     /// Let the surrogate choose the children among all candidates whatever their operator (the
