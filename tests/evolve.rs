@@ -336,16 +336,24 @@ fn finetune_starts_from_the_users_robot_and_keep_topology_only_perturbs() {
     }
 }
 
-#[test]
-fn finetune_keep_start_keeps_the_users_robot_in_every_generation() {
-    let dir = tempdir();
-    let short = write(dir.path(), "short.toml", "episode_steps = 50\n");
-    let out = dir.path().join("ft");
+/// A 5-generation fine-tuning of the cheetah asset into `dir/out`: 3 species, two of them
+/// eliminated each generation, 50-step episodes.
+fn small_finetune(dir: &Path, out: &str, extra: &[&str]) -> PathBuf {
+    let short = write(dir, "short.toml", "episode_steps = 50\n");
+    let run = dir.join(out);
     ok(nge()
         .args(["finetune", assets()[2].to_str().unwrap(), "--task", "cheetah", "--population", "3"])
         .args(["--eliminate", "0.67", "--envs", "2", "--steps-per-generation", "100", "--generations", "5"])
         .args(["--epochs", "1", "--final-fraction", "0", "--task-config", short.to_str().unwrap()])
-        .args(["--out", out.to_str().unwrap()]));
+        .args(["--out", run.to_str().unwrap()])
+        .args(extra));
+    run
+}
+
+#[test]
+fn finetune_keep_start_keeps_the_users_robot_in_every_generation() {
+    let dir = tempdir();
+    let out = small_finetune(dir.path(), "ft", &[]);
     assert!(std::fs::read_to_string(out.join("run.toml")).unwrap().contains("keep_start = true"));
     let start = &generations(&out)[0].species[0];
     assert_eq!(start.mutation, Lineage::Start);
@@ -354,21 +362,7 @@ fn finetune_keep_start_keeps_the_users_robot_in_every_generation() {
         assert!(rec.species.iter().any(|s| s.id == start.id && s.mutation == Lineage::Start), "{rec:?}");
     }
     // With --keep-start false it competes like any species: this seed's goes after generation 0.
-    let free = dir.path().join("free");
-    ok(nge()
-        .args(["finetune", assets()[2].to_str().unwrap(), "--task", "cheetah", "--keep-start", "false"])
-        .args(["--population", "3", "--eliminate", "0.67", "--envs", "2", "--steps-per-generation", "100"])
-        .args([
-            "--generations",
-            "5",
-            "--epochs",
-            "1",
-            "--final-fraction",
-            "0",
-            "--task-config",
-            short.to_str().unwrap(),
-        ])
-        .args(["--out", free.to_str().unwrap()]));
+    let free = small_finetune(dir.path(), "free", &["--keep-start", "false"]);
     assert!(std::fs::read_to_string(free.join("run.toml")).unwrap().contains("keep_start = false"));
     let kept = generations(&free).iter().filter(|r| r.species.iter().any(|s| s.id == start.id)).count();
     assert!(kept < 5, "the start is not kept without --keep-start: in {kept} of 5 generations");
