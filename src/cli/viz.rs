@@ -4,6 +4,7 @@
 use super::simulate::RobotTask;
 use crate::evolve::{GenerationRecord, RunDir, SpeciesRecord};
 use crate::mjcf::Document;
+use crate::policy::checkpoint::POLICY_FILE;
 use crate::policy::{GraphTensors, checkpoint, train::Trainer};
 use crate::sim::{Species, TaskConfig, VecEnv};
 use crate::viz::{self, Sink};
@@ -205,7 +206,7 @@ fn choose(history: &[GenerationRecord], id: Option<&str>) -> Result<SpeciesRecor
 /// `s`, or its latest evaluation whose policy is still on disk when a run that keeps only each
 /// generation's best policies (`--keep-policies best`) has removed `s`'s.
 fn with_policy(dir: &RunDir, history: &[GenerationRecord], s: SpeciesRecord) -> SpeciesRecord {
-    let has_policy = |r: &SpeciesRecord| dir.generation(r.generation).join(&r.id).join("policy.safetensors").is_file();
+    let has_policy = |r: &SpeciesRecord| dir.generation(r.generation).join(&r.id).join(POLICY_FILE).is_file();
     if has_policy(&s) {
         return s;
     }
@@ -249,7 +250,7 @@ pub fn run_export(a: ExportArgs) -> Result<i32> {
     println!("wrote {} ({what}, fitness {fitness})", a.output.display());
     if let Some(out) = &a.policy_out {
         anyhow::ensure!(
-            sdir.join("policy.safetensors").is_file(),
+            sdir.join(POLICY_FILE).is_file(),
             "{what} has no trained policy on disk (an invalid species, or a run with --keep-policies best, which keeps \
              each generation's best and the last generation's policies)"
         );
@@ -266,7 +267,7 @@ pub fn run_export(a: ExportArgs) -> Result<i32> {
 /// that MLP's weights in `policy_mlp.safetensors`, which `python/nge_policy.py` runs.
 fn export_policy(sdir: &Path, out: &Path, doc: &Document, task: &TaskConfig) -> Result<()> {
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
-    for f in ["policy.safetensors", "stats.json"] {
+    for f in [POLICY_FILE, "stats.json"] {
         std::fs::copy(sdir.join(f), out.join(f)).with_context(|| format!("cannot copy {f}"))?;
     }
     let species = Species::new(doc, task)?;

@@ -640,29 +640,30 @@ pub(super) struct Protection {
 }
 
 impl Protection {
-    /// Whether species `s` is still protected in generation `g`.
-    fn covers(&self, s: &SpeciesRecord, g: usize) -> bool {
+    /// Which of three tiers species `s` is in at generation `g`, kept in this order: 0 the kept
+    /// start, 1 a newborn still protected, 2 every other.
+    fn tier(&self, s: &SpeciesRecord, g: usize) -> u8 {
         if self.start && s.mutation == Lineage::Start {
-            return true;
+            return 0;
         }
         let grew = matches!(s.mutation, Lineage::Mutated { op: Op::AddNode | Op::AddGraph, .. });
         let span = if grew { self.all.max(self.growth) } else { self.all };
-        g < s.born + span
+        if g < s.born + span { 1 } else { 2 }
     }
 }
 
 /// The `keep` species of generation `g` that survive, best first: the valid species by fitness,
-/// except that protected newborns are kept ahead of older ones (the best of them, when they alone
-/// exceed `keep`).
+/// except that a kept start goes first and protected newborns ahead of older ones (the best of
+/// them, when they alone exceed `keep`).
 pub(super) fn survivors(species: &[SpeciesRecord], keep: usize, g: usize, protect: Protection) -> Vec<&SpeciesRecord> {
+    let by_fitness = |a: &&SpeciesRecord, b: &&SpeciesRecord| b.fitness.partial_cmp(&a.fitness).unwrap();
     let mut ranked: Vec<&SpeciesRecord> = species.iter().filter(|s| s.fitness.is_some()).collect();
-    ranked.sort_by(|a, b| b.fitness.partial_cmp(&a.fitness).unwrap());
-    let young = |s: &SpeciesRecord| protect.covers(s, g);
-    let mut kept: Vec<&SpeciesRecord> = ranked.iter().copied().filter(|s| young(s)).take(keep).collect();
-    let room = keep - kept.len();
-    kept.extend(ranked.iter().copied().filter(|s| !young(s)).take(room));
-    kept.sort_by(|a, b| b.fitness.partial_cmp(&a.fitness).unwrap());
-    kept
+    ranked.sort_by(by_fitness);
+    // A stable sort: within a tier the order stays by fitness.
+    ranked.sort_by_key(|s| protect.tier(s, g));
+    ranked.truncate(keep);
+    ranked.sort_by(by_fitness);
+    ranked
 }
 
 /// The `n` best-predicted candidates, at most `quota` from each of the `groups` groups, best
@@ -888,6 +889,10 @@ mod tests {
         assert_eq!(ids(&survivors(&species, 2, 40, keep)), ["a", "start"]);
         // Without keep_start the user's robot competes like any other.
         assert_eq!(ids(&survivors(&species, 2, 40, Protection::default())), ["a", "b"]);
+        // Kept even when more protected newborns than places score above it.
+        let young = [record("n1", 40, 9.0), record("n2", 40, 8.0), species[2].clone()];
+        let both = Protection { all: 1, ..keep };
+        assert_eq!(ids(&survivors(&young, 2, 40, both)), ["n1", "start"]);
         // An invalid start (no fitness) is not kept.
         let invalid = SpeciesRecord { fitness: None, ..species[2].clone() };
         assert_eq!(ids(&survivors(&[species[0].clone(), invalid], 1, 40, keep)), ["a"]);
