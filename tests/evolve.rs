@@ -714,6 +714,39 @@ fn weights(dir: &Path) -> Vec<(String, Vec<f32>)> {
 }
 
 #[test]
+fn chains_merged_by_sum_move_the_shared_policy_by_every_chains_change() {
+    let dir = tempdir();
+    let args = ["--generations", "2", "--shared-chains", "2", "--workers", "1", "--keep-policies", "all"];
+    ok(&mut evolve(dir.path(), "sum", &[&args[..], &["--chain-merge", "sum"]].concat()));
+    let run = dir.path().join("sum");
+    let gens = generations(&run);
+    let g1 = run.join("generations/1");
+    // Generation 1's chains both started from generation 0's join.
+    let start = weights(&run.join("generations/0/shared"));
+    let ends = [&gens[1].species[2].id, &gens[1].species[3].id].map(|id| weights(&g1.join(id)));
+    let joined = weights(&g1.join("shared"));
+    let mut moved = 0;
+    for (i, (name, w)) in joined.iter().enumerate() {
+        let (a, b, s) = (&ends[0][i].1, &ends[1][i].1, &start[i].1);
+        assert_eq!((name, name), (&ends[0][i].0, &start[i].0));
+        for (w, ((a, b), s)) in w.iter().zip(a.iter().zip(b).zip(s)) {
+            assert!((w - (s + (a - s) + (b - s))).abs() < 1e-5, "{name}: {w} against {s} + changes to {a}, {b}");
+            moved += usize::from((w - (a + b) / 2.0).abs() > 1e-7);
+        }
+    }
+    assert!(moved > 0, "the sum differs from the average");
+    // Generation 0's chains started from fresh policies of their own: averaged.
+    let g0 = run.join("generations/0");
+    let ends0 = [&gens[0].species[2].id, &gens[0].species[3].id].map(|id| weights(&g0.join(id)));
+    for (i, (name, w)) in start.iter().enumerate() {
+        let (a, b) = (&ends0[0][i].1, &ends0[1][i].1);
+        assert!(w.iter().zip(a.iter().zip(b)).all(|(w, (a, b))| (w - (a + b) / 2.0).abs() < 1e-6), "{name}");
+    }
+    let toml = std::fs::read_to_string(run.join("run.toml")).unwrap();
+    assert!(toml.contains("chain_merge = \"sum\""), "{toml}");
+}
+
+#[test]
 fn species_share_one_policy_along_chains_and_a_resumed_run_shares_the_same() {
     let dir = tempdir();
     let shared = ["--shared-chains", "2", "--workers", "1"];

@@ -3,7 +3,8 @@
 
 use super::train::PpoArgs;
 use crate::evolve::{
-    Event, Evolution, Executor, GenerationRecord, KeepPolicies, LocalExecutor, Method, Pruning, RunConfig, RunDir,
+    ChainMerge, Event, Evolution, Executor, GenerationRecord, KeepPolicies, LocalExecutor, Method, Pruning, RunConfig,
+    RunDir,
 };
 use crate::mjcf::{BodyGraph, DesignSpace, Document, View};
 use crate::policy::train::PpoConfig;
@@ -133,6 +134,12 @@ pub struct SearchArgs {
     /// --executor slurm or ray, whose jobs then run at once; 0 for the baselines].
     #[arg(long)]
     pub shared_chains: Option<usize>,
+    /// How C > 1 chains join each generation: mean (their average, so C chains of k updates
+    /// move the policy about k updates) or sum (the generation's start plus every chain's change
+    /// from it: about C·k updates, what one chain would have moved). 16 copies of our walker
+    /// after 5M steps with 2 chains: 1064 with mean, 1317 with sum (one chain: 1768).
+    #[arg(long, value_enum, default_value_t = ChainMerge::Mean)]
+    pub chain_merge: ChainMerge,
     /// Let the surrogate choose the children among all candidates whatever their operator (the
     /// paper's GM-UC). By default each child's operator is drawn from the design space's mutation
     /// mix and the surrogate picks the best of that operator's candidates, so growing and
@@ -403,6 +410,7 @@ impl SearchArgs {
             shared_chains: self.shared_chains.unwrap_or_else(|| {
                 self.default_chains(preset.shared_chains, self.population.unwrap_or(preset.population))
             }),
+            chain_merge: self.chain_merge,
             keep_mix: !self.free_mix,
             keep_start: false,
             candidates: 0,

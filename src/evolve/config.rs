@@ -97,6 +97,20 @@ pub enum KeepPolicies {
     Best,
 }
 
+/// How the chains of a shared policy (`shared_chains` > 1) join into the next generation's start.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum ChainMerge {
+    /// The chains' average: C chains of k updates each move the policy about k updates' worth.
+    /// Runs from before this setting merge so.
+    #[default]
+    Mean,
+    /// The generation's start plus the sum of every chain's change from it: about C·k updates'
+    /// worth, what one chain through all the species would have moved (the average where the
+    /// chains did not start from one policy, as at generation 0).
+    Sum,
+}
+
 /// Every setting of a run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RunConfig {
@@ -119,6 +133,9 @@ pub struct RunConfig {
     /// policy trained on the whole search's steps, not on its lineage's 1/N of them.
     #[serde(default)]
     pub shared_chains: usize,
+    /// How the chains join into the next generation's start.
+    #[serde(default)]
+    pub chain_merge: ChainMerge,
     /// Generations a newborn species is safe from elimination after its first evaluation, so a
     /// changed body has time to adapt its inherited policy before it competes with parents that
     /// trained longer (0: none, the paper's rule).

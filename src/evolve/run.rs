@@ -4,7 +4,7 @@
 //! the step budget is reached. Every generation is committed to the run directory before the next
 //! starts, so a killed run resumes from its last complete generation.
 
-use super::config::{Pruning, RunConfig};
+use super::config::{ChainMerge, Pruning, RunConfig};
 use super::error::{EvolveError, file_error, lost_job};
 use super::job::{Executor, Job, JobResult, Scoring};
 use super::rundir::{BestEval, GenerationRecord, Lineage, RunDir, SpeciesRecord, save};
@@ -345,6 +345,10 @@ impl Evolution {
                 secs: r.secs,
             })
             .collect();
+        if self.cfg.shared_chains > 1 {
+            let base = chains_start(&jobs, self.cfg.shared_chains).filter(|_| self.cfg.chain_merge == ChainMerge::Sum);
+            merge_chains(&species, self.cfg.shared_chains, &tmp, base.as_deref())?;
+        }
         let best_eval = self.evaluate_best(g, &tmp, &species);
         let eval_steps = best_eval.as_ref().map_or(0, |(_, n)| *n as u64);
         let steps: u64 = results.iter().map(|r| r.steps as u64).sum::<u64>() + eval_steps;
@@ -742,31 +746,59 @@ fn run_chains(
     Ok(results)
 }
 
+/// The species that end each chain: the last valid one of chain c (species c, c + C, ...).
+fn chain_ends(species: &[SpeciesRecord], chains: usize) -> Vec<&SpeciesRecord> {
+    (0..chains)
+        .filter_map(|c| species.iter().skip(c).step_by(chains).rfind(|s| s.fitness.is_some() && s.invalid.is_none()))
+        .collect()
+}
+
+/// The policy every chain of a generation started from, when they all started from one.
+fn chains_start(jobs: &[Job], chains: usize) -> Option<PathBuf> {
+    let first = jobs.first()?.init_policy.clone()?;
+    jobs.iter().take(chains).all(|j| j.init_policy.as_ref() == Some(&first)).then_some(first)
+}
+
+/// Joins the chain ends of a generation whose species are in `gen_dir` into `gen_dir/shared`
+/// (with `base`, the chains' common start, as its start plus their changes; else their average),
+/// when more than one chain has a valid end. Written beside and renamed into place whole.
+fn merge_chains(
+    species: &[SpeciesRecord],
+    chains: usize,
+    gen_dir: &std::path::Path,
+    base: Option<&std::path::Path>,
+) -> Result<(), EvolveError> {
+    let ends = chain_ends(species, chains);
+    if ends.len() < 2 {
+        return Ok(());
+    }
+    let dirs: Vec<PathBuf> = ends.iter().map(|s| gen_dir.join(&s.id)).collect();
+    let out = gen_dir.join(SHARED_DIR);
+    let name = gen_dir.file_name().map_or_else(String::new, |n| n.to_string_lossy().into_owned());
+    let tmp = gen_dir.with_file_name(format!(".{name}-{SHARED_DIR}.tmp"));
+    let _ = std::fs::remove_dir_all(&tmp);
+    crate::policy::checkpoint::merge(&dirs, base, &tmp)?;
+    let _ = std::fs::remove_dir_all(&out);
+    std::fs::rename(&tmp, &out).map_err(|e| file_error(&out, e))
+}
+
 /// The policy the next generation starts from when the species share one: the end of each
-/// chain (its last valid species), averaged into `shared/` of the generation's folder when there
-/// are several; `None` (fresh policies) when no species was valid.
+/// chain (its last valid species), or, with several, their join in `shared/` of the generation's
+/// folder (written when the generation ran; a generation of a run from before that is averaged
+/// now); `None` (fresh policies) when no species was valid.
 fn shared_start(
     species: &[SpeciesRecord],
     chains: usize,
     gen_dir: &std::path::Path,
 ) -> Result<Option<PolicyRef>, EvolveError> {
-    let ends: Vec<&SpeciesRecord> = (0..chains)
-        .filter_map(|c| species.iter().skip(c).step_by(chains).rfind(|s| s.fitness.is_some() && s.invalid.is_none()))
-        .collect();
-    match ends.as_slice() {
+    match chain_ends(species, chains).as_slice() {
         [] => Ok(None),
         [one] => Ok(Some(PolicyRef { owner: one.id.clone(), dir: gen_dir.join(&one.id) })),
-        many => {
-            let dirs: Vec<PathBuf> = many.iter().map(|s| gen_dir.join(&s.id)).collect();
+        _ => {
             let out = gen_dir.join(SHARED_DIR);
             if !out.is_dir() {
-                // Written beside the complete generation and renamed into it whole, so a run
-                // killed meanwhile leaves that generation as it was (resume writes it again).
-                let name = gen_dir.file_name().map_or_else(String::new, |n| n.to_string_lossy().into_owned());
-                let tmp = gen_dir.with_file_name(format!(".{name}-{SHARED_DIR}.tmp"));
-                let _ = std::fs::remove_dir_all(&tmp);
-                crate::policy::checkpoint::average(&dirs, &tmp)?;
-                std::fs::rename(&tmp, &out).map_err(|e| file_error(&out, e))?;
+                // A run killed meanwhile leaves the complete generation as it was.
+                merge_chains(species, chains, gen_dir, None)?;
             }
             Ok(Some(PolicyRef { owner: SHARED_DIR.into(), dir: out }))
         }
