@@ -322,6 +322,12 @@ fn finetune_starts_from_the_users_robot_and_keep_topology_only_perturbs() {
         .args(["--task-config", short.to_str().unwrap(), "--out", out.to_str().unwrap()]));
     let gens = generations(&out);
     assert_eq!(gens[0].species[0].mutation, Lineage::Start);
+    // Bodies that differ only in their attributes share one chain (two for a changing topology).
+    let toml = std::fs::read_to_string(out.join("run.toml")).unwrap();
+    assert!(toml.contains("shared_chains = 1\n"), "{toml}");
+    let free =
+        std::fs::read_to_string(small_finetune(dir.path(), "free", &["--keep-topology", "false"]).join("run.toml"));
+    assert!(free.unwrap().contains("shared_chains = 2\n"));
     let nodes = |g: usize, id: &str| {
         let d = Document::load(&out.join("generations").join(g.to_string()).join(id).join("species.xml")).unwrap();
         d.root().descendants().into_iter().filter(|e| e.tag() == "body").count()
@@ -354,7 +360,8 @@ fn small_finetune(dir: &Path, out: &str, extra: &[&str]) -> PathBuf {
 fn finetune_keep_start_keeps_the_users_robot_in_every_generation() {
     let dir = tempdir();
     let out = small_finetune(dir.path(), "ft", &[]);
-    assert!(std::fs::read_to_string(out.join("run.toml")).unwrap().contains("keep_start = true"));
+    let toml = std::fs::read_to_string(out.join("run.toml")).unwrap();
+    assert!(toml.contains("keep_start = true") && toml.contains("keep_topology = true"), "the defaults: {toml}");
     let start = &generations(&out)[0].species[0];
     assert_eq!(start.mutation, Lineage::Start);
     // Two of three species go each generation; the start stays (the default).

@@ -130,8 +130,9 @@ pub struct SearchArgs {
     /// the policy learning (16 copies of our walker: 1064 after 5M steps with 2 chains, 1768
     /// with 1), though not, measured, the searches' designs (walker from scratch 944 / 524 with
     /// 1 against 1023 / 1194 with 2; fine-tuned 962 / 1324 against 1348 / 1347;
-    /// docs/RESULTS.md) [default: the preset's for nge, 2 / 0, and one per species with
-    /// --executor slurm or ray, whose jobs then run at once; 0 for the baselines].
+    /// docs/RESULTS.md) [default: the preset's for nge, 2 / 0, one for `finetune
+    /// --keep-topology`, and one per species with --executor slurm or ray, whose jobs then run
+    /// at once; 0 for the baselines].
     #[arg(long)]
     pub shared_chains: Option<usize>,
     /// How C > 1 chains join each generation: mean (their average, so C chains of k updates
@@ -347,8 +348,12 @@ pub struct FinetuneArgs {
     /// The task: fish, walker, cheetah or forward.
     #[arg(long)]
     pub task: String,
-    /// Only perturb attributes (Pert-Graph): the topology stays the user's.
-    #[arg(long)]
+    /// Only perturb attributes (Pert-Graph): the topology stays the user's, and the species,
+    /// bodies alike, share one chain (see --shared-chains). `--keep-topology false` lets the
+    /// search add and remove limbs too (the paper's unconstrained fine-tuning). Measured at 5M
+    /// steps, 3 seeds, against the hand design trained alone: docs/RESULTS.md, "Fine-tuning that
+    /// keeps the topology".
+    #[arg(long, default_value_t = true, num_args = 0..=1, default_missing_value = "true", action = clap::ArgAction::Set)]
     pub keep_topology: bool,
     /// Keep the robot itself (unmutated) in every generation, whatever its fitness, as a parent
     /// and a candidate for the final training; `--keep-start false` lets it compete like any
@@ -408,7 +413,7 @@ impl SearchArgs {
             protect: self.protect,
             protect_growth: self.protect_growth,
             shared_chains: self.shared_chains.unwrap_or_else(|| {
-                self.default_chains(preset.shared_chains, self.population.unwrap_or(preset.population))
+                self.default_chains(preset.shared_chains, self.population.unwrap_or(preset.population), keep_topology)
             }),
             chain_merge: self.chain_merge,
             keep_mix: !self.free_mix,
@@ -438,12 +443,14 @@ impl SearchArgs {
         Ok(cfg)
     }
 
-    /// Shared chains when not given: the preset's for nge on this machine; on a cluster one chain
-    /// per species (each generation's species all start from the last one's average, and run
-    /// at once); none for the baselines.
-    fn default_chains(&self, preset: usize, population: usize) -> usize {
+    /// Shared chains when not given: the preset's for nge on this machine, one when the topology
+    /// is kept (bodies that differ only in their attributes: one chain learns best, measured);
+    /// on a cluster one chain per species (each generation's species all start from the last
+    /// one's average, and run at once); none for the baselines.
+    fn default_chains(&self, preset: usize, population: usize, keep_topology: bool) -> usize {
         match (self.method, self.cluster.executor) {
             (Method::Nge, _) if preset == 0 => 0,
+            (Method::Nge, ExecutorKind::Local) if keep_topology => 1,
             (Method::Nge, ExecutorKind::Local) => preset,
             (Method::Nge, _) => population,
             _ => 0,

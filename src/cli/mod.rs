@@ -54,9 +54,10 @@ pub enum Command {
         after_help = "Examples:\n  nge evolve --task fish --generations 5 --out runs/fish\n  nge evolve --task walker --method ess-sims --budget-steps 2000000\n  nge evolve --task fish --out runs/fish --resume --generations 20"
     )]
     Evolve(evolve::EvolveArgs),
-    /// Evolve starting from your robot (the paper's fine-tuning); --keep-topology only perturbs it.
+    /// Evolve starting from your robot (the paper's fine-tuning): its attributes, and with
+    /// --keep-topology false its limbs too.
     #[command(
-        after_help = "Examples:\n  nge finetune assets/cheetah.xml --task cheetah --generations 10\n  nge finetune my_ant.xml --task forward --keep-topology --budget-steps 1000000"
+        after_help = "Examples:\n  nge finetune assets/cheetah.xml --task cheetah --generations 10\n  nge finetune my_ant.xml --task forward --keep-topology false --budget-steps 1000000"
     )]
     Finetune(evolve::FinetuneArgs),
     /// Log one episode of a robot (zero, random or trained policy) as a Rerun recording.
