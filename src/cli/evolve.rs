@@ -358,8 +358,8 @@ pub struct FinetuneArgs {
     /// Keep the robot itself (unmutated) in every generation, whatever its fitness, as a parent
     /// and a candidate for the final training; `--keep-start false` lets it compete like any
     /// species (the paper's rule: our walker was then eliminated at generation 1 or 2, judged
-    /// before any policy walked). Measured on the walker at 5M, 3 seeds: 1279 ± 118 with it
-    /// against 1209 ± 62 without, ahead on 2 seeds, level on 1 (docs/RESULTS.md).
+    /// before any policy walked). Measured on the walker at 5M, 3 seeds, topology free: 1279 ±
+    /// 118 with it against 1209 ± 62 without, ahead on 2 seeds, level on 1 (docs/RESULTS.md).
     #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
     pub keep_start: bool,
     /// Design space TOML [default: the task's template's, else inferred from the robot].
