@@ -120,41 +120,34 @@ pub fn load(dir: &Path) -> Result<(Trainer, Stats), CheckpointError> {
     Ok((trainer, stats))
 }
 
-/// Averages checkpoints of one network into `out`: the weights, Adam's moments and the
-/// normalizers' statistics (an equal-weight mixture), the learning rate; steps and updates are
-/// their largest. The policies several species trained in turn from one start average into the
-/// start of the next round (the shared policy of `nge evolve --shared-chains`).
-pub fn average(dirs: &[std::path::PathBuf], out: &Path) -> Result<(), CheckpointError> {
-    merge(dirs, None, out)
-}
-
-/// Like [`average`], but with `base` (the checkpoint every one of `dirs` trained on from) the
-/// weights become the base plus the sum of every checkpoint's change from it, so C policies that
-/// each took k updates from one start merge into about C·k updates' progress instead of k
-/// (`nge evolve --chain-merge sum`); without a base, the average. Moments, normalizers and the
-/// learning rate are averaged either way.
+/// Joins checkpoints of one network into `out`: the weights averaged, or, with `base` (the
+/// checkpoint every one of `dirs` trained on from), the base plus the sum of every checkpoint's
+/// change from it, so C policies that each took k updates from one start join into about C·k
+/// updates' progress instead of k (`nge evolve --chain-merge sum`). Adam's moments, the
+/// normalizers' statistics (an equal-weight mixture) and the learning rate are averaged either
+/// way; steps and updates are their largest. The policies several species trained in turn from
+/// one start join into the start of the next round (the shared policy of `--shared-chains`).
 pub fn merge(dirs: &[std::path::PathBuf], base: Option<&Path>, out: &Path) -> Result<(), CheckpointError> {
     let loaded: Vec<(Trainer, Stats)> = dirs.iter().map(|d| load(d)).collect::<Result<_, _>>()?;
     let Some(((first, stats), rest)) = loaded.split_first() else {
         return Err(io(out, "no checkpoint to average"));
     };
     let mismatch = |d: &Path| io(d, "another network than the first checkpoint's: cannot average");
-    let start = base.map(load).transpose()?;
+    let origin = base.map(|b| load(b).map(|(t, _)| (b, t.vs.variables()))).transpose()?;
     let mut avg = Trainer::new(stats.net.clone(), stats.ppo.clone());
     let n = loaded.len() as f64;
     let (mine, theirs) = (first.vs.variables(), rest.iter().map(|(t, _)| t.vs.variables()).collect::<Vec<_>>());
-    let origin = start.as_ref().map(|(t, _)| t.vs.variables());
     for (name, mut var) in avg.vs.variables() {
         let mut sum = mine.get(&name).map(|t| t.copy()).ok_or_else(|| mismatch(&dirs[0]))?;
         for (other, d) in theirs.iter().zip(&dirs[1..]) {
             sum += other.get(&name).filter(|x| x.size() == sum.size()).ok_or_else(|| mismatch(d))?;
         }
-        let merged = match (&origin, base) {
-            (Some(o), Some(b)) => {
+        let merged = match &origin {
+            Some((b, o)) => {
                 let at = o.get(&name).filter(|x| x.size() == sum.size()).ok_or_else(|| mismatch(b))?;
                 sum - at * (n - 1.0)
             }
-            _ => sum / n,
+            None => sum / n,
         };
         tch::no_grad(|| var.copy_(&merged));
     }
