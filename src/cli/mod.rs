@@ -103,7 +103,7 @@ pub fn main() -> i32 {
         Command::Flatten(a) => model::flatten(a),
         Command::Mutate(a) => model::mutate(a),
         Command::Rollout(a) => simulate::run_rollout(a),
-        Command::Train(a) => train::run(a),
+        Command::Train(a) => on_pool(0, || train::run(a)),
         Command::Evolve(a) => evolve::run_evolve(a),
         Command::Replay(a) => viz::run_replay(a),
         Command::View(a) => viz::run_view(a),
@@ -113,8 +113,9 @@ pub fn main() -> i32 {
         Command::Finetune(a) => evolve::run_finetune(a),
         Command::Bench(simulate::BenchCommand::Sim(a)) => simulate::run_bench_sim(a),
         Command::Bench(simulate::BenchCommand::Policy(a)) => simulate::run_bench_policy(a),
-        Command::Bench(simulate::BenchCommand::Train(a)) => simulate::run_bench_train(a),
-        Command::Job(evolve::JobCommand::Run(a)) => evolve::run_job_file(a),
+        Command::Bench(simulate::BenchCommand::Train(a)) => on_pool(0, || simulate::run_bench_train(a)),
+        // A cluster job has the one core it asked for.
+        Command::Job(evolve::JobCommand::Run(a)) => on_pool(1, || evolve::run_job_file(a)),
     };
     match result {
         Ok(code) => code,
@@ -122,6 +123,16 @@ pub fn main() -> i32 {
             eprintln!("error: {e:#}");
             if e.downcast_ref::<Usage>().is_some() { 2 } else { 1 }
         }
+    }
+}
+
+/// Runs `f` on a rayon pool of `threads` threads (0: one per core) while the calling thread waits:
+/// `f`'s thread is one of the pool's, so the environments' physics it hands out runs on the
+/// others while it computes the policy, with no third thread competing for the cores.
+fn on_pool<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {
+    match rayon::ThreadPoolBuilder::new().num_threads(threads).build() {
+        Ok(pool) => pool.install(f),
+        Err(_) => f(),
     }
 }
 

@@ -1,5 +1,5 @@
 //! The vectorized environment: B copies of one species (one shared `Arc<MjModel>`, B `MjData`)
-//! stepped in lockstep. Actions come in as one `[B, nu]` buffer; observations, rewards and done
+//! stepped in lockstep, their physics in parallel on the rayon pool. Actions come in as one `[B, nu]` buffer; observations, rewards and done
 //! flags go out as contiguous buffers; finished episodes reset themselves with seeded noise.
 //! Unstable physics ends the episode (MuJoCo resets such a state itself); a species whose episodes
 //! keep exploding is marked invalid. Nothing here panics.
@@ -194,30 +194,47 @@ impl VecEnv {
 
     /// Applies `actions` (`[B, nu]`, clipped to each actuator's ctrlrange), steps every
     /// environment `frame_skip` times, and fills `obs`, `rewards`, `terminated`, `truncated`.
+    /// The physics of the environments runs in parallel on the current rayon pool (a pool of one
+    /// thread steps them in turn); the results do not depend on the number of threads.
     pub fn step(&mut self, actions: &[f32]) {
         let nu = self.nu();
         assert_eq!(actions.len(), self.envs() * nu, "actions must be [envs, nu]");
-        for i in 0..self.envs() {
-            self.step_one(i, &actions[i * nu..(i + 1) * nu]);
+        let costs: Vec<f64> = (0..self.envs()).map(|i| self.apply(i, &actions[i * nu..(i + 1) * nu])).collect();
+        let before: Vec<f64> = (0..self.envs()).map(|i| self.progress(i)).collect();
+        self.physics();
+        for (i, (cost, before)) in costs.into_iter().zip(before).enumerate() {
+            self.score_step(i, cost, before);
         }
     }
 
-    fn step_one(&mut self, i: usize, action: &[f32]) {
+    /// Writes one environment's clipped action into its controls; returns its squared norm.
+    fn apply(&mut self, i: usize, action: &[f32]) -> f64 {
         let mut cost = 0.0;
-        {
-            let ctrl = self.datas[i].ctrl_mut();
-            for ((&a, range), &k) in action.iter().zip(&self.ctrl_range).zip(&self.ctrl_index) {
-                let a = a as f64;
-                let a = if a.is_finite() { a } else { 0.0 };
-                let a = range.map_or(a, |(lo, hi)| a.clamp(lo, hi));
-                ctrl[k] = a;
-                cost += a * a;
-            }
+        let ctrl = self.datas[i].ctrl_mut();
+        for ((&a, range), &k) in action.iter().zip(&self.ctrl_range).zip(&self.ctrl_index) {
+            let a = a as f64;
+            let a = if a.is_finite() { a } else { 0.0 };
+            let a = range.map_or(a, |(lo, hi)| a.clamp(lo, hi));
+            ctrl[k] = a;
+            cost += a * a;
         }
-        let before = self.progress(i);
-        for _ in 0..self.task.frame_skip {
-            self.datas[i].step();
+        cost
+    }
+
+    /// `frame_skip` physics steps of every environment, in parallel where the pool has threads.
+    fn physics(&mut self) {
+        use rayon::prelude::*;
+        let skip = self.task.frame_skip;
+        let advance = |d: &mut MjData<Arc<MjModel>>| (0..skip).for_each(|_| d.step());
+        if self.datas.len() > 1 && rayon::current_num_threads() > 1 {
+            self.datas.par_iter_mut().with_max_len(1).for_each(advance);
+        } else {
+            self.datas.iter_mut().for_each(advance);
         }
+    }
+
+    /// The reward and the episode's end of environment `i` after its physics steps.
+    fn score_step(&mut self, i: usize, cost: f64, before: f64) {
         let unstable = instability(&self.datas[i]);
         let mut v = (self.progress(i) - before) / self.action_dt;
         if let Progress::SubtreeVelocity { clip } = self.task.progress {
@@ -309,5 +326,31 @@ mod tests {
             explode(&mut e);
         }
         assert!(e.invalid.as_deref().is_some_and(|w| w.contains("12 of 112")), "{:?}", e.invalid);
+    }
+
+    /// Steps the cheetah asset's environments on a pool of `threads` with the same actions.
+    fn trajectory(threads: usize) -> (Vec<f32>, Vec<f32>, usize) {
+        let task = TaskConfig::named("cheetah", None).unwrap();
+        let doc = Document::load(std::path::Path::new("assets/cheetah.xml")).unwrap();
+        let s = Species::new(&doc, &task).unwrap();
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        pool.install(|| {
+            let mut e = VecEnv::new(&s, &task, 4, 7);
+            let mut rng = ChaCha8Rng::seed_from_u64(3);
+            let mut rewards = Vec::new();
+            for _ in 0..300 {
+                let a: Vec<f32> = (0..e.envs() * e.nu()).map(|_| rng.random_range(-1.0..1.0)).collect();
+                e.step(&a);
+                rewards.extend(&e.rewards);
+            }
+            (rewards, [e.obs.root.clone(), e.obs.body.clone(), e.obs.joint.clone()].concat(), e.episodes.len())
+        })
+    }
+
+    #[test]
+    fn environments_stepped_in_parallel_give_the_same_trajectories_as_in_turn() {
+        let (one, two) = (trajectory(1), trajectory(2));
+        assert!(one.0.iter().any(|&r| r != 0.0), "the robot moved");
+        assert_eq!(one, two, "rewards, observations and episodes do not depend on the threads");
     }
 }
