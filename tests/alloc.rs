@@ -50,16 +50,26 @@ fn stepping_allocates_nothing() {
             ..named
         };
         let s = Species::new(&Document::load(&path).unwrap(), &task).unwrap();
-        let mut env = VecEnv::new(&s, &task, 4, 0);
-        let actions = vec![0.3f32; env.envs() * env.nu()];
-        env.step(&actions);
-        COUNTED.with(|c| c.set(true));
-        let before = ALLOCS.load(Ordering::Relaxed);
-        for _ in 0..200 {
-            env.step(&actions);
-        }
-        let after = ALLOCS.load(Ordering::Relaxed);
-        COUNTED.with(|c| c.set(false));
-        assert_eq!(after - before, 0, "{}: {} allocations in 200 steps", path.display(), after - before);
+        let n = steps_counted(&s, &task);
+        assert_eq!(n, 0, "{}: {} allocations in 200 steps", path.display(), n);
+        // On a pool of two the physics runs on both threads; the stepping one still allocates nothing.
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+        let n = pool.install(|| steps_counted(&s, &task));
+        assert_eq!(n, 0, "{} on a pool of 2: {} allocations in 200 steps", path.display(), n);
     }
+}
+
+/// The allocations of this thread in 200 steps of 4 environments (after one uncounted step).
+fn steps_counted(s: &Species, task: &TaskConfig) -> usize {
+    let mut env = VecEnv::new(s, task, 4, 0);
+    let actions = vec![0.3f32; env.envs() * env.nu()];
+    env.step(&actions);
+    COUNTED.with(|c| c.set(true));
+    let before = ALLOCS.load(Ordering::Relaxed);
+    for _ in 0..200 {
+        env.step(&actions);
+    }
+    let after = ALLOCS.load(Ordering::Relaxed);
+    COUNTED.with(|c| c.set(false));
+    after - before
 }

@@ -1,5 +1,5 @@
 //! The vectorized environment: B copies of one species (one shared `Arc<MjModel>`, B `MjData`)
-//! stepped in lockstep, their physics in parallel on the rayon pool. Actions come in as one `[B, nu]` buffer; observations, rewards and done
+//! stepped in lockstep, their physics in parallel on the caller's rayon pool. Actions come in as one `[B, nu]` buffer; observations, rewards and done
 //! flags go out as contiguous buffers; finished episodes reset themselves with seeded noise.
 //! Unstable physics ends the episode (MuJoCo resets such a state itself); a species whose episodes
 //! keep exploding is marked invalid. Nothing here panics.
@@ -79,6 +79,9 @@ pub struct VecEnv {
     ctrl_range: Vec<Option<(f64, f64)>>,
     /// Per action: the MuJoCo actuator it drives.
     ctrl_index: Vec<usize>,
+    /// Scratch of a step, per environment: the action's squared norm and the progress before.
+    costs: Vec<f64>,
+    before: Vec<f64>,
     action_dt: f64,
     health: super::health::Health,
     /// Observation after the last step (after the reset, for environments that finished).
@@ -127,6 +130,8 @@ impl VecEnv {
             ep_return: vec![0.0; envs],
             ctrl_range,
             ctrl_index,
+            costs: vec![0.0; envs],
+            before: vec![0.0; envs],
             action_dt: task.action_dt(model.opt().timestep),
             health: super::health::Health::new(&model, task, layout.root_body),
             obs: ObsBuffers::new(&layout, envs),
@@ -194,16 +199,18 @@ impl VecEnv {
 
     /// Applies `actions` (`[B, nu]`, clipped to each actuator's ctrlrange), steps every
     /// environment `frame_skip` times, and fills `obs`, `rewards`, `terminated`, `truncated`.
-    /// The physics of the environments runs in parallel on the current rayon pool (a pool of one
-    /// thread steps them in turn); the results do not depend on the number of threads.
+    /// The physics of the environments runs in parallel on the rayon pool the caller runs on, if
+    /// any; the results do not depend on the number of threads.
     pub fn step(&mut self, actions: &[f32]) {
         let nu = self.nu();
         assert_eq!(actions.len(), self.envs() * nu, "actions must be [envs, nu]");
-        let costs: Vec<f64> = (0..self.envs()).map(|i| self.apply(i, &actions[i * nu..(i + 1) * nu])).collect();
-        let before: Vec<f64> = (0..self.envs()).map(|i| self.progress(i)).collect();
+        for i in 0..self.envs() {
+            self.costs[i] = self.apply(i, &actions[i * nu..(i + 1) * nu]);
+            self.before[i] = self.progress(i);
+        }
         self.physics();
-        for (i, (cost, before)) in costs.into_iter().zip(before).enumerate() {
-            self.score_step(i, cost, before);
+        for i in 0..self.envs() {
+            self.score_step(i, self.costs[i], self.before[i]);
         }
     }
 
@@ -221,12 +228,15 @@ impl VecEnv {
         cost
     }
 
-    /// `frame_skip` physics steps of every environment, in parallel where the pool has threads.
+    /// `frame_skip` physics steps of every environment: in parallel when called on a rayon pool
+    /// of several threads (the caller is one of them: no thread is added, nothing allocated), in
+    /// turn from any other thread.
     fn physics(&mut self) {
         use rayon::prelude::*;
         let skip = self.task.frame_skip;
         let advance = |d: &mut MjData<Arc<MjModel>>| (0..skip).for_each(|_| d.step());
-        if self.datas.len() > 1 && rayon::current_num_threads() > 1 {
+        let on_pool = rayon::current_thread_index().is_some() && rayon::current_num_threads() > 1;
+        if self.datas.len() > 1 && on_pool {
             self.datas.par_iter_mut().with_max_len(1).for_each(advance);
         } else {
             self.datas.iter_mut().for_each(advance);
