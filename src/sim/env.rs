@@ -1,6 +1,7 @@
 //! The vectorized environment: B copies of one species (one shared `Arc<MjModel>`, B `MjData`)
-//! stepped in lockstep, their physics in parallel on the caller's rayon pool. Actions come in as one `[B, nu]` buffer; observations, rewards and done
-//! flags go out as contiguous buffers; finished episodes reset themselves with seeded noise.
+//! stepped in lockstep, their physics in parallel on the caller's rayon pool. Actions come in as
+//! one `[B, nu]` buffer; observations, rewards and done flags go out as contiguous buffers;
+//! finished episodes reset themselves with seeded noise.
 //! Unstable physics ends the episode (MuJoCo resets such a state itself); a species whose episodes
 //! keep exploding is marked invalid. Nothing here panics.
 
