@@ -685,6 +685,32 @@ fn initial_limbs_make_a_first_population_of_several_sizes() {
 }
 
 #[test]
+fn a_niche_cap_keeps_as_many_body_plans_alive_as_it_can() {
+    let dir = tempdir();
+    // One worker: the same generations every time (without the cap, generation 1 keeps two of one plan).
+    let args =
+        ["--generations", "5", "--eliminate", "0.5", "--initial-limbs", "4", "--niche-cap", "1", "--workers", "1"];
+    ok(&mut evolve(dir.path(), "niche", &args));
+    let run = dir.path().join("niche");
+    assert!(std::fs::read_to_string(run.join("run.toml")).unwrap().contains("niche_cap = 1"));
+    let gens = generations(&run);
+    assert_eq!(gens.len(), 5);
+    let plan = |g: usize, id: &str| {
+        let doc = load(&run.join("generations").join(g.to_string()).join(id).join("species.xml")).flattened();
+        nge::mjcf::BodyGraph::build(&doc, &nge::mjcf::View::new(&doc).unwrap()).unwrap().plan()
+    };
+    for g in 0..4 {
+        let valid: std::collections::HashSet<String> =
+            gens[g].species.iter().filter(|s| s.fitness.is_some()).map(|s| plan(g, &s.id)).collect();
+        let was = |id: &str| gens[g].species.iter().any(|o| o.id == id);
+        let kept: Vec<String> = gens[g + 1].species.iter().filter(|s| was(&s.id)).map(|s| plan(g, &s.id)).collect();
+        let distinct: std::collections::HashSet<&String> = kept.iter().collect();
+        assert_eq!(kept.len(), 2, "generation {g}: 4 species, half eliminated");
+        assert_eq!(distinct.len(), valid.len().min(2), "generation {g}: survivors' plans {kept:?} of {valid:?}");
+    }
+}
+
+#[test]
 fn evolve_takes_a_design_space_of_its_own_and_keeps_it_in_the_run() {
     // The fish's space, with at most 2 bodies: every species of the search stays within it.
     let dir = tempdir();

@@ -211,3 +211,29 @@ fn a_limb_turned_by_its_frame_points_another_way_in_its_attributes() {
     }
     assert!(before[0].abs() + before[2].abs() > 0.5, "the thigh has a direction in the plane: {before:?}");
 }
+
+#[test]
+fn a_body_plan_is_the_tree_without_its_numbers() {
+    let paths = assets();
+    let (walker, cheetah, hopper) = (load(&paths[1]), load(&paths[2]), load(&paths[3]));
+    let leg = "J(B(J(B(J(B())))))";
+    assert_eq!(graph_of(&walker).plan(), format!("R({leg}{leg})"), "two legs of three hinged segments");
+    // The cheetah's tree is the walker's with other sizes, names and poses.
+    assert_eq!(graph_of(&cheetah).plan(), graph_of(&walker).plan());
+    assert_eq!(graph_of(&hopper).plan(), format!("R({leg})"));
+    // Limbs in the other order in the file: the same plan; one more hinge: another.
+    let robot = |limbs: [&str; 2]| {
+        let xml = format!(
+            r#"<mujoco><worldbody><body name="torso"><freejoint/><geom size="0.1"/>{}{}</body></worldbody></mujoco>"#,
+            limbs[0], limbs[1]
+        );
+        graph_of(&Document::parse_str(&xml, "plan.xml").unwrap()).plan()
+    };
+    let short = r#"<body pos="0.2 0 0"><joint axis="0 1 0"/><geom size="0.05"/></body>"#;
+    let long = r#"<body pos="-0.3 0 0"><joint axis="0 0 1"/><geom size="0.02"/>
+        <body pos="0.1 0 0"><joint/><geom size="0.02"/></body></body>"#;
+    assert_eq!(robot([short, long]), robot([long, short]));
+    assert_eq!(robot([short, long]), "R(J(B())J(B(J(B()))))");
+    let stiff = r#"<body pos="0.2 0 0"><geom size="0.05"/></body>"#;
+    assert_eq!(robot([stiff, long]), "R(B()J(B(J(B()))))", "a welded body is a node without a joint");
+}

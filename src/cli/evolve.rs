@@ -122,6 +122,12 @@ pub struct SearchArgs {
     /// re-learn its gait before it competes (0: only --protect).
     #[arg(long, default_value_t = 0)]
     pub protect_growth: usize,
+    /// At most this many survivors per body plan (the tree of bodies and joints, sizes aside),
+    /// while species of other plans wait: several plans stay alive and learn instead of the plan
+    /// that leads early taking every place; places no other plan fills go back to the best (0:
+    /// no cap).
+    #[arg(long, default_value_t = 0)]
+    pub niche_cap: usize,
     /// Share one policy among all species, passed along C chains: each species trains it on its
     /// own body in turn, and with C > 1 each generation starts from the chains' average, so
     /// designs are compared under a controller trained on the whole search's steps instead of
@@ -412,6 +418,7 @@ impl SearchArgs {
             eliminate: self.eliminate,
             protect: self.protect,
             protect_growth: self.protect_growth,
+            niche_cap: self.niche_cap,
             shared_chains: self.shared_chains.unwrap_or_else(|| {
                 self.default_chains(preset.shared_chains, self.population.unwrap_or(preset.population), keep_topology)
             }),

@@ -146,6 +146,12 @@ pub struct RunConfig {
     /// birth to its new limb's physics and needs more than one generation to re-learn its gait.
     #[serde(default)]
     pub protect_growth: usize,
+    /// Most species of one body plan (the tree of bodies and joints, sizes aside) that survive a
+    /// generation while species of other plans are eliminated (0: no cap, the paper's rule): the
+    /// population keeps several plans alive, each with time to learn, instead of the plan that
+    /// leads early taking every place.
+    #[serde(default)]
+    pub niche_cap: usize,
     /// Whether a fine-tuning keeps the user's robot (unmutated, its lineage `start`) in every
     /// generation, whatever its fitness: it is then a parent of children all along and a
     /// candidate for the final training, instead of being judged once, early, under a policy that

@@ -313,6 +313,31 @@ impl BodyGraph {
     pub fn body_count(&self) -> usize {
         self.nodes.iter().filter(|n| matches!(n.kind, NodeKind::Root | NodeKind::Body)).count()
     }
+
+    /// The body plan: the kinematic tree of bodies and joints with sizes, poses and names left
+    /// out and each node's subtrees in one canonical order, so two robots have the same plan
+    /// exactly when one is the other with other numbers (a torso `R` with a hinge `J` to a body
+    /// `B`: `R(J(B()))`; a body's other joints are leaves beside the one it hangs from).
+    pub fn plan(&self) -> String {
+        let mut children = vec![Vec::new(); self.nodes.len()];
+        for n in self.nodes.iter().filter(|n| matches!(n.kind, NodeKind::Body | NodeKind::Joint)) {
+            if let Some(p) = n.parent {
+                children[p].push(n.id);
+            }
+        }
+        fn walk(g: &BodyGraph, children: &[Vec<usize>], id: usize) -> String {
+            let tag = match g.nodes[id].kind {
+                NodeKind::Root => 'R',
+                NodeKind::Body => 'B',
+                NodeKind::Joint => 'J',
+                NodeKind::Tendon => 'T',
+            };
+            let mut subtrees: Vec<String> = children[id].iter().map(|&c| walk(g, children, c)).collect();
+            subtrees.sort();
+            format!("{tag}({})", subtrees.concat())
+        }
+        if self.nodes.is_empty() { String::new() } else { walk(self, &children, 0) }
+    }
 }
 
 /// The first top-level body with a free joint, else with any joint, else the first.
