@@ -125,7 +125,7 @@ pub struct SearchArgs {
     /// At most this many survivors per body plan (the tree of bodies and joints, sizes aside),
     /// while species of other plans wait: several plans stay alive and learn instead of the plan
     /// that leads early taking every place; places no other plan fills go back to the best (0:
-    /// no cap).
+    /// no cap, the default; a cap of 4 at 5M steps is measured in docs/RESULTS.md).
     #[arg(long, default_value_t = 0)]
     pub niche_cap: usize,
     /// Share one policy among all species, passed along C chains: each species trains it on its
