@@ -690,7 +690,9 @@ fn a_niche_cap_keeps_as_many_body_plans_alive_as_it_can() {
     // One worker: the same generations every time (without the cap, generation 1 keeps two of one plan).
     let args =
         ["--generations", "5", "--eliminate", "0.5", "--initial-limbs", "4", "--niche-cap", "1", "--workers", "1"];
-    ok(&mut evolve(dir.path(), "niche", &args));
+    let out = evolve(dir.path(), "niche", &args).output().unwrap();
+    let log = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{log}");
     let run = dir.path().join("niche");
     assert!(std::fs::read_to_string(run.join("run.toml")).unwrap().contains("niche_cap = 1"));
     let gens = generations(&run);
@@ -699,6 +701,17 @@ fn a_niche_cap_keeps_as_many_body_plans_alive_as_it_can() {
         let doc = load(&run.join("generations").join(g.to_string()).join(id).join("species.xml")).flattened();
         nge::mjcf::BodyGraph::build(&doc, &nge::mjcf::View::new(&doc).unwrap()).unwrap().plan()
     };
+    // Every species' plan is in generation.json, and each generation's line counts them.
+    for r in &gens {
+        for s in &r.species {
+            assert_eq!(s.plan.as_deref(), Some(plan(r.generation, &s.id).as_str()), "{}", s.id);
+        }
+        let n = r.plans().unwrap();
+        let (at, of) = (format!("gen {}:", r.generation), format!("gen {}/", r.generation));
+        let said = log.lines().find(|l| l.starts_with(&at) || l.starts_with(&of));
+        let said = said.unwrap_or_else(|| panic!("no line for generation {} in {log}", r.generation));
+        assert!(said.contains(&format!(", {n} body plan")), "{said}");
+    }
     for g in 0..4 {
         let valid: std::collections::HashSet<String> =
             gens[g].species.iter().filter(|s| s.fitness.is_some()).map(|s| plan(g, &s.id)).collect();

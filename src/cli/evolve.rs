@@ -648,8 +648,9 @@ fn summary_line(rec: &GenerationRecord, budget: Option<u64>, gens: Option<usize>
     let of = budget.map_or(String::new(), |b| format!("/{b}"));
     let g_of = gens.map_or(String::new(), |g| format!("/{g}"));
     let eval = rec.best_eval.as_ref().map_or(String::new(), |e| format!(" (its mean action {:.2})", e.mean_return));
+    let plans = rec.plans().map_or(String::new(), |p| format!(", {p} body plan{}", if p == 1 { "" } else { "s" }));
     format!(
-        "gen {}{g_of}: best {best:.2}{eval} mean {mean:.2} ({} valid of {}), steps {}{of}, {:.1} s (driver {:.2} s)",
+        "gen {}{g_of}: best {best:.2}{eval} mean {mean:.2} ({} valid of {}{plans}), steps {}{of}, {:.1} s (driver {:.2} s)",
         rec.generation,
         valid,
         rec.species.len(),

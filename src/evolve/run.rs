@@ -343,6 +343,8 @@ impl Evolution {
                 policy_from: started_from(m, j),
                 steps: r.steps,
                 secs: r.secs,
+                // A robot whose graph cannot be built is recorded without a plan.
+                plan: body_plan(&m.doc).ok(),
             })
             .collect();
         if self.cfg.shared_chains > 1 {
@@ -423,9 +425,11 @@ impl Evolution {
             return Ok(plans);
         }
         for s in species.iter().filter(|s| s.fitness.is_some()) {
-            let doc = self.species_doc(evaluated, g, &s.id)?.flattened();
-            let view = View::new(&doc)?;
-            plans.insert(s.id.clone(), BodyGraph::build(&doc, &view)?.plan());
+            let plan = match &s.plan {
+                Some(p) => p.clone(),
+                None => body_plan(&self.species_doc(evaluated, g, &s.id)?)?,
+            };
+            plans.insert(s.id.clone(), plan);
         }
         Ok(plans)
     }
@@ -880,6 +884,13 @@ fn remove_strangers(tmp: &std::path::Path, pop: &[Species]) {
     }
 }
 
+/// The body plan of a robot (`BodyGraph::plan`).
+fn body_plan(doc: &Document) -> Result<String, EvolveError> {
+    let doc = doc.flattened();
+    let view = View::new(&doc)?;
+    Ok(BodyGraph::build(&doc, &view)?.plan())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -898,6 +909,7 @@ mod tests {
             policy_from: None,
             steps: 0,
             secs: 0.0,
+            plan: None,
         }
     }
 

@@ -137,6 +137,10 @@ pub struct SpeciesRecord {
     pub steps: usize,
     /// Seconds of training.
     pub secs: f64,
+    /// Its body plan (`BodyGraph::plan`: the tree of bodies and joints without its numbers);
+    /// `None` in runs from before it was recorded.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub plan: Option<String>,
 }
 
 /// `generation.json`: a complete generation.
@@ -191,6 +195,13 @@ impl GenerationRecord {
     /// The best valid species.
     pub fn best(&self) -> Option<&SpeciesRecord> {
         self.species.iter().filter(|s| s.fitness.is_some()).max_by(|a, b| a.fitness.partial_cmp(&b.fitness).unwrap())
+    }
+
+    /// How many body plans its valid species have (`None`: not recorded, a run from before).
+    pub fn plans(&self) -> Option<usize> {
+        let valid = self.species.iter().filter(|s| s.fitness.is_some());
+        let plans: Option<std::collections::HashSet<&str>> = valid.map(|s| s.plan.as_deref()).collect();
+        plans.map(|p| p.len())
     }
 
     /// Best, mean and worst fitness of the valid species (`None`: none is valid).
