@@ -413,25 +413,23 @@ impl Evolution {
         }
     }
 
-    /// The body plans of generation `g`'s valid species when the run caps its niches (else none).
-    fn plans(
+    /// Generation `g`'s records with every valid species' body plan, for a run that caps its
+    /// niches: a run from before plans were recorded gets them from the species' robots.
+    fn planned<'r>(
         &self,
-        species: &[SpeciesRecord],
+        species: &'r [SpeciesRecord],
         evaluated: &[Species],
         g: usize,
-    ) -> Result<HashMap<String, String>, EvolveError> {
-        let mut plans = HashMap::new();
-        if self.cfg.niche_cap == 0 {
-            return Ok(plans);
+    ) -> Result<std::borrow::Cow<'r, [SpeciesRecord]>, EvolveError> {
+        let unplanned = |s: &SpeciesRecord| s.fitness.is_some() && s.plan.is_none();
+        if self.cfg.niche_cap == 0 || !species.iter().any(unplanned) {
+            return Ok(species.into());
         }
-        for s in species.iter().filter(|s| s.fitness.is_some()) {
-            let plan = match &s.plan {
-                Some(p) => p.clone(),
-                None => body_plan(&self.species_doc(evaluated, g, &s.id)?)?,
-            };
-            plans.insert(s.id.clone(), plan);
+        let mut filled = species.to_vec();
+        for s in filled.iter_mut().filter(|s| unplanned(s)) {
+            s.plan = Some(body_plan(&self.species_doc(evaluated, g, &s.id)?)?);
         }
-        Ok(plans)
+        Ok(filled.into())
     }
 
     /// Survivors of generation `g` (its population `evaluated`, or empty when resuming) and the
@@ -461,9 +459,8 @@ impl Evolution {
         let keep = if self.cfg.method.random_graphs() { 0 } else { self.cfg.population - self.cfg.eliminated() };
         let protection =
             Protection { all: self.cfg.protect, growth: self.cfg.protect_growth, start: self.cfg.keep_start };
-        let plans = self.plans(&rec.species, evaluated, g)?;
-        let niches = (self.cfg.niche_cap > 0).then_some(Niches { plan: &plans, cap: self.cfg.niche_cap });
-        let ranked = survivors(&rec.species, keep, g, protection, niches);
+        let species = self.planned(&rec.species, evaluated, g)?;
+        let ranked = survivors(&species, keep, g, protection, self.cfg.niche_cap);
         let mut pop = Vec::new();
         for s in &ranked {
             let policy = (self.cfg.method.survivors_keep_policy() && !reset).then(|| policy_of(s)).flatten();
@@ -681,51 +678,38 @@ impl Protection {
     }
 }
 
-/// Body plans of a generation's species, and how many survivors one plan may have.
-#[derive(Debug, Clone, Copy)]
-pub(super) struct Niches<'a> {
-    /// Species id to its body plan ([`crate::mjcf::BodyGraph::plan`]).
-    pub plan: &'a HashMap<String, String>,
-    /// Most survivors of one plan while other plans' species wait.
-    pub cap: usize,
-}
-
 /// The `keep` species of generation `g` that survive, best first: the valid species by fitness,
 /// except that a kept start goes first and protected newborns ahead of older ones (the best of
-/// them, when they alone exceed `keep`); with `niches`, an unprotected species whose plan already
-/// has its cap of survivors waits until every other has had its place.
-pub(super) fn survivors<'s>(
-    species: &'s [SpeciesRecord],
+/// them, when they alone exceed `keep`); with a `niche_cap` (0: none), an unprotected species
+/// whose body plan already has its cap of survivors waits until every other has had its place.
+pub(super) fn survivors(
+    species: &[SpeciesRecord],
     keep: usize,
     g: usize,
     protect: Protection,
-    niches: Option<Niches>,
-) -> Vec<&'s SpeciesRecord> {
+    niche_cap: usize,
+) -> Vec<&SpeciesRecord> {
     let by_fitness = |a: &&SpeciesRecord, b: &&SpeciesRecord| b.fitness.partial_cmp(&a.fitness).unwrap();
     let mut ranked: Vec<&SpeciesRecord> = species.iter().filter(|s| s.fitness.is_some()).collect();
     ranked.sort_by(by_fitness);
     // A stable sort: within a tier the order stays by fitness.
     ranked.sort_by_key(|s| protect.tier(s, g));
-    if let Some(n) = niches {
-        ranked = capped(ranked, n, |s| protect.tier(s, g) < 2);
+    if niche_cap > 0 {
+        ranked = capped(ranked, niche_cap, |s| protect.tier(s, g) < 2);
     }
     ranked.truncate(keep);
     ranked.sort_by(by_fitness);
     ranked
 }
 
-/// `ranked` reordered so that each plan's species beyond the cap (the `exempt` ones aside, which
-/// keep their places and count towards their plan's) come after all others, in their order.
-fn capped<'s>(
-    ranked: Vec<&'s SpeciesRecord>,
-    niches: Niches,
-    exempt: impl Fn(&SpeciesRecord) -> bool,
-) -> Vec<&'s SpeciesRecord> {
-    let mut count: HashMap<Option<&String>, usize> = HashMap::new();
+/// `ranked` reordered so that each body plan's species beyond `cap` (the `exempt` ones aside,
+/// which keep their places and count towards their plan's) come after all others, in their order.
+fn capped(ranked: Vec<&SpeciesRecord>, cap: usize, exempt: impl Fn(&SpeciesRecord) -> bool) -> Vec<&SpeciesRecord> {
+    let mut count: HashMap<Option<&str>, usize> = HashMap::new();
     let (mut first, mut waiting) = (Vec::new(), Vec::new());
     for s in ranked {
-        let n = count.entry(niches.plan.get(&s.id)).or_default();
-        if *n < niches.cap || exempt(s) {
+        let n = count.entry(s.plan.as_deref()).or_default();
+        if *n < cap || exempt(s) {
             *n += 1;
             first.push(s);
         } else {
@@ -951,14 +935,14 @@ mod tests {
         // Without protection the weakest goes, whatever its age.
         let none = Protection::default();
         let one = Protection { all: 1, growth: 0, start: false };
-        assert_eq!(ids(&survivors(&gen5, 3, 5, none, None)), ["old1", "old2", "old3"]);
+        assert_eq!(ids(&survivors(&gen5, 3, 5, none, 0)), ["old1", "old2", "old3"]);
         // Born this generation and protected for one: the weakest old species goes instead.
-        assert_eq!(ids(&survivors(&gen5, 3, 5, one, None)), ["old1", "old2", "new"]);
+        assert_eq!(ids(&survivors(&gen5, 3, 5, one, 0)), ["old1", "old2", "new"]);
         // A generation later, one generation of protection is over.
-        assert_eq!(ids(&survivors(&gen5, 3, 6, one, None)), ["old1", "old2", "old3"]);
+        assert_eq!(ids(&survivors(&gen5, 3, 6, one, 0)), ["old1", "old2", "old3"]);
         // More newborns than places: the best of them.
         let young = [record("a", 5, 1.0), record("b", 5, 3.0), record("c", 5, 2.0), record("o", 0, 9.0)];
-        assert_eq!(ids(&survivors(&young, 2, 5, one, None)), ["b", "c"]);
+        assert_eq!(ids(&survivors(&young, 2, 5, one, 0)), ["b", "c"]);
     }
 
     #[test]
@@ -977,18 +961,20 @@ mod tests {
         let p = Protection { all: 1, growth: 3, start: false };
         // Two generations after their birth both growth children are still spared; the perturbed
         // child, one generation after its birth, is not.
-        assert_eq!(ids(&survivors(&species, 4, 6, p, None)), ["old1", "old2", "copied", "grown"]);
+        assert_eq!(ids(&survivors(&species, 4, 6, p, 0)), ["old1", "old2", "copied", "grown"]);
         // Without growth protection they go first.
         assert_eq!(
-            ids(&survivors(&species, 3, 6, Protection { all: 1, growth: 0, start: false }, None)),
+            ids(&survivors(&species, 3, 6, Protection { all: 1, growth: 0, start: false }, 0)),
             ["old1", "old2", "pert"]
         );
         // Three generations after their birth the protection is over.
-        assert_eq!(ids(&survivors(&species, 3, 7, p, None)), ["old1", "old2", "pert"]);
+        assert_eq!(ids(&survivors(&species, 3, 7, p, 0)), ["old1", "old2", "pert"]);
     }
 
     #[test]
     fn a_body_plan_keeps_at_most_its_cap_of_places_while_other_plans_wait() {
+        // A species' plan is its id's letter.
+        let planned = |s: SpeciesRecord| SpeciesRecord { plan: Some(s.id[..1].to_string()), ..s };
         let species = [
             record("a1", 0, 9.0),
             record("a2", 0, 8.0),
@@ -996,21 +982,20 @@ mod tests {
             record("b1", 0, 3.0),
             record("c1", 5, 2.0),
             record("b2", 0, 1.0),
-        ];
-        let plan: HashMap<String, String> = species.iter().map(|s| (s.id.clone(), s.id[..1].to_string())).collect();
+        ]
+        .map(planned);
         let none = Protection::default();
         // Without a cap plan a takes three of four places.
-        assert_eq!(ids(&survivors(&species, 4, 5, none, None)), ["a1", "a2", "a3", "b1"]);
-        let two = Some(Niches { plan: &plan, cap: 2 });
-        assert_eq!(ids(&survivors(&species, 4, 5, none, two)), ["a1", "a2", "b1", "c1"]);
-        let one = Some(Niches { plan: &plan, cap: 1 });
-        assert_eq!(ids(&survivors(&species, 3, 5, none, one)), ["a1", "b1", "c1"]);
+        assert_eq!(ids(&survivors(&species, 4, 5, none, 0)), ["a1", "a2", "a3", "b1"]);
+        assert_eq!(ids(&survivors(&species, 4, 5, none, 2)), ["a1", "a2", "b1", "c1"]);
+        assert_eq!(ids(&survivors(&species, 3, 5, none, 1)), ["a1", "b1", "c1"]);
         // Places no other plan fills go back to the best of those that waited.
-        assert_eq!(ids(&survivors(&species, 5, 5, none, one)), ["a1", "a2", "a3", "b1", "c1"]);
+        assert_eq!(ids(&survivors(&species, 5, 5, none, 1)), ["a1", "a2", "a3", "b1", "c1"]);
         // A protected newborn keeps its place and counts towards its plan's cap.
-        let newborn = [record("a1", 0, 9.0), record("a2", 5, 1.0), record("a3", 0, 7.0), record("b1", 0, 3.0)];
+        let newborn =
+            [record("a1", 0, 9.0), record("a2", 5, 1.0), record("a3", 0, 7.0), record("b1", 0, 3.0)].map(planned);
         let protected = Protection { all: 1, ..none };
-        assert_eq!(ids(&survivors(&newborn, 3, 5, protected, two)), ["a1", "b1", "a2"]);
+        assert_eq!(ids(&survivors(&newborn, 3, 5, protected, 2)), ["a1", "b1", "a2"]);
     }
 
     #[test]
@@ -1018,15 +1003,15 @@ mod tests {
         let start = SpeciesRecord { mutation: Lineage::Start, ..record("start", 0, -5.0) };
         let species = [record("a", 3, 9.0), record("b", 4, 8.0), start];
         let keep = Protection { start: true, ..Protection::default() };
-        assert_eq!(ids(&survivors(&species, 2, 40, keep, None)), ["a", "start"]);
+        assert_eq!(ids(&survivors(&species, 2, 40, keep, 0)), ["a", "start"]);
         // Without keep_start the user's robot competes like any other.
-        assert_eq!(ids(&survivors(&species, 2, 40, Protection::default(), None)), ["a", "b"]);
+        assert_eq!(ids(&survivors(&species, 2, 40, Protection::default(), 0)), ["a", "b"]);
         // Kept even when more protected newborns than places score above it.
         let young = [record("n1", 40, 9.0), record("n2", 40, 8.0), species[2].clone()];
         let both = Protection { all: 1, ..keep };
-        assert_eq!(ids(&survivors(&young, 2, 40, both, None)), ["n1", "start"]);
+        assert_eq!(ids(&survivors(&young, 2, 40, both, 0)), ["n1", "start"]);
         // An invalid start (no fitness) is not kept.
         let invalid = SpeciesRecord { fitness: None, ..species[2].clone() };
-        assert_eq!(ids(&survivors(&[species[0].clone(), invalid], 1, 40, keep, None)), ["a"]);
+        assert_eq!(ids(&survivors(&[species[0].clone(), invalid], 1, 40, keep, 0)), ["a"]);
     }
 }
