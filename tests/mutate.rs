@@ -444,6 +444,38 @@ fn limbs_grown_on_a_body_in_gravity_are_legs_under_it_as_often_as_its_space_says
 }
 
 #[test]
+fn limbs_born_on_a_tip_turn_from_their_parent_by_up_to_the_spaces_angle() {
+    // On the hand walker (every limb a capsule in the x-z plane, no body turned), the angle
+    // between a limb grown on another limb's tip and that limb's axis: within about 44° by
+    // default, up to `tip_turn_deg` (a foot at a right angle) when the space says so.
+    let path = root().join("assets/walker.xml");
+    let (hand, mut space) = (load(&path), space_for(&path));
+    assert_eq!(space.limb.tip_turn_deg, 0.0, "the template's limbs continue their parent unless its space says");
+    let angles = |space: &DesignSpace| -> Vec<f64> {
+        (0..80u64)
+            .filter_map(|seed| {
+                let (grown, m) =
+                    mutate(&hand, space, with_op(Op::AddNode), &mut ChaCha8Rng::seed_from_u64(seed)).unwrap();
+                compiles(&grown, "a limb on a tip");
+                (m.target != "torso").then(|| {
+                    let (child, parent) = (limb_direction(&grown, &m.added[0]), limb_direction(&grown, &m.target));
+                    assert!(child.y.abs() < 1e-9, "seed {seed}: stays in the plane: {child:?}");
+                    child.dot(&parent).clamp(-1.0, 1.0).acos().to_degrees()
+                })
+            })
+            .collect()
+    };
+    let spread = angles(&space);
+    assert!(spread.len() >= 20 && spread.iter().all(|&a| a < 45.0), "spread about the axis: {spread:?}");
+    space.limb.tip_turn_deg = 90.0;
+    let turned = angles(&space);
+    assert!(turned.len() >= 20 && turned.iter().all(|&a| a <= 90.0 + 1e-6), "at most 90°: {turned:?}");
+    assert!(turned.iter().filter(|&&a| a > 60.0).count() >= 5, "feet at steep angles are born: {turned:?}");
+    space.limb.tip_turn_deg = 200.0;
+    assert!(space.check().unwrap_err().contains("tip_turn_deg"), "an angle past 180 is refused");
+}
+
+#[test]
 fn legs_born_under_the_torso_have_as_many_segments_as_the_space_allows_each_on_the_last_ones_tip() {
     let template = nge::templates::get("walker").unwrap();
     let task = sim::TaskConfig::named("walker", None).unwrap();

@@ -265,10 +265,12 @@ impl Ctx<'_> {
         };
         let down = self.space.limb.down;
         let leg = is_root && down > 0.0 && rng.random_bool(down);
-        let (point, outward) = if self.space.limb.attach == Attach::Tip && !is_root {
+        if self.space.limb.attach == Attach::Tip && !is_root {
             let tip = g.tip();
-            (tip, (tip - g.pos).try_normalize(1e-9).unwrap_or(g.main_axis()))
-        } else if leg {
+            let axis = (tip - g.pos).try_normalize(1e-9).unwrap_or(g.main_axis());
+            return Ok(Attachment { point: tip, dir: self.off_tip(axis, rng), leg });
+        }
+        let (point, outward) = if leg {
             self.underside(doc, node, &g, rng)?
         } else {
             let side = direction(planar, rng);
@@ -276,6 +278,25 @@ impl Ctx<'_> {
             g.surface_at(t, &side).unwrap_or_else(|| (g.surface_point(&side), side))
         };
         Ok(Attachment { point, dir: spread(outward, 0.7, planar, rng), leg })
+    }
+
+    /// The direction a limb born on a tip grows in: the parent's `axis` turned by up to the
+    /// space's `tip_turn_deg`, or spread at random about it when that is 0.
+    fn off_tip(&self, axis: Vector3<f64>, rng: &mut impl Rng) -> Vector3<f64> {
+        let planar = self.space.limb.planar;
+        let most = self.space.limb.tip_turn_deg.to_radians();
+        if most <= 0.0 {
+            return spread(axis, 0.7, planar, rng);
+        }
+        let angle = rng.random_range(-most..=most);
+        let about = if planar {
+            Vector3::y()
+        } else {
+            let d = direction(false, rng);
+            (d - axis * d.dot(&axis)).try_normalize(1e-6).unwrap_or_else(|| axis.cross(&Vector3::x()))
+        };
+        let Some(about) = nalgebra::Unit::try_new(about, 1e-9) else { return axis };
+        UnitQuaternion::from_axis_angle(&about, angle) * axis
     }
 
     /// A point under the root's geom, facing the world's down: anywhere along a lying geom's

@@ -70,6 +70,13 @@ pub struct Limb {
     /// both ways. 0 or absent: every hinge centred on the direction it was born in.
     #[serde(default)]
     pub one_sided: f64,
+    /// Largest angle, in degrees, by which a limb born on another limb's tip turns away from
+    /// that limb's axis, drawn uniformly (either way in a planar space, about a random
+    /// perpendicular axis otherwise): 90 lets a foot or a bent knee be born, as hand-made
+    /// walkers have them. 0 or absent: the axis spread by a random direction, within about 44°,
+    /// and a right angle is then reached only by many small Pert-Graph turns.
+    #[serde(default)]
+    pub tip_turn_deg: f64,
     /// Extra geom attributes (density, rgba, contype, ...).
     #[serde(default)]
     pub geom_attrs: BTreeMap<String, String>,
@@ -172,6 +179,9 @@ impl DesignSpace {
         if !(0.0..=1.0).contains(&self.limb.one_sided) {
             return Err(format!("limb.one_sided {} must be a probability in 0..=1", self.limb.one_sided));
         }
+        if !(0.0..=180.0).contains(&self.limb.tip_turn_deg) {
+            return Err(format!("limb.tip_turn_deg {} must be an angle in 0..=180", self.limb.tip_turn_deg));
+        }
         if self.limb.leg_segments < 1 {
             return Err("limb.leg_segments must be at least 1".into());
         }
@@ -230,6 +240,7 @@ impl DesignSpace {
                 down: 0.0,
                 leg_segments: 1,
                 one_sided: 0.0,
+                tip_turn_deg: 0.0,
                 geom_attrs: BTreeMap::new(),
                 joint_attrs: BTreeMap::new(),
                 actuator,
