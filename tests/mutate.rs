@@ -473,6 +473,24 @@ fn limbs_born_on_a_tip_turn_from_their_parent_by_up_to_the_spaces_angle() {
     assert!(turned.iter().filter(|&&a| a > 60.0).count() >= 5, "feet at steep angles are born: {turned:?}");
     space.limb.tip_turn_deg = 200.0;
     assert!(space.check().unwrap_err().contains("tip_turn_deg"), "an angle past 180 is refused");
+    // In 3D (the ant's inferred space: capsules on tips, three hinge axes), a limb on a named
+    // leg's tip turns by up to the angle about an axis across its parent's.
+    let path = root().join("assets/ant.xml");
+    let ant = load(&path);
+    let view = View::new(&ant).unwrap();
+    let mut space = DesignSpace::infer(&ant, &view, &BodyGraph::build(&ant, &view).unwrap()).unwrap();
+    (space.limb.planar, space.limb.tip_turn_deg) = (false, 90.0);
+    let turned: Vec<f64> = (0..80u64)
+        .filter_map(|seed| {
+            let (grown, m) = mutate(&ant, &space, with_op(Op::AddNode), &mut ChaCha8Rng::seed_from_u64(seed)).unwrap();
+            compiles(&grown, "a limb on an ant's tip");
+            body_named(&ant, &m.target).filter(|_| m.target != "torso")?;
+            let (child, parent) = (limb_direction(&grown, &m.added[0]), limb_direction(&grown, &m.target));
+            Some(child.dot(&parent).clamp(-1.0, 1.0).acos().to_degrees())
+        })
+        .collect();
+    assert!(turned.len() >= 10 && turned.iter().all(|&a| a <= 90.0 + 1e-6), "at most 90° in 3D: {turned:?}");
+    assert!(turned.iter().any(|&a| a > 45.0), "beyond the default's spread in 3D: {turned:?}");
 }
 
 #[test]

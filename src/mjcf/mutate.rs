@@ -289,13 +289,9 @@ impl Ctx<'_> {
             return spread(axis, 0.7, planar, rng);
         }
         let angle = rng.random_range(-most..=most);
-        let about = if planar {
-            Vector3::y()
-        } else {
-            let d = direction(false, rng);
-            (d - axis * d.dot(&axis)).try_normalize(1e-6).unwrap_or_else(|| axis.cross(&Vector3::x()))
-        };
-        let Some(about) = nalgebra::Unit::try_new(about, 1e-9) else { return axis };
+        // Across a random direction: a perpendicular uniform about the axis.
+        let about = if planar { Vector3::y() } else { axis.cross(&direction(false, rng)) };
+        let Some(about) = nalgebra::Unit::try_new(about, 1e-6) else { return axis };
         UnitQuaternion::from_axis_angle(&about, angle) * axis
     }
 
