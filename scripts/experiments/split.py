@@ -12,6 +12,7 @@ RUN/generations/G/ID, whose RUN/../short.toml is used when there; NGE: the binar
 import os, sys, tempfile
 import xml.etree.ElementTree as ET
 
+sys.dont_write_bytecode = True  # no __pycache__ beside the scripts
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from growth import mean_action  # noqa: E402
 
