@@ -7,8 +7,10 @@ no contact and no power (the graph changes, the physics does not). The stub meas
 new node alone does to the policy; the rigid split adds the halved limb's attributes; the
 working knees add the physics of a joint in the limb.
 
-Usage: split.py SPECIES_DIR LIMB...   (a generation's species folder: species.xml, policy, job.json;
-RUN/generations/G/ID, whose RUN/../short.toml is used when there; NGE: the binary, default target/release/nge)"""
+Usage: split.py SPECIES_DIR LIMB...
+  SPECIES_DIR: a generation's species folder, RUN/generations/G/ID (species.xml, policy, job.json);
+  RUN/../short.toml is used when there. LIMB: a body of the species whose geom has a fromto.
+  NGE: the binary, default target/release/nge."""
 import os, sys, tempfile
 import xml.etree.ElementTree as ET
 
@@ -28,8 +30,10 @@ KNEES = [
 
 def limb_parts(root, limb):
     """The limb's body, its capsule geom and the geom's far end."""
-    body = next(b for b in root.iter("body") if b.get("name") == limb)
-    geom = next(g for g in body.findall("geom") if g.get("fromto"))
+    body = next((b for b in root.iter("body") if b.get("name") == limb), None)
+    geom = None if body is None else next((g for g in body.findall("geom") if g.get("fromto")), None)
+    if geom is None:
+        sys.exit("split.py: no body %r with a fromto geom in the species" % limb)
     end = [float(v) for v in geom.get("fromto").split()[3:6]]
     return body, geom, end
 
@@ -71,10 +75,14 @@ def main(argv):
     species, limbs = argv[0], argv[1:]
     run = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(species))))
     xml = open(os.path.join(species, "species.xml")).read()
+    for limb in limbs:
+        limb_parts(ET.fromstring(xml), limb)  # every limb exists before anything runs
     print("| body | " + " | ".join(limbs) + " |")
     print("|---|" + "---|" * len(limbs))
-    rows = [("parent", lambda l: xml), ("stub", lambda l: stub(xml, l))]
+    rows = [("stub", lambda l: stub(xml, l))]
     rows += [(n, lambda l, r=r, g=g: split(xml, l, r, g)) for n, r, g in KNEES]
+    parent = mean_action(run, species, os.path.join(species, "species.xml"))
+    print("| parent | %s |" % " | ".join(["-" if parent is None else "%.0f" % parent] * len(limbs)))
     with tempfile.TemporaryDirectory() as tmp:
         for name, make in rows:
             cells = []
