@@ -724,6 +724,62 @@ fn a_niche_cap_keeps_as_many_body_plans_alive_as_it_can() {
 }
 
 #[test]
+fn age_fitness_selection_counts_a_body_plans_age_and_keeps_what_no_younger_plan_beats() {
+    let dir = tempdir();
+    let args = ["--generations", "8", "--eliminate", "0.5", "--initial-limbs", "3"];
+    ok(&mut evolve(dir.path(), "age", &[&args[..], &["--selection", "age-fitness", "--workers", "1"]].concat()));
+    let run = dir.path().join("age");
+    assert!(std::fs::read_to_string(run.join("run.toml")).unwrap().contains("selection = \"age-fitness\""));
+    let gens = generations(&run);
+    assert_eq!(gens.len(), 8);
+    let plan_born = |s: &nge::evolve::SpeciesRecord| s.plan_born.expect("every species records its plan's birth");
+    let (mut kept_age, mut reset, mut spared) = (0, 0, 0);
+    for g in 1..gens.len() {
+        let before = &gens[g - 1].species;
+        for s in &gens[g].species {
+            let parent = s.parent.as_ref().and_then(|p| before.iter().find(|o| &o.id == p));
+            match (&s.mutation, parent) {
+                // A survivor keeps its record.
+                _ if s.born < g => {
+                    assert_eq!(plan_born(s), plan_born(before.iter().find(|o| o.id == s.id).unwrap()))
+                }
+                (nge::evolve::rundir::Lineage::Mutated { op: nge::mjcf::Op::PertGraph, .. }, Some(p)) => {
+                    assert_eq!(
+                        (plan_born(s), &s.plan),
+                        (plan_born(p), &p.plan),
+                        "{}: a perturbed body keeps its plan",
+                        s.id
+                    );
+                    kept_age += 1;
+                }
+                (nge::evolve::rundir::Lineage::Mutated { .. }, Some(p)) => {
+                    assert_eq!(plan_born(s), g, "{}: grown or shrunk, a new plan", s.id);
+                    assert_ne!(s.plan, p.plan, "{}", s.id);
+                    reset += 1;
+                }
+                _ => {}
+            }
+        }
+        // No species eliminated after generation g - 1 was both as fit and as young as a survivor,
+        // and better in one (protection is off).
+        let survived = |id: &str| gens[g].species.iter().any(|o| o.id == id);
+        let (kept, gone): (Vec<_>, Vec<_>) =
+            before.iter().filter(|s| s.fitness.is_some()).partition(|s| survived(&s.id));
+        for e in &gone {
+            for k in &kept {
+                let (fe, fk) = (e.fitness.unwrap(), k.fitness.unwrap());
+                let dominates = fe >= fk && plan_born(e) >= plan_born(k) && (fe > fk || plan_born(e) > plan_born(k));
+                assert!(!dominates, "generation {}: {} eliminated though it dominates survivor {}", g - 1, e.id, k.id);
+                // What selection by fitness never does: a younger plan kept over a fitter one.
+                spared += usize::from(fk < fe);
+            }
+        }
+    }
+    assert!(kept_age > 0 && reset > 0, "both kinds of child in 7 generations: {kept_age} perturbed, {reset} new plans");
+    assert!(spared > 0, "no young plan was kept over a fitter, older one");
+}
+
+#[test]
 fn evolve_takes_a_design_space_of_its_own_and_keeps_it_in_the_run() {
     // The fish's space, with at most 2 bodies: every species of the search stays within it.
     let dir = tempdir();

@@ -4,7 +4,7 @@
 use super::train::PpoArgs;
 use crate::evolve::{
     ChainMerge, Event, Evolution, Executor, GenerationRecord, KeepPolicies, LocalExecutor, Method, Pruning, RunConfig,
-    RunDir,
+    RunDir, Selection,
 };
 use crate::mjcf::{BodyGraph, DesignSpace, Document, View};
 use crate::policy::train::PpoConfig;
@@ -128,6 +128,13 @@ pub struct SearchArgs {
     /// no cap, the default; a cap of 4 at 5M steps is measured in docs/RESULTS.md).
     #[arg(long, default_value_t = 0)]
     pub niche_cap: usize,
+    /// How the survivors that are not protected are chosen: fitness (the paper's rule) or
+    /// age-fitness (Pareto fronts of fitness and body-plan age, then fitness: a species goes
+    /// only when a species whose tree of bodies is as young or younger is fitter, so a new body
+    /// plan competes with plans of its own age while it learns; Pert-Graph children keep their
+    /// parent's age, growing and shrinking reset it)
+    #[arg(long, value_enum, default_value_t = Selection::Fitness)]
+    pub selection: Selection,
     /// Share one policy among all species, passed along C chains: each species trains it on its
     /// own body in turn, and with C > 1 each generation starts from the chains' average, so
     /// designs are compared under a controller trained on the whole search's steps instead of
@@ -419,6 +426,7 @@ impl SearchArgs {
             protect: self.protect,
             protect_growth: self.protect_growth,
             niche_cap: self.niche_cap,
+            selection: self.selection,
             shared_chains: self.shared_chains.unwrap_or_else(|| {
                 self.default_chains(preset.shared_chains, self.population.unwrap_or(preset.population), keep_topology)
             }),

@@ -111,6 +111,21 @@ pub enum ChainMerge {
     Sum,
 }
 
+/// How the survivors of a generation are chosen among its unprotected species.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum Selection {
+    /// By fitness alone (the paper's rule). Runs from before this setting select so.
+    #[default]
+    Fitness,
+    /// By Pareto fronts of fitness and the age of each species' body plan (the generation its
+    /// lineage last changed its tree of bodies: Add-Node, Add-Graph, Del-Graph; Pert-Graph keeps
+    /// it), then by fitness: a species goes only when a species whose body plan is as young or
+    /// younger is fitter, so a new plan competes with plans of its own age while it learns,
+    /// not with plans that have trained for many generations.
+    AgeFitness,
+}
+
 /// Every setting of a run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RunConfig {
@@ -152,6 +167,9 @@ pub struct RunConfig {
     /// leads early taking every place.
     #[serde(default)]
     pub niche_cap: usize,
+    /// How the unprotected survivors are chosen.
+    #[serde(default)]
+    pub selection: Selection,
     /// Whether a fine-tuning keeps the user's robot (unmutated, its lineage `start`) in every
     /// generation, whatever its fitness: it is then a parent of children all along and a
     /// candidate for the final training, instead of being judged once, early, under a policy that

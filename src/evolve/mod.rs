@@ -13,7 +13,7 @@ pub mod rundir;
 pub mod slurm;
 pub mod surrogate;
 
-pub use config::{ChainMerge, KeepPolicies, Method, Pruning, RunConfig};
+pub use config::{ChainMerge, KeepPolicies, Method, Pruning, RunConfig, Selection};
 pub use error::EvolveError;
 pub use finish::{FINAL_EVAL_EPISODES, FinalRecord};
 pub use job::{Executor, Job, JobResult, LocalExecutor, Scoring, run_job};

@@ -4,7 +4,7 @@
 //! the step budget is reached. Every generation is committed to the run directory before the next
 //! starts, so a killed run resumes from its last complete generation.
 
-use super::config::{ChainMerge, Pruning, RunConfig};
+use super::config::{ChainMerge, Pruning, RunConfig, Selection};
 use super::error::{EvolveError, file_error, lost_job};
 use super::job::{Executor, Job, JobResult, Scoring};
 use super::rundir::{BestEval, GenerationRecord, Lineage, RunDir, SpeciesRecord, save};
@@ -35,6 +35,8 @@ pub struct Species {
     pub lineage: Lineage,
     /// Generation of birth.
     pub born: usize,
+    /// Generation its body plan was born in its lineage (`SpeciesRecord::plan_born`).
+    pub plan_born: usize,
     /// The surrogate's prediction.
     pub predicted: Option<f64>,
     /// The species' robot.
@@ -270,6 +272,7 @@ impl Evolution {
                 parent: None,
                 lineage: how,
                 born: 0,
+                plan_born: 0,
                 predicted: None,
                 doc,
                 policy: None,
@@ -335,6 +338,7 @@ impl Evolution {
                 parent: m.parent.clone(),
                 mutation: m.lineage.clone(),
                 born: m.born,
+                plan_born: Some(m.plan_born),
                 generation: g,
                 fitness: r.fitness.is_finite().then_some(r.fitness),
                 train_return: r.train_return,
@@ -460,7 +464,8 @@ impl Evolution {
         let protection =
             Protection { all: self.cfg.protect, growth: self.cfg.protect_growth, start: self.cfg.keep_start };
         let species = self.planned(&rec.species, evaluated, g)?;
-        let ranked = survivors(&species, keep, g, protection, self.cfg.niche_cap);
+        let rules = Rules { keep, protect: protection, niche_cap: self.cfg.niche_cap, selection: self.cfg.selection };
+        let ranked = survivors(&species, g, rules);
         let mut pop = Vec::new();
         for s in &ranked {
             let policy = (self.cfg.method.survivors_keep_policy() && !reset).then(|| policy_of(s)).flatten();
@@ -469,6 +474,7 @@ impl Evolution {
                 parent: s.parent.clone(),
                 lineage: s.mutation.clone(),
                 born: s.born,
+                plan_born: plan_born(s),
                 predicted: s.predicted,
                 doc: self.species_doc(evaluated, g, &s.id)?,
                 policy,
@@ -483,13 +489,17 @@ impl Evolution {
             self.mutated_children(history, &ranked, docs, wanted, &mut rng)?
         };
         for Child { doc, parent, lineage, predicted } in children {
-            let policy = match &parent {
-                Some(p) if self.cfg.method.children_inherit() && !reset => {
-                    ranked.iter().find(|s| &s.id == p).and_then(|s| policy_of(s))
-                }
+            let from = parent.as_ref().and_then(|p| ranked.iter().find(|s| &s.id == p));
+            let policy = match from {
+                Some(s) if self.cfg.method.children_inherit() && !reset => policy_of(s),
                 _ => None,
             };
-            pop.push(Species { id: species_id(next_id), parent, lineage, born: g + 1, predicted, doc, policy });
+            let plan_born = match (from, &lineage) {
+                (Some(s), Lineage::Copy | Lineage::Mutated { op: Op::PertGraph, .. }) => plan_born(s),
+                _ => g + 1,
+            };
+            let id = species_id(next_id);
+            pop.push(Species { id, parent, lineage, born: g + 1, plan_born, predicted, doc, policy });
             next_id += 1;
         }
         Ok(pop)
@@ -678,26 +688,67 @@ impl Protection {
     }
 }
 
-/// The `keep` species of generation `g` that survive, best first: the valid species by fitness,
-/// except that a kept start goes first and protected newborns ahead of older ones (the best of
-/// them, when they alone exceed `keep`); with a `niche_cap` (0: none), an unprotected species
-/// whose body plan already has its cap of survivors waits until every other has had its place.
-pub(super) fn survivors(
-    species: &[SpeciesRecord],
-    keep: usize,
-    g: usize,
-    protect: Protection,
-    niche_cap: usize,
-) -> Vec<&SpeciesRecord> {
+/// How a generation's survivors are chosen.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Rules {
+    /// How many survive.
+    pub keep: usize,
+    /// Who is safe from elimination.
+    pub protect: Protection,
+    /// Most survivors per body plan while other plans wait (0: no cap).
+    pub niche_cap: usize,
+    /// How the unprotected ones are ranked.
+    pub selection: Selection,
+}
+
+/// The generation a species' body plan was born in its lineage (its own birth in runs from before
+/// it was recorded).
+fn plan_born(s: &SpeciesRecord) -> usize {
+    s.plan_born.unwrap_or(s.born)
+}
+
+/// The Pareto front of each species of `ranked` on fitness and body-plan youth (0 the first: no
+/// other species is both as fit and as young, and better in one).
+fn age_fronts(ranked: &[&SpeciesRecord]) -> Vec<usize> {
+    let dominates = |a: &SpeciesRecord, b: &SpeciesRecord| {
+        let (fa, fb, ya, yb) = (a.fitness, b.fitness, plan_born(a), plan_born(b));
+        fa >= fb && ya >= yb && (fa > fb || ya > yb)
+    };
+    let mut front = vec![usize::MAX; ranked.len()];
+    for k in 0.. {
+        let open: Vec<usize> = (0..ranked.len()).filter(|&i| front[i] == usize::MAX).collect();
+        if open.is_empty() {
+            break;
+        }
+        let first: Vec<usize> =
+            open.iter().copied().filter(|&i| !open.iter().any(|&j| dominates(ranked[j], ranked[i]))).collect();
+        first.into_iter().for_each(|i| front[i] = k);
+    }
+    front
+}
+
+/// The species of generation `g` that survive (`rules.keep` of them), best first: the valid
+/// species by fitness (with `Selection::AgeFitness`, by their front of fitness and body-plan age
+/// first), except that a kept start goes first and protected newborns ahead of older ones (the
+/// best of them, when they alone exceed `keep`); with a niche cap, an unprotected species whose
+/// body plan already has its cap of survivors waits until every other has had its place.
+pub(super) fn survivors(species: &[SpeciesRecord], g: usize, rules: Rules) -> Vec<&SpeciesRecord> {
     let by_fitness = |a: &&SpeciesRecord, b: &&SpeciesRecord| b.fitness.partial_cmp(&a.fitness).unwrap();
     let mut ranked: Vec<&SpeciesRecord> = species.iter().filter(|s| s.fitness.is_some()).collect();
     ranked.sort_by(by_fitness);
-    // A stable sort: within a tier the order stays by fitness.
-    ranked.sort_by_key(|s| protect.tier(s, g));
-    if niche_cap > 0 {
-        ranked = capped(ranked, niche_cap, |s| protect.tier(s, g) < 2);
+    if rules.selection == Selection::AgeFitness {
+        let fronts = age_fronts(&ranked);
+        let mut indexed: Vec<(usize, &SpeciesRecord)> = fronts.into_iter().zip(ranked).collect();
+        indexed.sort_by_key(|(f, _)| *f);
+        ranked = indexed.into_iter().map(|(_, s)| s).collect();
     }
-    ranked.truncate(keep);
+    // Stable sorts: within a tier the order stays by front and fitness.
+    let protect = rules.protect;
+    ranked.sort_by_key(|s| protect.tier(s, g));
+    if rules.niche_cap > 0 {
+        ranked = capped(ranked, rules.niche_cap, |s| protect.tier(s, g) < 2);
+    }
+    ranked.truncate(rules.keep);
     ranked.sort_by(by_fitness);
     ranked
 }
@@ -885,6 +936,7 @@ mod tests {
             parent: None,
             mutation: Lineage::Random,
             born,
+            plan_born: None,
             generation: 5,
             fitness: Some(fitness),
             train_return: None,
@@ -895,6 +947,10 @@ mod tests {
             secs: 0.0,
             plan: None,
         }
+    }
+
+    fn rules(keep: usize, protect: Protection, niche_cap: usize) -> Rules {
+        Rules { keep, protect, niche_cap, selection: Selection::Fitness }
     }
 
     fn ids(kept: &[&SpeciesRecord]) -> Vec<String> {
@@ -935,14 +991,14 @@ mod tests {
         // Without protection the weakest goes, whatever its age.
         let none = Protection::default();
         let one = Protection { all: 1, growth: 0, start: false };
-        assert_eq!(ids(&survivors(&gen5, 3, 5, none, 0)), ["old1", "old2", "old3"]);
+        assert_eq!(ids(&survivors(&gen5, 5, rules(3, none, 0))), ["old1", "old2", "old3"]);
         // Born this generation and protected for one: the weakest old species goes instead.
-        assert_eq!(ids(&survivors(&gen5, 3, 5, one, 0)), ["old1", "old2", "new"]);
+        assert_eq!(ids(&survivors(&gen5, 5, rules(3, one, 0))), ["old1", "old2", "new"]);
         // A generation later, one generation of protection is over.
-        assert_eq!(ids(&survivors(&gen5, 3, 6, one, 0)), ["old1", "old2", "old3"]);
+        assert_eq!(ids(&survivors(&gen5, 6, rules(3, one, 0))), ["old1", "old2", "old3"]);
         // More newborns than places: the best of them.
         let young = [record("a", 5, 1.0), record("b", 5, 3.0), record("c", 5, 2.0), record("o", 0, 9.0)];
-        assert_eq!(ids(&survivors(&young, 2, 5, one, 0)), ["b", "c"]);
+        assert_eq!(ids(&survivors(&young, 5, rules(2, one, 0))), ["b", "c"]);
     }
 
     #[test]
@@ -961,14 +1017,14 @@ mod tests {
         let p = Protection { all: 1, growth: 3, start: false };
         // Two generations after their birth both growth children are still spared; the perturbed
         // child, one generation after its birth, is not.
-        assert_eq!(ids(&survivors(&species, 4, 6, p, 0)), ["old1", "old2", "copied", "grown"]);
+        assert_eq!(ids(&survivors(&species, 6, rules(4, p, 0))), ["old1", "old2", "copied", "grown"]);
         // Without growth protection they go first.
         assert_eq!(
-            ids(&survivors(&species, 3, 6, Protection { all: 1, growth: 0, start: false }, 0)),
+            ids(&survivors(&species, 6, rules(3, Protection { all: 1, growth: 0, start: false }, 0))),
             ["old1", "old2", "pert"]
         );
         // Three generations after their birth the protection is over.
-        assert_eq!(ids(&survivors(&species, 3, 7, p, 0)), ["old1", "old2", "pert"]);
+        assert_eq!(ids(&survivors(&species, 7, rules(3, p, 0))), ["old1", "old2", "pert"]);
     }
 
     #[test]
@@ -986,16 +1042,16 @@ mod tests {
         .map(planned);
         let none = Protection::default();
         // Without a cap plan a takes three of four places.
-        assert_eq!(ids(&survivors(&species, 4, 5, none, 0)), ["a1", "a2", "a3", "b1"]);
-        assert_eq!(ids(&survivors(&species, 4, 5, none, 2)), ["a1", "a2", "b1", "c1"]);
-        assert_eq!(ids(&survivors(&species, 3, 5, none, 1)), ["a1", "b1", "c1"]);
+        assert_eq!(ids(&survivors(&species, 5, rules(4, none, 0))), ["a1", "a2", "a3", "b1"]);
+        assert_eq!(ids(&survivors(&species, 5, rules(4, none, 2))), ["a1", "a2", "b1", "c1"]);
+        assert_eq!(ids(&survivors(&species, 5, rules(3, none, 1))), ["a1", "b1", "c1"]);
         // Places no other plan fills go back to the best of those that waited.
-        assert_eq!(ids(&survivors(&species, 5, 5, none, 1)), ["a1", "a2", "a3", "b1", "c1"]);
+        assert_eq!(ids(&survivors(&species, 5, rules(5, none, 1))), ["a1", "a2", "a3", "b1", "c1"]);
         // A protected newborn keeps its place and counts towards its plan's cap.
         let newborn =
             [record("a1", 0, 9.0), record("a2", 5, 1.0), record("a3", 0, 7.0), record("b1", 0, 3.0)].map(planned);
         let protected = Protection { all: 1, ..none };
-        assert_eq!(ids(&survivors(&newborn, 3, 5, protected, 2)), ["a1", "b1", "a2"]);
+        assert_eq!(ids(&survivors(&newborn, 5, rules(3, protected, 2))), ["a1", "b1", "a2"]);
     }
 
     #[test]
@@ -1003,15 +1059,45 @@ mod tests {
         let start = SpeciesRecord { mutation: Lineage::Start, ..record("start", 0, -5.0) };
         let species = [record("a", 3, 9.0), record("b", 4, 8.0), start];
         let keep = Protection { start: true, ..Protection::default() };
-        assert_eq!(ids(&survivors(&species, 2, 40, keep, 0)), ["a", "start"]);
+        assert_eq!(ids(&survivors(&species, 40, rules(2, keep, 0))), ["a", "start"]);
         // Without keep_start the user's robot competes like any other.
-        assert_eq!(ids(&survivors(&species, 2, 40, Protection::default(), 0)), ["a", "b"]);
+        assert_eq!(ids(&survivors(&species, 40, rules(2, Protection::default(), 0))), ["a", "b"]);
         // Kept even when more protected newborns than places score above it.
         let young = [record("n1", 40, 9.0), record("n2", 40, 8.0), species[2].clone()];
         let both = Protection { all: 1, ..keep };
-        assert_eq!(ids(&survivors(&young, 2, 40, both, 0)), ["n1", "start"]);
+        assert_eq!(ids(&survivors(&young, 40, rules(2, both, 0))), ["n1", "start"]);
         // An invalid start (no fitness) is not kept.
         let invalid = SpeciesRecord { fitness: None, ..species[2].clone() };
-        assert_eq!(ids(&survivors(&[species[0].clone(), invalid], 1, 40, keep, 0)), ["a"]);
+        assert_eq!(ids(&survivors(&[species[0].clone(), invalid], 40, rules(1, keep, 0))), ["a"]);
+    }
+
+    #[test]
+    fn age_fitness_keeps_a_young_body_plan_that_only_older_plans_beat() {
+        let aged = |id: &str, born: usize, plan_born: usize, fitness: f64| SpeciesRecord {
+            plan_born: Some(plan_born),
+            ..record(id, born, fitness)
+        };
+        // Three old stiff plans, a knee plan born at generation 4 and a newer, weaker one.
+        let species = [
+            aged("old1", 0, 0, 9.0),
+            aged("old2", 1, 0, 8.0),
+            aged("old3", 2, 0, 7.0),
+            aged("knee", 4, 4, 5.0),
+            aged("weak", 5, 5, 1.0),
+            // A perturbed child of the knee: a young body, but its plan is as old as the knee's.
+            aged("knee-pert", 5, 4, 4.0),
+        ];
+        let by_age = Rules { selection: Selection::AgeFitness, ..rules(3, Protection::default(), 0) };
+        // By fitness the young plans go; by age and fitness each front's best stays: old1 (the
+        // fittest), the knee (no younger plan beats it) and weak (the youngest).
+        assert_eq!(ids(&survivors(&species, 5, rules(3, Protection::default(), 0))), ["old1", "old2", "old3"]);
+        assert_eq!(ids(&survivors(&species, 5, by_age)), ["old1", "knee", "weak"]);
+        // With one more place the second front's best: old2 (beaten only by old1) ahead of the
+        // knee's perturbed child (beaten by the knee, as old and fitter).
+        let four = Rules { keep: 4, ..by_age };
+        assert_eq!(ids(&survivors(&species, 5, four)), ["old1", "old2", "knee", "weak"]);
+        // Protection still goes first.
+        let protected = Rules { protect: Protection { all: 1, growth: 0, start: false }, ..by_age };
+        assert_eq!(ids(&survivors(&species, 5, protected)), ["old1", "knee-pert", "weak"]);
     }
 }

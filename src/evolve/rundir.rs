@@ -119,6 +119,11 @@ pub struct SpeciesRecord {
     pub mutation: Lineage,
     /// Generation it was born in.
     pub born: usize,
+    /// Generation its body plan was born in its lineage: its own birth when its mutation
+    /// changed the tree of bodies (or it is a random graph or the start), else its parent's;
+    /// `None` in runs from before it was recorded (then `born`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub plan_born: Option<usize>,
     /// Generation of this evaluation.
     pub generation: usize,
     /// Fitness (`None`: invalid): the mean-action score when the run scores species
