@@ -724,7 +724,7 @@ fn a_niche_cap_keeps_as_many_body_plans_alive_as_it_can() {
 }
 
 #[test]
-fn age_fitness_selection_counts_a_body_plans_age_and_keeps_what_no_younger_plan_beats() {
+fn age_fitness_selection_counts_growth_age_and_keeps_what_no_younger_growth_beats() {
     let dir = tempdir();
     let args = ["--generations", "8", "--eliminate", "0.5", "--initial-limbs", "3"];
     ok(&mut evolve(dir.path(), "age", &[&args[..], &["--selection", "age-fitness", "--workers", "1"]].concat()));
@@ -732,7 +732,8 @@ fn age_fitness_selection_counts_a_body_plans_age_and_keeps_what_no_younger_plan_
     assert!(std::fs::read_to_string(run.join("run.toml")).unwrap().contains("selection = \"age-fitness\""));
     let gens = generations(&run);
     assert_eq!(gens.len(), 8);
-    let plan_born = |s: &nge::evolve::SpeciesRecord| s.plan_born.expect("every species records its plan's birth");
+    let grown = |s: &nge::evolve::SpeciesRecord| s.grown.expect("every species records when its lineage grew");
+    use nge::{evolve::rundir::Lineage, mjcf::Op};
     let (mut kept_age, mut reset, mut spared) = (0, 0, 0);
     for g in 1..gens.len() {
         let before = &gens[g - 1].species;
@@ -741,19 +742,14 @@ fn age_fitness_selection_counts_a_body_plans_age_and_keeps_what_no_younger_plan_
             match (&s.mutation, parent) {
                 // A survivor keeps its record.
                 _ if s.born < g => {
-                    assert_eq!(plan_born(s), plan_born(before.iter().find(|o| o.id == s.id).unwrap()))
+                    assert_eq!(grown(s), grown(before.iter().find(|o| o.id == s.id).unwrap()))
                 }
-                (nge::evolve::rundir::Lineage::Mutated { op: nge::mjcf::Op::PertGraph, .. }, Some(p)) => {
-                    assert_eq!(
-                        (plan_born(s), &s.plan),
-                        (plan_born(p), &p.plan),
-                        "{}: a perturbed body keeps its plan",
-                        s.id
-                    );
+                (Lineage::Mutated { op: Op::PertGraph | Op::DelGraph, .. }, Some(p)) => {
+                    assert_eq!(grown(s), grown(p), "{}: perturbed or shrunk, its parent's growth age", s.id);
                     kept_age += 1;
                 }
-                (nge::evolve::rundir::Lineage::Mutated { .. }, Some(p)) => {
-                    assert_eq!(plan_born(s), g, "{}: grown or shrunk, a new plan", s.id);
+                (Lineage::Mutated { op: Op::AddNode | Op::AddGraph, .. }, Some(p)) => {
+                    assert_eq!(grown(s), g, "{}: grown in generation {g}", s.id);
                     assert_ne!(s.plan, p.plan, "{}", s.id);
                     reset += 1;
                 }
@@ -768,15 +764,15 @@ fn age_fitness_selection_counts_a_body_plans_age_and_keeps_what_no_younger_plan_
         for e in &gone {
             for k in &kept {
                 let (fe, fk) = (e.fitness.unwrap(), k.fitness.unwrap());
-                let dominates = fe >= fk && plan_born(e) >= plan_born(k) && (fe > fk || plan_born(e) > plan_born(k));
+                let dominates = fe >= fk && grown(e) >= grown(k) && (fe > fk || grown(e) > grown(k));
                 assert!(!dominates, "generation {}: {} eliminated though it dominates survivor {}", g - 1, e.id, k.id);
-                // What selection by fitness never does: a younger plan kept over a fitter one.
+                // What selection by fitness never does: a younger growth kept over a fitter body.
                 spared += usize::from(fk < fe);
             }
         }
     }
-    assert!(kept_age > 0 && reset > 0, "both kinds of child in 7 generations: {kept_age} perturbed, {reset} new plans");
-    assert!(spared > 0, "no young plan was kept over a fitter, older one");
+    assert!(kept_age > 0 && reset > 0, "both kinds of child in 7 generations: {kept_age} kept their age, {reset} grew");
+    assert!(spared > 0, "no young growth was kept over a fitter, older body");
 }
 
 #[test]

@@ -129,10 +129,10 @@ pub struct SearchArgs {
     #[arg(long, default_value_t = 0)]
     pub niche_cap: usize,
     /// How the survivors that are not protected are chosen: fitness (the paper's rule) or
-    /// age-fitness (Pareto fronts of fitness and body-plan age, then fitness: a species goes
-    /// only when a species whose tree of bodies is as young or younger is fitter, so a new body
-    /// plan competes with plans of its own age while it learns; Pert-Graph children keep their
-    /// parent's age, growing and shrinking reset it)
+    /// age-fitness (Pareto fronts of fitness and growth age, then fitness: a species goes only
+    /// when a species whose lineage grew as recently or later is fitter, so a new limb competes
+    /// with bodies that grew when it did while it learns; Add-Node and Add-Graph reset the age,
+    /// Pert-Graph and Del-Graph children keep their parent's)
     #[arg(long, value_enum, default_value_t = Selection::Fitness)]
     pub selection: Selection,
     /// Share one policy among all species, passed along C chains: each species trains it on its

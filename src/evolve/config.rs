@@ -118,11 +118,11 @@ pub enum Selection {
     /// By fitness alone (the paper's rule). Runs from before this setting select so.
     #[default]
     Fitness,
-    /// By Pareto fronts of fitness and the age of each species' body plan (the generation its
-    /// lineage last changed its tree of bodies: Add-Node, Add-Graph, Del-Graph; Pert-Graph keeps
-    /// it), then by fitness: a species goes only when a species whose body plan is as young or
-    /// younger is fitter, so a new plan competes with plans of its own age while it learns,
-    /// not with plans that have trained for many generations.
+    /// By Pareto fronts of fitness and growth age (generations since the species' lineage last
+    /// grew, by Add-Node or Add-Graph; Pert-Graph and Del-Graph children keep their parent's),
+    /// then by fitness: a species goes only when a species that grew as recently or later is
+    /// fitter, so a new limb competes with bodies that grew when it did while it learns, not
+    /// with bodies that have trained for many generations since their last growth.
     AgeFitness,
 }
 

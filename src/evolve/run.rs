@@ -35,8 +35,8 @@ pub struct Species {
     pub lineage: Lineage,
     /// Generation of birth.
     pub born: usize,
-    /// Generation its body plan was born in its lineage (`SpeciesRecord::plan_born`).
-    pub plan_born: usize,
+    /// Generation its lineage last grew (`SpeciesRecord::grown`).
+    pub grown: usize,
     /// The surrogate's prediction.
     pub predicted: Option<f64>,
     /// The species' robot.
@@ -272,7 +272,7 @@ impl Evolution {
                 parent: None,
                 lineage: how,
                 born: 0,
-                plan_born: 0,
+                grown: 0,
                 predicted: None,
                 doc,
                 policy: None,
@@ -338,7 +338,7 @@ impl Evolution {
                 parent: m.parent.clone(),
                 mutation: m.lineage.clone(),
                 born: m.born,
-                plan_born: Some(m.plan_born),
+                grown: Some(m.grown),
                 generation: g,
                 fitness: r.fitness.is_finite().then_some(r.fitness),
                 train_return: r.train_return,
@@ -474,7 +474,7 @@ impl Evolution {
                 parent: s.parent.clone(),
                 lineage: s.mutation.clone(),
                 born: s.born,
-                plan_born: plan_born(s),
+                grown: grown(s),
                 predicted: s.predicted,
                 doc: self.species_doc(evaluated, g, &s.id)?,
                 policy,
@@ -494,12 +494,12 @@ impl Evolution {
                 Some(s) if self.cfg.method.children_inherit() && !reset => policy_of(s),
                 _ => None,
             };
-            let plan_born = match (from, &lineage) {
-                (Some(s), Lineage::Copy | Lineage::Mutated { op: Op::PertGraph, .. }) => plan_born(s),
+            let grown = match (from, &lineage) {
+                (Some(s), Lineage::Copy | Lineage::Mutated { op: Op::PertGraph | Op::DelGraph, .. }) => grown(s),
                 _ => g + 1,
             };
             let id = species_id(next_id);
-            pop.push(Species { id, parent, lineage, born: g + 1, plan_born, predicted, doc, policy });
+            pop.push(Species { id, parent, lineage, born: g + 1, grown, predicted, doc, policy });
             next_id += 1;
         }
         Ok(pop)
@@ -701,17 +701,17 @@ pub(super) struct Rules {
     pub selection: Selection,
 }
 
-/// The generation a species' body plan was born in its lineage (its own birth in runs from before
-/// it was recorded).
-fn plan_born(s: &SpeciesRecord) -> usize {
-    s.plan_born.unwrap_or(s.born)
+/// The generation a species' lineage last grew (its own birth in runs from before it was
+/// recorded).
+fn grown(s: &SpeciesRecord) -> usize {
+    s.grown.unwrap_or(s.born)
 }
 
-/// The Pareto front of each species of `ranked` on fitness and body-plan youth (0 the first: no
-/// other species is both as fit and as young, and better in one).
+/// The Pareto front of each species of `ranked` on fitness and the youth of its last growth (0
+/// the first: no other species is both as fit and as young, and better in one).
 fn age_fronts(ranked: &[&SpeciesRecord]) -> Vec<usize> {
     let dominates = |a: &SpeciesRecord, b: &SpeciesRecord| {
-        let (fa, fb, ya, yb) = (a.fitness, b.fitness, plan_born(a), plan_born(b));
+        let (fa, fb, ya, yb) = (a.fitness, b.fitness, grown(a), grown(b));
         fa >= fb && ya >= yb && (fa > fb || ya > yb)
     };
     let mut front = vec![usize::MAX; ranked.len()];
@@ -728,7 +728,7 @@ fn age_fronts(ranked: &[&SpeciesRecord]) -> Vec<usize> {
 }
 
 /// The species of generation `g` that survive (`rules.keep` of them), best first: the valid
-/// species by fitness (with `Selection::AgeFitness`, by their front of fitness and body-plan age
+/// species by fitness (with `Selection::AgeFitness`, by their front of fitness and growth age
 /// first), except that a kept start goes first and protected newborns ahead of older ones (the
 /// best of them, when they alone exceed `keep`); with a niche cap, an unprotected species whose
 /// body plan already has its cap of survivors waits until every other has had its place.
@@ -936,7 +936,7 @@ mod tests {
             parent: None,
             mutation: Lineage::Random,
             born,
-            plan_born: None,
+            grown: None,
             generation: 5,
             fitness: Some(fitness),
             train_return: None,
@@ -1073,8 +1073,8 @@ mod tests {
 
     #[test]
     fn age_fitness_keeps_a_young_body_plan_that_only_older_plans_beat() {
-        let aged = |id: &str, born: usize, plan_born: usize, fitness: f64| SpeciesRecord {
-            plan_born: Some(plan_born),
+        let aged = |id: &str, born: usize, grown: usize, fitness: f64| SpeciesRecord {
+            grown: Some(grown),
             ..record(id, born, fitness)
         };
         // Three old stiff plans, a knee plan born at generation 4 and a newer, weaker one.

@@ -119,11 +119,11 @@ pub struct SpeciesRecord {
     pub mutation: Lineage,
     /// Generation it was born in.
     pub born: usize,
-    /// Generation its body plan was born in its lineage: its own birth when its mutation
-    /// changed the tree of bodies (or it is a random graph or the start), else its parent's;
-    /// `None` in runs from before it was recorded (then `born`).
+    /// Generation its lineage last grew: its own birth when its mutation added bodies (Add-Node,
+    /// Add-Graph) or it is a random graph or the start, else (Pert-Graph, Del-Graph, a copy) its
+    /// parent's; `None` in runs from before it was recorded (then `born`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub plan_born: Option<usize>,
+    pub grown: Option<usize>,
     /// Generation of this evaluation.
     pub generation: usize,
     /// Fitness (`None`: invalid): the mean-action score when the run scores species
