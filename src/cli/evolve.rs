@@ -132,7 +132,9 @@ pub struct SearchArgs {
     /// age-fitness (Pareto fronts of fitness and growth age, then fitness: a species goes only
     /// when a species whose lineage grew as recently or later is fitter, so a new limb competes
     /// with bodies that grew when it did while it learns; Add-Node and Add-Graph reset the age,
-    /// Pert-Graph and Del-Graph children keep their parent's)
+    /// Pert-Graph and Del-Graph children keep their parent's). Measured at 5M steps on the
+    /// walker it kept knees alive but its designs were level with fitness's (865 ± 107 against
+    /// 846 ± 71, docs/RESULTS.md)
     #[arg(long, value_enum, default_value_t = Selection::Fitness)]
     pub selection: Selection,
     /// Share one policy among all species, passed along C chains: each species trains it on its
