@@ -494,8 +494,9 @@ impl Evolution {
                 Some(s) if self.cfg.method.children_inherit() && !reset => policy_of(s),
                 _ => None,
             };
-            let grown = match (from, &lineage) {
-                (Some(s), Lineage::Copy | Lineage::Mutated { op: Op::PertGraph | Op::DelGraph, .. }) => grown(s),
+            // A child without a parent (a random graph) starts its own age, as one that grew.
+            let grown = match from {
+                Some(s) if !lineage.grew() => grown(s),
                 _ => g + 1,
             };
             let id = species_id(next_id);
@@ -682,8 +683,7 @@ impl Protection {
         if self.start && s.mutation == Lineage::Start {
             return 0;
         }
-        let grew = matches!(s.mutation, Lineage::Mutated { op: Op::AddNode | Op::AddGraph, .. });
-        let span = if grew { self.all.max(self.growth) } else { self.all };
+        let span = if s.mutation.grew() { self.all.max(self.growth) } else { self.all };
         if g < s.born + span { 1 } else { 2 }
     }
 }

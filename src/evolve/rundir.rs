@@ -47,6 +47,14 @@ impl From<&Mutation> for Lineage {
     }
 }
 
+impl Lineage {
+    /// Whether the mutation added bodies (Add-Node, Add-Graph): what growth protection spares
+    /// and what resets a lineage's growth age.
+    pub fn grew(&self) -> bool {
+        matches!(self, Lineage::Mutated { op: Op::AddNode | Op::AddGraph, .. })
+    }
+}
+
 impl std::fmt::Display for Lineage {
     fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
         match self {
