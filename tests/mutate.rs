@@ -212,7 +212,9 @@ proptest! {
     #[test]
     fn random_mutation_chains_always_compile((model, seed, len) in chain_strategy()) {
         let path = &all_models()[model];
-        let space = space_for(path);
+        let mut space = space_for(path);
+        // Half the chains also split limbs (Add-Node's knee, off in the bundled spaces).
+        space.limb.split = if seed % 2 == 0 { 0.0 } else { 0.5 };
         let mut doc = load(path);
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         for step in 0..len {
@@ -642,4 +644,68 @@ fn pert_graph_slides_hips_along_the_torso_and_turns_limbs_in_the_plane() {
     }
     assert!(slid >= 5, "hips slide along the torso ({slid} of 30 perturbations)");
     assert!(turned >= 10, "limbs turn ({turned})");
+}
+
+#[test]
+fn a_split_limb_keeps_its_shape_and_mass_and_gains_a_knee_with_a_motor() {
+    // The hand walker with `split = 1`: Add-Node cuts one of its limbs in two, in MuJoCo the
+    // same bodies at the same places and the same mass, plus one body on a new hinge at the cut.
+    let path = root().join("assets/walker.xml");
+    let task = sim::TaskConfig::named("walker", None).unwrap();
+    let (doc, mut space) = (load(&path), space_for(&path));
+    space.limb.one_sided = 1.0;
+    let before = compiles(&doc, "the hand walker");
+    let (frames0, stats0) = (sim::stability::body_frames(&before), sim::stats(&before));
+    let mass = |m: &mujoco_rs::prelude::MjModel| m.body_mass().iter().sum::<f64>();
+    let fromto = |d: &Document, body: &str| -> Vec<f64> {
+        let geom = body_named(d, body).unwrap().elements().into_iter().find(|e| e.tag() == "geom").unwrap();
+        geom.attr("fromto").unwrap().split_whitespace().map(|x| x.parse().unwrap()).collect()
+    };
+    let mut targets = std::collections::BTreeSet::new();
+    for (split, seeds) in [(0.0, 0..10u64), (1.0, 0..24u64)] {
+        space.limb.split = split;
+        for seed in seeds {
+            let (out, m) = mutate(&doc, &space, with_op(Op::AddNode), &mut ChaCha8Rng::seed_from_u64(seed)).unwrap();
+            let after = compiles(&out, "a split limb");
+            let s = sim::stats(&after);
+            assert_eq!((s.nbody, s.njnt, s.nu), (stats0.nbody + 1, stats0.njnt + 1, stats0.nu + 1), "seed {seed}");
+            let cut = fromto(&out, &m.target) != fromto(&doc, &m.target);
+            assert_eq!(cut, split == 1.0, "seed {seed}: split {split}, {} cut: {cut}", m.target);
+            if split == 0.0 {
+                continue;
+            }
+            targets.insert(m.target.clone());
+            assert!((mass(&after) - mass(&before)).abs() < 1e-9 * mass(&before), "seed {seed}: the mass is kept");
+            let frames = sim::stability::body_frames(&after);
+            for (i, f0) in frames0.iter().enumerate().skip(1) {
+                let name = before.id_to_name(mujoco_rs::prelude::MjtObjBase::mjOBJ_BODY, i).unwrap();
+                let j = sim::stability::body_id(&after, name).unwrap();
+                let d = (Vector3::from(frames[j].0) - Vector3::from(f0.0)).norm();
+                assert!(d < 1e-9, "seed {seed}: {name} moved by {d} when {} was split", m.target);
+            }
+            // The new body sits on the cut, between 35% and 65% of the old geom, carrying its far
+            // part, and whatever hung beyond the cut (the shin below a thigh) hangs from it.
+            let (old, near, far) = (fromto(&doc, &m.target), fromto(&out, &m.target), fromto(&out, &m.added[0]));
+            let (a, b) = (Vector3::new(old[0], old[1], old[2]), Vector3::new(old[3], old[4], old[5]));
+            let c = Vector3::new(near[3], near[4], near[5]);
+            let t = (c - a).dot(&(b - a)) / (b - a).norm_squared();
+            assert!((0.35 - 1e-9..=0.65 + 1e-9).contains(&t) && ((c - a) - (b - a) * t).norm() < 1e-9, "cut at {t}");
+            assert!((Vector3::new(far[3], far[4], far[5]) - (b - c)).norm() < 1e-9, "the far part: {far:?}");
+            let knee = joint_range(&out, &m.added[0]);
+            assert!(knee[0] == 0.0 || knee[1] == 0.0, "seed {seed}: a one-sided knee, straight at rest: {knee:?}");
+            for child in body_named(&doc, &m.target).unwrap().elements().into_iter().filter(|e| e.tag() == "body") {
+                let name = child.attr("name").unwrap();
+                let parent = body_named(&out, name).unwrap().parent().and_then(|p| p.attr("name")).map(str::to_string);
+                assert_eq!(parent.as_deref(), Some(m.added[0].as_str()), "seed {seed}: {name} hangs from the knee");
+            }
+            // No geom inside another (a knee may still make the hand walker fold where it stood
+            // unpowered: the stability part of the check, which evolution redraws).
+            let reasons = sim::plausible::judge(&doc, &out, &task).unwrap();
+            let inside = |r: &String| ["inside", "lands on", "overlaps"].iter().any(|w| r.contains(w));
+            assert!(!reasons.iter().any(inside), "seed {seed}: a split puts geoms into others: {reasons:?}");
+        }
+    }
+    assert!(targets.len() >= 4, "different limbs split: {targets:?}");
+    space.limb.split = 1.5;
+    assert!(space.check().unwrap_err().contains("split"), "a chance above 1 is refused");
 }

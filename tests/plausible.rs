@@ -146,7 +146,9 @@ proptest! {
     fn every_mutation_of_every_template_and_asset_is_plausible((model, seed, len) in chain_strategy()) {
         let path = &all_models()[model];
         let task = TaskConfig::named(task_of(path), None).unwrap();
-        let space = nge::templates::get(task_of(path)).unwrap().space().unwrap();
+        let mut space = nge::templates::get(task_of(path)).unwrap().space().unwrap();
+        // Half the chains also split limbs (Add-Node's knee, off in the bundled spaces).
+        space.limb.split = if seed % 2 == 0 { 0.0 } else { 0.5 };
         let mut doc = load(path);
         let start = deep_contacts(&doc, &task);
         let mut rng = ChaCha8Rng::seed_from_u64(seed);

@@ -318,6 +318,13 @@ impl Ctx<'_> {
         if room == 0 {
             return Err(fail("add-node", format!("the robot has the most bodies allowed ({})", self.space.max_bodies)));
         }
+        if self.space.limb.split > 0.0 {
+            let limbs = self.splittable(doc)?;
+            if !limbs.is_empty() && rng.random_bool(self.space.limb.split) {
+                let (node, geom) = limbs[rng.random_range(0..limbs.len())];
+                return self.split_limb(doc, node, geom, rng);
+            }
+        }
         let parent = pick(&self.body_nodes(true), rng).ok_or_else(|| fail("add-node", "no body"))?;
         let at = self.attach_point(doc, parent, rng)?;
         let most = if at.leg { self.space.limb.leg_segments.min(room) } else { 1 };
@@ -334,6 +341,76 @@ impl Ctx<'_> {
             mirrored: false,
             target: self.name_of(parent),
             added,
+            removed: vec![],
+            copied_from: vec![],
+        })
+    }
+
+    /// The limbs Add-Node can split, with the geom it would cut: bodies other than the root whose
+    /// first geom is a capsule or cylinder written as `fromto`.
+    fn splittable(&self, doc: &Document) -> Result<Vec<(usize, ElementId)>> {
+        let mut out = Vec::new();
+        for node in self.body_nodes(false) {
+            let body = doc.get(self.element(node));
+            let Some(geom) = body.elements().into_iter().find(|e| e.tag() == "geom") else { continue };
+            let shape = Shape::parse(self.view.get(geom, "type").unwrap_or("sphere"));
+            let cut = matches!(shape, Shape::Capsule | Shape::Cylinder);
+            if cut && self.view.nums(geom, "fromto")?.is_some_and(|ft| ft.len() == 6) {
+                out.push((node, geom.id()));
+            }
+        }
+        Ok(out)
+    }
+
+    /// Add-Node's knee: the limb `node` cut across its `geom` at 35–65% of its length, the far
+    /// part a new body on a new hinge (the space's joints and actuators, a limb's range), and the
+    /// bodies beyond the cut moved onto it. The body keeps its shape and mass; what it gains is a
+    /// joint where a limb was rigid, as a thigh and a shin are one leg with a knee between.
+    fn split_limb(&mut self, doc: &mut Document, node: usize, geom: ElementId, rng: &mut impl Rng) -> Result<Mutation> {
+        let ft = self.view.nums(doc.get(geom), "fromto")?.unwrap_or_default();
+        let (a, b) = (Vector3::new(ft[0], ft[1], ft[2]), Vector3::new(ft[3], ft[4], ft[5]));
+        let t = rng.random_range(0.35..=0.65);
+        let cut = a + (b - a) * t;
+        let name = self.names.fresh("limb");
+        let (joints, actuators) = self.new_joints(&name, true, rng);
+        let mut far = doc.extract(geom);
+        far.children.clear();
+        far.set_attr("name", self.names.fresh(&format!("{name}_geom")));
+        far.set_attr("fromto", fmt_nums(&[0.0, 0.0, 0.0, b.x - cut.x, b.y - cut.y, b.z - cut.z]));
+        doc.set_attr(geom, "fromto", fmt_nums(&[a.x, a.y, a.z, cut.x, cut.y, cut.z]));
+        let view = self.view;
+        if let Some(m) = view.nums(doc.get(geom), "mass")?.and_then(|m| m.first().copied()) {
+            doc.set_attr(geom, "mass", fmt_num(m * t));
+            far.set_attr("mass", fmt_num(m * (1.0 - t)));
+        } else if Shape::parse(view.get(doc.get(geom), "type").unwrap_or("sphere")) == Shape::Capsule {
+            // Each half has both end caps: their density is scaled so the mass stays the limb's.
+            let r = view.nums(doc.get(geom), "size")?.and_then(|s| s.first().copied()).unwrap_or(0.0);
+            let rho = view.nums(doc.get(geom), "density")?.and_then(|d| d.first().copied()).unwrap_or(1000.0);
+            let (len, cap) = ((b - a).norm(), 4.0 / 3.0 * r);
+            let rho = fmt_num(rho * (len + cap) / (len + 2.0 * cap));
+            doc.set_attr(geom, "density", rho.clone());
+            far.set_attr("density", rho);
+        }
+        let mut body = Element::new("body").with("name", &name).with("pos", fmt_nums(cut.as_slice()));
+        body.children.extend(joints.into_iter().map(Node::Element));
+        body.children.push(Node::Element(far));
+        let limb = self.element(node);
+        body.children.extend(beyond_cut(doc, limb, &a, &b, t).into_iter().map(Node::Element));
+        for c in body.children.iter_mut() {
+            if let Node::Element(e) = c {
+                shift_pos(e, &cut);
+            }
+        }
+        doc.append(limb, body);
+        let section = doc.section("actuator");
+        for act in actuators {
+            doc.append(section, act);
+        }
+        Ok(Mutation {
+            op: Op::AddNode,
+            mirrored: false,
+            target: self.name_of(node),
+            added: vec![name],
             removed: vec![],
             copied_from: vec![],
         })
@@ -372,10 +449,19 @@ impl Ctx<'_> {
         dir: Vector3<f64>,
         rng: &mut impl Rng,
     ) -> (Element, Vec<Element>, Vector3<f64>) {
+        let mut body = Element::new("body").with("name", name).with("pos", fmt_nums(point.as_slice()));
+        let (joints, actuators) = self.new_joints(name, on_limb, rng);
+        body.children.extend(joints.into_iter().map(Node::Element));
+        let (geom, tip) = self.limb_geom(name, dir, rng);
+        body.children.push(Node::Element(geom));
+        (body, actuators, tip)
+    }
+
+    /// A new limb body's hinges (one per axis of the space, at its origin) and their actuators.
+    fn new_joints(&mut self, name: &str, on_limb: bool, rng: &mut impl Rng) -> (Vec<Element>, Vec<Element>) {
         let limb = &self.space.limb;
         let b = &self.space.bounds;
-        let mut body = Element::new("body").with("name", name).with("pos", fmt_nums(point.as_slice()));
-        let mut actuators = Vec::new();
+        let (mut joints, mut actuators) = (Vec::new(), Vec::new());
         for (i, axis) in limb.joint_axes.iter().enumerate() {
             let jname = self.names.fresh(&format!("{name}_joint"));
             let range = self.new_range(on_limb, rng);
@@ -388,7 +474,7 @@ impl Ctx<'_> {
             for (k, v) in &limb.joint_attrs {
                 j.set_attr(k, v.clone());
             }
-            body.children.push(Node::Element(j));
+            joints.push(j);
             let mut act = limb.actuator.element(&self.names.fresh(&format!("{name}_act{i}")), &jname);
             if let Some(g) = b.gear {
                 act.set_attr("gear", fmt_num(uniform(g, rng)));
@@ -398,9 +484,7 @@ impl Ctx<'_> {
             }
             actuators.push(act);
         }
-        let (geom, tip) = self.limb_geom(name, dir, rng);
-        body.children.push(Node::Element(geom));
-        (body, actuators, tip)
+        (joints, actuators)
     }
 
     /// A new hinge's range in the document's angle unit: a width from the bounds, centred on the
@@ -646,6 +730,28 @@ impl Ctx<'_> {
         doc.set_attr(body, "quat", fmt_nums(&[c.w, c.x, c.y, c.z]));
         Ok(())
     }
+}
+
+/// The child bodies of `body` past `t` of the way from `a` to `b`, taken out of the document
+/// (their positions still in `body`'s frame).
+fn beyond_cut(doc: &mut Document, body: ElementId, a: &Vector3<f64>, b: &Vector3<f64>, t: f64) -> Vec<Element> {
+    let axis = b - a;
+    let past = |c: &ElementRef| c.tag() == "body" && (body_pos(*c) - a).dot(&axis) > t * axis.norm_squared();
+    let ids: Vec<ElementId> = doc.get(body).elements().into_iter().filter(past).map(|c| c.id()).collect();
+    let trees = ids.iter().map(|&id| doc.extract(id)).collect();
+    ids.into_iter().for_each(|id| doc.remove(id));
+    trees
+}
+
+/// A moved child body's `pos` expressed from `origin` (the new parent's place); other elements
+/// are left alone.
+fn shift_pos(e: &mut Element, origin: &Vector3<f64>) {
+    if e.tag != "body" {
+        return;
+    }
+    let p = e.attr("pos").and_then(|p| super::view::parse_nums(p).ok()).filter(|p| p.len() >= 3);
+    let p = p.map_or_else(Vector3::zeros, |p| Vector3::new(p[0], p[1], p[2]));
+    e.set_attr("pos", fmt_nums((p - origin).as_slice()));
 }
 
 /// A body's `pos` (zero when absent or unreadable).

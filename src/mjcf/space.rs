@@ -70,6 +70,14 @@ pub struct Limb {
     /// both ways. 0 or absent: every hinge centred on the direction it was born in.
     #[serde(default)]
     pub one_sided: f64,
+    /// Chance that Add-Node, on a robot with a limb it can cut (a capsule or cylinder written as
+    /// `fromto`), splits one instead of growing a new limb: the limb is cut at 35–65% of its
+    /// length and its far part put on a new hinge with its actuator, so the body keeps its shape
+    /// and mass and gains a knee (a thigh and a shin where there was one stiff leg). A knee grown
+    /// as a new segment at a leg's tip changes the body's shape too, and starts from about half its
+    /// parent's return. 0 or absent: every Add-Node grows a new limb.
+    #[serde(default)]
+    pub split: f64,
     /// Largest angle, in degrees, by which a limb born on another limb's tip turns away from
     /// that limb's axis, drawn uniformly (either way in a planar space, about a random
     /// perpendicular axis otherwise): 90 lets a foot or a bent knee be born, as hand-made
@@ -179,6 +187,9 @@ impl DesignSpace {
         if !(0.0..=1.0).contains(&self.limb.one_sided) {
             return Err(format!("limb.one_sided {} must be a probability in 0..=1", self.limb.one_sided));
         }
+        if !(0.0..=1.0).contains(&self.limb.split) {
+            return Err(format!("limb.split {} must be a probability in 0..=1", self.limb.split));
+        }
         if !(0.0..=180.0).contains(&self.limb.tip_turn_deg) {
             return Err(format!("limb.tip_turn_deg {} must be an angle in 0..=180", self.limb.tip_turn_deg));
         }
@@ -240,6 +251,7 @@ impl DesignSpace {
                 down: 0.0,
                 leg_segments: 1,
                 one_sided: 0.0,
+                split: 0.0,
                 tip_turn_deg: 0.0,
                 geom_attrs: BTreeMap::new(),
                 joint_attrs: BTreeMap::new(),
