@@ -50,6 +50,13 @@ pub struct Mutation {
     pub copied_from: Vec<String>,
 }
 
+impl Mutation {
+    /// An Add-Node that grew the bodies `added` on (or, splitting it, in) `target`.
+    fn grown(target: String, added: Vec<String>) -> Mutation {
+        Mutation { op: Op::AddNode, mirrored: false, target, added, removed: vec![], copied_from: vec![] }
+    }
+}
+
 /// Options of one mutation.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct Request {
@@ -336,14 +343,7 @@ impl Ctx<'_> {
         for a in actuators {
             doc.append(section, a);
         }
-        Ok(Mutation {
-            op: Op::AddNode,
-            mirrored: false,
-            target: self.name_of(parent),
-            added,
-            removed: vec![],
-            copied_from: vec![],
-        })
+        Ok(Mutation::grown(self.name_of(parent), added))
     }
 
     /// The limbs Add-Node can split, with the geom it would cut: bodies other than the root whose
@@ -406,14 +406,7 @@ impl Ctx<'_> {
         for act in actuators {
             doc.append(section, act);
         }
-        Ok(Mutation {
-            op: Op::AddNode,
-            mirrored: false,
-            target: self.name_of(node),
-            added: vec![name],
-            removed: vec![],
-            copied_from: vec![],
-        })
+        Ok(Mutation::grown(self.name_of(node), vec![name]))
     }
 
     /// A chain of `segments` limbs, each born on the last one's tip and continuing it (a leg's
