@@ -396,11 +396,6 @@ impl Ctx<'_> {
         body.children.push(Node::Element(far));
         let limb = self.element(node);
         body.children.extend(beyond_cut(doc, limb, &a, &b, t).into_iter().map(Node::Element));
-        for c in body.children.iter_mut() {
-            if let Node::Element(e) = c {
-                shift_pos(e, &cut);
-            }
-        }
         doc.append(limb, body);
         let section = doc.section("actuator");
         for act in actuators {
@@ -726,25 +721,21 @@ impl Ctx<'_> {
 }
 
 /// The child bodies of `body` past `t` of the way from `a` to `b`, taken out of the document
-/// (their positions still in `body`'s frame).
+/// with their `pos` expressed from the cut (their new parent's place).
 fn beyond_cut(doc: &mut Document, body: ElementId, a: &Vector3<f64>, b: &Vector3<f64>, t: f64) -> Vec<Element> {
-    let axis = b - a;
+    let (axis, cut) = (b - a, a + (b - a) * t);
     let past = |c: &ElementRef| c.tag() == "body" && (body_pos(*c) - a).dot(&axis) > t * axis.norm_squared();
-    let ids: Vec<ElementId> = doc.get(body).elements().into_iter().filter(past).map(|c| c.id()).collect();
-    let trees = ids.iter().map(|&id| doc.extract(id)).collect();
-    ids.into_iter().for_each(|id| doc.remove(id));
+    let moved: Vec<(ElementId, Vector3<f64>)> =
+        doc.get(body).elements().into_iter().filter(past).map(|c| (c.id(), body_pos(c) - cut)).collect();
+    let trees = moved
+        .iter()
+        .map(|&(id, pos)| {
+            doc.set_attr(id, "pos", fmt_nums(pos.as_slice()));
+            doc.extract(id)
+        })
+        .collect();
+    moved.into_iter().for_each(|(id, _)| doc.remove(id));
     trees
-}
-
-/// A moved child body's `pos` expressed from `origin` (the new parent's place); other elements
-/// are left alone.
-fn shift_pos(e: &mut Element, origin: &Vector3<f64>) {
-    if e.tag != "body" {
-        return;
-    }
-    let p = e.attr("pos").and_then(|p| super::view::parse_nums(p).ok()).filter(|p| p.len() >= 3);
-    let p = p.map_or_else(Vector3::zeros, |p| Vector3::new(p[0], p[1], p[2]));
-    e.set_attr("pos", fmt_nums((p - origin).as_slice()));
 }
 
 /// A body's `pos` (zero when absent or unreadable).
