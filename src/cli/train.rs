@@ -53,13 +53,13 @@ pub struct TrainArgs {
 /// PPO settings a command line may override (defaults: the reference implementation's).
 #[derive(Debug, Clone, Default, Args)]
 pub struct PpoArgs {
-    /// Epochs over each batch [default: 10].
+    /// Epochs over each batch [default: 10; in evolve and finetune, the preset's].
     #[arg(long)]
     pub epochs: Option<usize>,
-    /// Samples (env steps) per minibatch [default: 64].
+    /// Samples (env steps) per minibatch [default: 64; in evolve and finetune, the preset's].
     #[arg(long)]
     pub minibatch: Option<usize>,
-    /// Environment steps per PPO update [default: 2000].
+    /// Environment steps per PPO update [default: 2000; in evolve and finetune, the preset's].
     #[arg(long)]
     pub steps_per_update: Option<usize>,
     /// Truncated back-propagation length Γ [default: 4].
