@@ -395,7 +395,7 @@ impl Ctx<'_> {
         body.children.extend(joints.into_iter().map(Node::Element));
         body.children.push(Node::Element(far));
         let limb = self.element(node);
-        body.children.extend(beyond_cut(doc, limb, &a, &b, t).into_iter().map(Node::Element));
+        body.children.extend(beyond_cut(doc, limb, &cut, &(b - a)).into_iter().map(Node::Element));
         doc.append(limb, body);
         let section = doc.section("actuator");
         for act in actuators {
@@ -720,11 +720,10 @@ impl Ctx<'_> {
     }
 }
 
-/// The child bodies of `body` past `t` of the way from `a` to `b`, taken out of the document
-/// with their `pos` expressed from the cut (their new parent's place).
-fn beyond_cut(doc: &mut Document, body: ElementId, a: &Vector3<f64>, b: &Vector3<f64>, t: f64) -> Vec<Element> {
-    let (axis, cut) = (b - a, a + (b - a) * t);
-    let past = |c: &ElementRef| c.tag() == "body" && (body_pos(*c) - a).dot(&axis) > t * axis.norm_squared();
+/// The child bodies of `body` past the point `cut` along `axis`, taken out of the document with
+/// their `pos` expressed from the cut (their new parent's place).
+fn beyond_cut(doc: &mut Document, body: ElementId, cut: &Vector3<f64>, axis: &Vector3<f64>) -> Vec<Element> {
+    let past = |c: &ElementRef| c.tag() == "body" && (body_pos(*c) - cut).dot(axis) > 0.0;
     let moved: Vec<(ElementId, Vector3<f64>)> =
         doc.get(body).elements().into_iter().filter(past).map(|c| (c.id(), body_pos(c) - cut)).collect();
     let trees = moved
