@@ -153,7 +153,9 @@ pub struct SearchArgs {
     /// How C > 1 chains join each generation: mean (their average, so C chains of k updates
     /// move the policy about k updates) or sum (the generation's start plus every chain's change
     /// from it: about C·k updates, what one chain would have moved). 16 copies of our walker
-    /// after 5M steps with 2 chains: 1064 with mean, 1317 with sum (one chain: 1768).
+    /// after 5M steps with 2 chains: 1064 with mean, 1317 with sum (one chain: 1768); from
+    /// scratch the sum's designs were no better (5M: walker 771 against 846, cheetah 1643
+    /// against 1622; fish at 2M 10.3 against 14.7; docs/RESULTS.md).
     #[arg(long, value_enum, default_value_t = ChainMerge::Mean)]
     pub chain_merge: ChainMerge,
     /// Let the surrogate choose the children among all candidates whatever their operator (the
