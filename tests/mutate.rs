@@ -709,3 +709,103 @@ fn a_split_limb_keeps_its_shape_and_mass_and_gains_a_knee_with_a_motor() {
     space.limb.split = 1.5;
     assert!(space.check().unwrap_err().contains("split"), "a chance above 1 is refused");
 }
+
+/// Every attribute of the elements below a body but names, in document order (tags included).
+fn limb_attrs(doc: &Document, body: &str) -> Vec<(String, Vec<(String, String)>)> {
+    let b = body_named(doc, body).unwrap_or_else(|| panic!("no body {body}"));
+    let all = b.descendants().into_iter().skip(1);
+    let unnamed = |e: nge::mjcf::ElementRef| e.attrs().iter().filter(|(k, _)| k != "name").cloned().collect();
+    all.map(|e| (e.tag().to_string(), unnamed(e))).collect()
+}
+
+/// The gears of the walker's motors, by name.
+fn gear(doc: &Document, motor: &str) -> String {
+    let m = doc.section_items("actuator").into_iter().find(|a| a.attr("name") == Some(motor)).unwrap();
+    m.attr("gear").unwrap().to_string()
+}
+
+#[test]
+fn pert_graph_changes_a_mirror_twin_alike_when_the_space_says_so() {
+    // The hand walker's legs are mirror images about y = 0: with `symmetric = 1` every
+    // Pert-Graph on one leg (or a part of it) changes the other alike; with 0 the legs drift apart.
+    let path = root().join("assets/walker.xml");
+    let (hand, mut space) = (load(&path), space_for(&path));
+    let frame_of = |model: &mujoco_rs::prelude::MjModel, name: &str| {
+        sim::stability::body_frames(model)[sim::stability::body_id(model, name).unwrap()]
+    };
+    let (mut twinned, mut apart) = (0, 0);
+    for symmetric in [1.0, 0.0] {
+        space.mutation.symmetric = symmetric;
+        for seed in 0..20u64 {
+            let (p, m) = mutate(&hand, &space, with_op(Op::PertGraph), &mut ChaCha8Rng::seed_from_u64(seed)).unwrap();
+            let model = compiles(&p, "symmetric pert-graph");
+            let same = ["thigh", "leg", "foot"].iter().all(|part| {
+                let (r, l) = (format!("right_{part}"), format!("left_{part}"));
+                let (fr, fl) = (frame_of(&model, &r), frame_of(&model, &l));
+                let mirrored = (fr.0[0] - fl.0[0]).abs() < 1e-9 && (fr.0[1] + fl.0[1]).abs() < 1e-9;
+                let turned = fr.1.iter().zip(&fl.1).all(|(a, b)| (a - b).abs() < 1e-9);
+                mirrored && (fr.0[2] - fl.0[2]).abs() < 1e-9 && turned
+            }) && limb_attrs(&p, "right_thigh") == limb_attrs(&p, "left_thigh");
+            let strong = ["hip", "knee", "ankle"]
+                .iter()
+                .all(|j| gear(&p, &format!("right_{j}")) == gear(&p, &format!("left_{j}")));
+            if symmetric == 1.0 {
+                assert!(m.mirrored, "seed {seed}: every limb of the hand walker has a twin ({})", m.target);
+                assert!(same && strong, "seed {seed}: the legs stay mirror images after {}:\n{}", m.target, p.to_xml());
+                twinned += usize::from(p.to_xml() != hand.to_xml());
+            } else {
+                assert!(!m.mirrored, "seed {seed}: no twin changed with symmetric = 0");
+                apart += usize::from(!(same && strong));
+            }
+        }
+    }
+    assert!(twinned >= 18 && apart >= 18, "changed alike {twinned} of 20, apart {apart} of 20");
+    // An asymmetric robot has no twins: the cheetah's back and front legs stay their own.
+    let path = root().join("assets/cheetah.xml");
+    let (cheetah, mut space) = (load(&path), space_for(&path));
+    space.mutation.symmetric = 1.0;
+    for seed in 0..10u64 {
+        let (p, m) = mutate(&cheetah, &space, with_op(Op::PertGraph), &mut ChaCha8Rng::seed_from_u64(seed)).unwrap();
+        assert!(!m.mirrored, "seed {seed}: the cheetah's {} has no twin", m.target);
+        let other = if m.target.starts_with('b') { "fthigh" } else { "bthigh" };
+        if !m.target.starts_with(other.chars().next().unwrap()) {
+            assert_eq!(limb_attrs(&p, other), limb_attrs(&cheetah, other), "seed {seed}: {other} untouched");
+        }
+    }
+}
+
+#[test]
+fn a_planar_limb_and_its_copy_beside_it_stay_alike_under_a_symmetric_pert_graph() {
+    // A leg grown on the walker template's torso, then its mirrored copy (planar: beside it along
+    // y): Pert-Graph with `symmetric = 1` keeps the copy the leg's, offset along y kept.
+    let template = nge::templates::get("walker").unwrap();
+    let (doc, mut space) = (template.document().unwrap(), template.space().unwrap());
+    space.limb.down = 1.0;
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let (one, grown) = mutate(&doc, &space, with_op(Op::AddNode), &mut rng).unwrap();
+    let req = Request { op: Some(Op::AddGraph), mirror: Some(true), keep_topology: false };
+    let (two, copy) = mutate(&one, &space, req, &mut rng).unwrap();
+    let (leg, twin) = (grown.added[0].clone(), copy.added[0].clone());
+    let offset = |d: &Document| {
+        let (a, b) = (body_nums(d, &leg, "pos").unwrap(), body_nums(d, &twin, "pos").unwrap());
+        Vector3::new(b[0] - a[0], b[1] - a[1], b[2] - a[2])
+    };
+    let beside = offset(&two);
+    assert!(beside.y.abs() > 1e-3 && beside.x.abs() < 1e-12 && beside.z.abs() < 1e-12, "beside along y: {beside:?}");
+    space.mutation.symmetric = 1.0;
+    let mut changed = 0;
+    for seed in 0..12u64 {
+        let (p, m) = mutate(&two, &space, with_op(Op::PertGraph), &mut ChaCha8Rng::seed_from_u64(seed)).unwrap();
+        compiles(&p, "symmetric pert-graph beside");
+        assert!(m.mirrored, "seed {seed}: {} has a twin", m.target);
+        assert_eq!(limb_attrs(&p, &leg), limb_attrs(&p, &twin), "seed {seed}: alike after {}", m.target);
+        assert!((offset(&p) - beside).norm() < 1e-9, "seed {seed}: the copy stays beside: {:?}", offset(&p));
+        changed += usize::from(
+            limb_attrs(&p, &leg) != limb_attrs(&two, &leg)
+                || body_nums(&p, &leg, "pos") != body_nums(&two, &leg, "pos"),
+        );
+    }
+    assert!(changed >= 10, "Pert-Graph changed the pair ({changed} of 12)");
+    space.mutation.symmetric = 1.5;
+    assert!(space.check().unwrap_err().contains("mutation.symmetric"), "a chance above 1 is refused");
+}

@@ -3,8 +3,9 @@
 //! input (`read`), `<include>` resolution, the computed view of defaults and compiler settings
 //! (`view`), writing (quick-xml), one table of what MuJoCo's attributes are (`schema`: numbers,
 //! references, transmissions, mirroring, strength), file references (meshes, textures) resolved as
-//! MuJoCo does, the body graph (nodes name their elements by id), the design space and the four
-//! mutation operators (edits by id).
+//! MuJoCo does, the body graph (nodes name their elements by id), the design space, the four
+//! mutation operators (edits by id) and mirror twins (`twin`: a limb's mirror-image sibling, kept
+//! its image under a symmetric Pert-Graph).
 //!
 //! The module depends on neither MuJoCo nor clap nor torch (its own crate could be cut from it):
 //! MuJoCo compiles what this module writes, in `sim`; the command line lives in `cli`.
@@ -28,6 +29,7 @@ pub mod read;
 pub mod refs;
 pub mod schema;
 pub mod space;
+pub mod twin;
 pub mod validate;
 pub mod view;
 pub mod write;

@@ -12,6 +12,7 @@ use super::graph::{BodyGraph, NodeKind};
 use super::refs::{self, Layout, Names, Removed};
 use super::schema::{self, Mirror};
 use super::space::{Attach, DesignSpace};
+use super::twin;
 use super::view::{View, fmt_num, fmt_nums};
 use nalgebra::{Matrix3, Quaternion, UnitQuaternion, Vector3};
 use rand::Rng;
@@ -37,7 +38,8 @@ pub enum Op {
 pub struct Mutation {
     /// The operator.
     pub op: Op,
-    /// Whether Add-Graph mirrored its copy.
+    /// Whether Add-Graph mirrored its copy, or Pert-Graph changed the limb's mirror twin alike
+    /// ([`super::twin`]).
     pub mirrored: bool,
     /// The body the operator acted on (parent, source or sub-tree root).
     pub target: String,
@@ -613,19 +615,34 @@ impl Ctx<'_> {
     fn pert_graph(&mut self, doc: &mut Document, rng: &mut impl Rng) -> Result<Mutation> {
         let root =
             pick(&self.body_nodes(false), rng).ok_or_else(|| fail("pert-graph", "the robot has no limb to perturb"))?;
+        let twin = self.symmetric_twin(doc, root, rng)?;
         let bodies: Vec<usize> =
             self.body_nodes(false).into_iter().filter(|&b| self.in_subtree(doc, b, root)).collect();
         for b in bodies {
             self.perturb_body(doc, b, rng)?;
         }
+        if let Some(t) = &twin {
+            twin::restore(doc, t)?;
+        }
         Ok(Mutation {
             op: Op::PertGraph,
-            mirrored: false,
+            mirrored: twin.is_some(),
             target: self.name_of(root),
             added: vec![],
             removed: vec![],
             copied_from: vec![],
         })
+    }
+
+    /// The limb's mirror twin, when it has one and the space's `symmetric` draw says to change it
+    /// alike (no draw when `symmetric` is 0, so such runs keep their random stream).
+    fn symmetric_twin(&self, doc: &Document, node: usize, rng: &mut impl Rng) -> Result<Option<twin::Twin>> {
+        let p = self.space.mutation.symmetric;
+        if p <= 0.0 {
+            return Ok(None);
+        }
+        let found = twin::find(doc, self.view, self.graph, self.space, self.element(node))?;
+        Ok(found.filter(|_| rng.random::<f64>() < p))
     }
 
     fn perturb_body(&mut self, doc: &mut Document, node: usize, rng: &mut impl Rng) -> Result<()> {
@@ -844,7 +861,7 @@ fn duplicate_actuators(doc: &mut Document, renames: &Renames, names: &mut Names)
 }
 
 /// Reflection matrix about the plane through the origin with unit normal `n`.
-fn reflection(n: &Vector3<f64>) -> Matrix3<f64> {
+pub(super) fn reflection(n: &Vector3<f64>) -> Matrix3<f64> {
     Matrix3::identity() - 2.0 * n * n.transpose()
 }
 
@@ -873,7 +890,7 @@ fn mirror_subtree(doc: &mut Document, copy: ElementId, view: &View, n: &Vector3<
 }
 
 /// The attribute edits that mirror one element (`None`: remove the attribute).
-fn mirror_element(
+pub(super) fn mirror_element(
     o: ElementRef,
     view: &View,
     m: &Matrix3<f64>,

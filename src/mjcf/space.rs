@@ -127,11 +127,24 @@ pub struct MutationMix {
     pub mirror: f64,
     /// Relative standard deviation of Pert-Graph's noise.
     pub pert_sigma: f64,
+    /// Probability that Pert-Graph, on a limb with a mirror twin (a sibling that is its exact
+    /// mirror image, as a hand biped's legs or an Add-Graph mirrored copy), changes the twin
+    /// alike, so that a symmetric robot stays symmetric (0: each limb on its own, the paper's).
+    #[serde(default)]
+    pub symmetric: f64,
 }
 
 impl Default for MutationMix {
     fn default() -> Self {
-        MutationMix { add_node: 0.1, add_graph: 0.1, del_graph: 0.2, pert_graph: 0.6, mirror: 0.5, pert_sigma: 0.1 }
+        MutationMix {
+            add_node: 0.1,
+            add_graph: 0.1,
+            del_graph: 0.2,
+            pert_graph: 0.6,
+            mirror: 0.5,
+            pert_sigma: 0.1,
+            symmetric: 0.0,
+        }
     }
 }
 
@@ -181,14 +194,14 @@ impl DesignSpace {
         if let Some(k) = self.bounds.kp {
             ordered("kp", k)?;
         }
-        if !(0.0..=1.0).contains(&self.limb.down) {
-            return Err(format!("limb.down {} must be a probability in 0..=1", self.limb.down));
-        }
-        if !(0.0..=1.0).contains(&self.limb.one_sided) {
-            return Err(format!("limb.one_sided {} must be a probability in 0..=1", self.limb.one_sided));
-        }
-        if !(0.0..=1.0).contains(&self.limb.split) {
-            return Err(format!("limb.split {} must be a probability in 0..=1", self.limb.split));
+        let chances = [
+            ("limb.down", self.limb.down),
+            ("limb.one_sided", self.limb.one_sided),
+            ("limb.split", self.limb.split),
+            ("mutation.symmetric", self.mutation.symmetric),
+        ];
+        if let Some((name, p)) = chances.into_iter().find(|(_, p)| !(0.0..=1.0).contains(p)) {
+            return Err(format!("{name} {p} must be a probability in 0..=1"));
         }
         if !(0.0..=180.0).contains(&self.limb.tip_turn_deg) {
             return Err(format!("limb.tip_turn_deg {} must be an angle in 0..=180", self.limb.tip_turn_deg));
