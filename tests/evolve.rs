@@ -376,6 +376,24 @@ fn finetune_keep_start_keeps_the_users_robot_in_every_generation() {
 }
 
 #[test]
+fn pert_sigma_replaces_the_design_spaces_and_a_bad_one_is_a_usage_error() {
+    let dir = tempdir();
+    let out = small_finetune(dir.path(), "sigma", &["--pert-sigma", "0.05"]);
+    let space = std::fs::read_to_string(out.join("design.toml")).unwrap();
+    assert!(space.contains("pert_sigma = 0.05\n"), "the run keeps the σ it searched with: {space}");
+    for bad in ["nan", "-0.1", "3"] {
+        let o = nge()
+            .args(["finetune", assets()[2].to_str().unwrap(), "--task", "cheetah", &format!("--pert-sigma={bad}")])
+            .args(["--out", dir.path().join(format!("bad{bad}")).to_str().unwrap()])
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "--pert-sigma {bad}: {err}");
+        assert!(err.contains("--pert-sigma") && err.contains("pert_sigma"), "{err}");
+    }
+}
+
+#[test]
 fn the_surrogate_learns_to_rank_graphs_by_a_function_of_their_shape() {
     tch::manual_seed(0);
     let tpl = nge::templates::get("fish").unwrap();

@@ -352,6 +352,10 @@ pub struct EvolveArgs {
     /// [default: the task's template's].
     #[arg(long)]
     pub space: Option<PathBuf>,
+    /// Pert-Graph's relative σ, replacing the design space's `pert_sigma` (0.1 in the templates)
+    /// [default: the space's].
+    #[arg(long)]
+    pub pert_sigma: Option<f64>,
     /// Search settings.
     #[command(flatten)]
     pub search: SearchArgs,
@@ -382,6 +386,10 @@ pub struct FinetuneArgs {
     /// Design space TOML [default: the task's template's, else inferred from the robot].
     #[arg(long)]
     pub space: Option<PathBuf>,
+    /// Pert-Graph's relative σ, replacing the design space's `pert_sigma` (0.1 in the templates
+    /// and in an inferred space) [default: the space's].
+    #[arg(long)]
+    pub pert_sigma: Option<f64>,
     /// Search settings.
     #[command(flatten)]
     pub search: SearchArgs,
@@ -502,6 +510,7 @@ pub fn run_evolve(a: EvolveArgs) -> Result<i32> {
         Some(p) => DesignSpace::load(p)?,
         None => tpl.space()?,
     };
+    let space = with_sigma(space, a.pert_sigma)?;
     let evo = Evolution::create(dir, cfg, space, tpl.document()?, false)?;
     drive(evo, &a.search)
 }
@@ -525,9 +534,19 @@ pub fn run_finetune(a: FinetuneArgs) -> Result<i32> {
             DesignSpace::infer(&doc, &view, &BodyGraph::build(&doc, &view)?)?
         }
     };
+    let space = with_sigma(space, a.pert_sigma)?;
     let cfg = RunConfig { keep_start: a.keep_start, ..a.search.config(task, 0, 1, a.keep_topology)? };
     let evo = Evolution::create(dir, cfg, space, doc, true)?;
     drive(evo, &a.search)
+}
+
+/// The design space with Pert-Graph's σ from `--pert-sigma`, when given, checked.
+fn with_sigma(mut space: DesignSpace, sigma: Option<f64>) -> Result<DesignSpace> {
+    if let Some(s) = sigma {
+        space.mutation.pert_sigma = s;
+        space.check().map_err(|m| super::Usage(format!("--pert-sigma {s}: {m}")))?;
+    }
+    Ok(space)
 }
 
 fn resume(dir: RunDir, a: &SearchArgs, task: &str) -> Result<i32> {

@@ -176,7 +176,7 @@ impl DesignSpace {
         Ok(space)
     }
 
-    /// Checks that bounds are ordered and positive.
+    /// Checks that bounds are ordered and positive, chances are probabilities and σ is in 0..=1.
     pub fn check(&self) -> std::result::Result<(), String> {
         let ordered = |name: &str, b: [f64; 2]| {
             if b[0].is_finite() && b[1].is_finite() && 0.0 < b[0] && b[0] <= b[1] {
@@ -198,10 +198,14 @@ impl DesignSpace {
             ("limb.down", self.limb.down),
             ("limb.one_sided", self.limb.one_sided),
             ("limb.split", self.limb.split),
+            ("mutation.mirror", self.mutation.mirror),
             ("mutation.symmetric", self.mutation.symmetric),
         ];
         if let Some((name, p)) = chances.into_iter().find(|(_, p)| !(0.0..=1.0).contains(p)) {
             return Err(format!("{name} {p} must be a probability in 0..=1"));
+        }
+        if !(0.0..=1.0).contains(&self.mutation.pert_sigma) {
+            return Err(format!("mutation.pert_sigma {} must be in 0..=1", self.mutation.pert_sigma));
         }
         if !(0.0..=180.0).contains(&self.limb.tip_turn_deg) {
             return Err(format!("limb.tip_turn_deg {} must be an angle in 0..=180", self.limb.tip_turn_deg));
