@@ -20,7 +20,8 @@ pub enum Preset {
     /// The settings that measured best on this machine (docs/BENCHMARKS.md): the graph
     /// hypernetwork, 16 species of 4 environments, 250-step episodes, one PPO update of 2000
     /// steps (minibatch 512, 4 epochs) per species and generation, nge's species sharing one
-    /// policy along 2 chains, and half the budget kept for training the best design at the end.
+    /// policy along 2 chains, half the budget kept for training the best design at the end, and
+    /// fine-tuning in a template's or an inferred space with Pert-Graph's σ 0.05 (half theirs).
     Fast,
     /// The reference implementation's: NerveNet++, 64 species of 8 environments, 1000-step
     /// episodes, 16000 steps per species and generation in updates of 2000 (minibatch 64, 10
@@ -40,6 +41,9 @@ struct PresetValues {
     final_candidates: usize,
     fitness_episodes: usize,
     shared_chains: usize,
+    /// Pert-Graph's σ of a fine-tuning in a template's or an inferred space (`None`: the
+    /// space's).
+    finetune_pert_sigma: Option<f64>,
 }
 
 impl Preset {
@@ -56,6 +60,7 @@ impl Preset {
                 final_candidates: 1,
                 fitness_episodes: 0,
                 shared_chains: 2,
+                finetune_pert_sigma: Some(0.05),
             },
             Preset::Reference => PresetValues {
                 population: 64,
@@ -68,6 +73,7 @@ impl Preset {
                 final_candidates: 1,
                 fitness_episodes: 0,
                 shared_chains: 0,
+                finetune_pert_sigma: None,
             },
         }
     }
@@ -387,7 +393,9 @@ pub struct FinetuneArgs {
     #[arg(long)]
     pub space: Option<PathBuf>,
     /// Pert-Graph's relative σ, replacing the design space's `pert_sigma` (0.1 in the templates
-    /// and in an inferred space) [default: the space's].
+    /// and in an inferred space). Measured at 5M steps, 3 seeds, against the hand design trained
+    /// alone: the walker 1657 ± 188 with 0.05 against 1427 ± 158 with 0.1 (alone 1510 ± 125),
+    /// docs/RESULTS.md [default: with --space, the space's; else the preset's, 0.05 / the space's]
     #[arg(long)]
     pub pert_sigma: Option<f64>,
     /// Search settings.
@@ -534,7 +542,8 @@ pub fn run_finetune(a: FinetuneArgs) -> Result<i32> {
             DesignSpace::infer(&doc, &view, &BodyGraph::build(&doc, &view)?)?
         }
     };
-    let space = with_sigma(space, a.pert_sigma)?;
+    let preset_sigma = a.space.is_none().then_some(a.search.preset.values().finetune_pert_sigma).flatten();
+    let space = with_sigma(space, a.pert_sigma.or(preset_sigma))?;
     let cfg = RunConfig { keep_start: a.keep_start, ..a.search.config(task, 0, 1, a.keep_topology)? };
     let evo = Evolution::create(dir, cfg, space, doc, true)?;
     drive(evo, &a.search)
