@@ -378,11 +378,10 @@ fn finetune_keep_start_keeps_the_users_robot_in_every_generation() {
 #[test]
 fn pert_sigma_replaces_the_design_spaces_fine_tuning_defaults_to_half_and_a_bad_one_is_a_usage_error() {
     let dir = tempdir();
-    let out = small_finetune(dir.path(), "sigma", &["--pert-sigma", "0.05"]);
-    let space = std::fs::read_to_string(out.join("design.toml")).unwrap();
+    let space_of = |out: &Path| std::fs::read_to_string(out.join("design.toml")).unwrap();
+    let space = space_of(&small_finetune(dir.path(), "sigma", &["--pert-sigma", "0.05"]));
     assert!(space.contains("pert_sigma = 0.05\n"), "the run keeps the σ it searched with: {space}");
     // The fast preset fine-tunes in the template's space with σ 0.05; a space given keeps its own.
-    let space_of = |out: &Path| std::fs::read_to_string(out.join("design.toml")).unwrap();
     assert!(space_of(&small_finetune(dir.path(), "default", &[])).contains("pert_sigma = 0.05\n"));
     let template = root().join("mjcf_templates/cheetah/design.toml");
     let own = small_finetune(dir.path(), "own", &["--space", template.to_str().unwrap()]);

@@ -542,7 +542,7 @@ pub fn run_finetune(a: FinetuneArgs) -> Result<i32> {
             DesignSpace::infer(&doc, &view, &BodyGraph::build(&doc, &view)?)?
         }
     };
-    let preset_sigma = a.space.is_none().then_some(a.search.preset.values().finetune_pert_sigma).flatten();
+    let preset_sigma = a.search.preset.values().finetune_pert_sigma.filter(|_| a.space.is_none());
     let space = with_sigma(space, a.pert_sigma.or(preset_sigma))?;
     let cfg = RunConfig { keep_start: a.keep_start, ..a.search.config(task, 0, 1, a.keep_topology)? };
     let evo = Evolution::create(dir, cfg, space, doc, true)?;

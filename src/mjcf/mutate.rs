@@ -622,7 +622,7 @@ impl Ctx<'_> {
             self.perturb_body(doc, b, rng)?;
         }
         if let Some(t) = &twin {
-            twin::restore(doc, t)?;
+            twin::restore(doc, self.view, t)?;
         }
         Ok(Mutation {
             op: Op::PertGraph,

@@ -23,15 +23,14 @@ enum Relation {
     Beside(Vector3<f64>),
 }
 
-/// A limb's twin: the elements of the limb's sub-tree paired with the twin's, and which pair (if
-/// any) is the top of the mirrored pair of sub-trees, where a beside twin's offset applies.
+/// A limb's twin: the elements of the limb's sub-tree paired with the twin's (the limb's body
+/// first), and whether that first pair is the top of the twinned sub-trees, where a beside twin's
+/// offset applies.
 #[derive(Debug)]
 pub struct Twin {
     pairs: Vec<(ElementId, ElementId)>,
     relation: Relation,
-    top: Option<ElementId>,
-    /// The twin body of the limb itself.
-    pub body: ElementId,
+    top: bool,
 }
 
 /// The twin of the limb at `body`: found at the nearest ancestor (or the limb itself) below the
@@ -53,10 +52,8 @@ pub fn find(
         for s in parent.elements().into_iter().filter(|s| s.tag() == "body" && s.id() != a.id()) {
             let Some(pairs) = pair_trees(a, s) else { continue };
             let Some(relation) = relation(doc, view, &pairs, &n, space.limb.planar)? else { continue };
-            let top = (a.id() == body).then_some(a.id());
-            let pairs: Vec<_> = pairs.into_iter().filter(|&(o, _)| doc.get(o).is_within(body)).collect();
-            let twin_body = pairs[0].1;
-            return Ok(Some(Twin { pairs, relation, top, body: twin_body }));
+            let pairs = pairs.into_iter().filter(|&(o, _)| doc.get(o).is_within(body)).collect();
+            return Ok(Some(Twin { pairs, relation, top: a.id() == body }));
         }
         a = parent;
     }
@@ -64,16 +61,17 @@ pub fn find(
 }
 
 /// Makes the twin the mirror image (or beside copy) of its limb again, as the limb now is, and its
-/// actuators as strong as the limb's.
-pub fn restore(doc: &mut Document, twin: &Twin) -> Result<()> {
-    let view = View::new(doc)?;
+/// actuators as strong as the limb's. `view` may be the document's from before the change: it
+/// holds only the compiler settings and default classes, which Pert-Graph does not touch.
+pub fn restore(doc: &mut Document, view: &View, twin: &Twin) -> Result<()> {
     let mut edits = Vec::new();
-    for &(o, t) in &twin.pairs {
-        let mut attrs = expected(doc.get(o), &view, &twin.relation)?;
-        if let (Some(top), Relation::Beside(offset)) = (twin.top, twin.relation)
-            && top == o
+    for (i, &(o, t)) in twin.pairs.iter().enumerate() {
+        let mut attrs = expected(doc.get(o), view, &twin.relation)?;
+        if let Relation::Beside(offset) = twin.relation
+            && twin.top
+            && i == 0
         {
-            let pos = vec3(view.nums(doc.get(o), "pos")?.unwrap_or_default()) + offset;
+            let pos = pos_of(view, doc.get(o))? + offset;
             set(&mut attrs, "pos", Some(fmt_nums(pos.as_slice())));
         }
         edits.push((t, attrs));
@@ -117,30 +115,24 @@ fn relation(
         return Ok(None);
     }
     let mirror = Relation::Mirror(*n);
-    if matches(doc, view, pairs, &mirror, None)? {
+    if matches(doc, view, pairs, &mirror)? {
         return Ok(Some(mirror));
     }
-    let (o, t) = (doc.get(pairs[0].0), doc.get(pairs[0].1));
-    let offset = vec3(view.nums(t, "pos")?.unwrap_or_default()) - vec3(view.nums(o, "pos")?.unwrap_or_default());
+    let offset = pos_of(view, doc.get(pairs[0].1))? - pos_of(view, doc.get(pairs[0].0))?;
     let along_normal = offset.norm() > 1e-9 && offset.cross(n).norm() < 1e-6 * offset.norm().max(1.0);
     let beside = Relation::Beside(offset);
-    Ok((planar && along_normal && matches(doc, view, pairs, &beside, Some(pairs[0].0))?).then_some(beside))
+    Ok((planar && along_normal && matches(doc, view, pairs, &beside)?).then_some(beside))
 }
 
 /// Whether every twin element reads as its limb element would under `relation` (names aside; the
-/// top body's `pos` aside for a beside twin).
-fn matches(
-    doc: &Document,
-    view: &View,
-    pairs: &[(ElementId, ElementId)],
-    relation: &Relation,
-    skip_pos_of: Option<ElementId>,
-) -> Result<bool> {
-    for &(o, t) in pairs {
+/// first pair's `pos` aside for a beside twin, which differs by the offset).
+fn matches(doc: &Document, view: &View, pairs: &[(ElementId, ElementId)], relation: &Relation) -> Result<bool> {
+    let beside = matches!(relation, Relation::Beside(_));
+    for (i, &(o, t)) in pairs.iter().enumerate() {
         let (oe, te) = (doc.get(o), doc.get(t));
         let want = expected(oe, view, relation)?;
         let keys = want.iter().map(|(k, _)| k.as_str()).chain(te.attrs().iter().map(|(k, _)| k.as_str()));
-        for k in keys.filter(|&k| k != "name" && !(Some(o) == skip_pos_of && k == "pos")) {
+        for k in keys.filter(|&k| k != "name" && !(beside && i == 0 && k == "pos")) {
             let w = want.iter().find(|(a, _)| a == k).map(|(_, v)| v.as_str()).or_else(|| view.get(oe, k));
             if !same_value(w, view.get(te, k)) {
                 return Ok(false);
@@ -184,8 +176,9 @@ fn same_value(a: Option<&str>, b: Option<&str>) -> bool {
     }
 }
 
-fn vec3(v: Vec<f64>) -> Vector3<f64> {
-    Vector3::new(v.first().copied().unwrap_or(0.0), v.get(1).copied().unwrap_or(0.0), v.get(2).copied().unwrap_or(0.0))
+/// An element's `pos` (resolved; zero when absent).
+fn pos_of(view: &View, e: ElementRef) -> Result<Vector3<f64>> {
+    Ok(Vector3::from(view.vec(e, "pos", [0.0; 3])?))
 }
 
 /// The joint names paired between the limb and its twin.
