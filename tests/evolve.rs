@@ -799,6 +799,29 @@ fn age_fitness_selection_counts_growth_age_and_keeps_what_no_younger_growth_beat
 }
 
 #[test]
+fn random_graphs_start_at_the_design_spaces_least_bodies_and_deletions_stop_there() {
+    // The fish's space with at least 4 bodies: the first population grows to 4 (one growth is all
+    // `--initial-limbs 1` asks for), and no later deletion takes a species below it.
+    let dir = tempdir();
+    let fish = nge::templates::get("fish").unwrap().design;
+    let least = fish.replace("min_bodies = 1", "min_bodies = 4");
+    assert_ne!(least, fish, "the fish's space names its least bodies");
+    let space = write(dir.path(), "least.toml", &least);
+    let args = ["--generations", "4", "--initial-mutations", "3", "--space", space.to_str().unwrap()];
+    ok(&mut evolve(dir.path(), "run", &args));
+    let run = dir.path().join("run");
+    let gens = generations(&run);
+    assert_eq!(gens.len(), 4);
+    for g in gens {
+        for s in &g.species {
+            let xml = run.join("generations").join(g.generation.to_string()).join(&s.id).join("species.xml");
+            let bodies = std::fs::read_to_string(xml).unwrap().matches("<body").count();
+            assert!(bodies >= 4, "generation {}: {} has {bodies} bodies", g.generation, s.id);
+        }
+    }
+}
+
+#[test]
 fn evolve_takes_a_design_space_of_its_own_and_keeps_it_in_the_run() {
     // The fish's space, with at most 2 bodies: every species of the search stays within it.
     let dir = tempdir();

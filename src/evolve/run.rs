@@ -9,7 +9,7 @@ use super::error::{EvolveError, file_error, lost_job};
 use super::job::{Executor, Job, JobResult, Scoring};
 use super::rundir::{BestEval, GenerationRecord, Lineage, RunDir, SpeciesRecord, save};
 use super::surrogate::Surrogate;
-use crate::mjcf::mutate::Mutation;
+use crate::mjcf::mutate::{Mutation, body_count};
 use crate::mjcf::{BodyGraph, DesignSpace, Document, Op, Request, View};
 use crate::policy::GraphTensors;
 use crate::policy::gnn::Aggregation;
@@ -226,21 +226,42 @@ impl Evolution {
     }
 
     /// A random graph of the template: a limb on its root, up to `initial_limbs − 1` more growths
-    /// (add-node or add-graph, as long as one fits), then up to `initial_mutations − 1` random
-    /// mutations.
+    /// (add-node or add-graph, as long as one fits), more growths while it has fewer bodies than
+    /// the design space's `min_bodies`, then up to `initial_mutations − 1` random mutations.
     fn random_graph(&self, rng: &mut ChaCha8Rng) -> Result<Document, EvolveError> {
         let first = Request { op: Some(Op::AddNode), ..Default::default() };
         let (mut doc, _) = self.mutate(&self.start, first, rng)?;
         let more = if self.cfg.initial_limbs > 1 { rng.random_range(0..self.cfg.initial_limbs) } else { 0 };
         for _ in 0..more {
-            let op = if rng.random_bool(0.5) { Op::AddNode } else { Op::AddGraph };
-            match self.mutate(&doc, Request { op: Some(op), ..Default::default() }, rng) {
-                Ok((grown, _)) => doc = grown,
+            match self.grow(&doc, rng) {
+                Ok(grown) => doc = grown,
                 Err(_) => break,
             }
         }
+        let doc = self.grow_to_minimum(doc, rng)?;
         let extra = rng.random_range(0..self.cfg.initial_mutations.max(1));
         let (doc, _) = mutate_chain_plausibly(&doc, &self.space, Request::default(), extra, &self.cfg.task, rng)?;
+        Ok(doc)
+    }
+
+    /// `doc` with one more limb or copied sub-tree (Add-Node or Add-Graph, even odds).
+    fn grow(&self, doc: &Document, rng: &mut ChaCha8Rng) -> Result<Document, EvolveError> {
+        let op = if rng.random_bool(0.5) { Op::AddNode } else { Op::AddGraph };
+        Ok(self.mutate(doc, Request { op: Some(op), ..Default::default() }, rng)?.0)
+    }
+
+    /// `doc` grown until it has the design space's `min_bodies` (Del-Graph never goes below it, so
+    /// a space with a floor on complexity gets random graphs that start on it). A space whose
+    /// minimum is 1 draws nothing. Gives up after a bounded number of failed growths and keeps
+    /// the graph it has.
+    fn grow_to_minimum(&self, mut doc: Document, rng: &mut ChaCha8Rng) -> Result<Document, EvolveError> {
+        let mut failures = 0;
+        while body_count(&doc)? < self.space.min_bodies && failures < 4 * self.space.min_bodies {
+            match self.grow(&doc, rng) {
+                Ok(grown) => doc = grown,
+                Err(_) => failures += 1,
+            }
+        }
         Ok(doc)
     }
 

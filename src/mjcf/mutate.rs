@@ -115,6 +115,15 @@ fn apply(
     Ok((doc, m))
 }
 
+/// The number of bodies of a robot's body graph (its root and limbs; the world's own bodies, such
+/// as a floor, do not count), as Del-Graph and Add-Graph count them against the design space's
+/// `min_bodies` / `max_bodies`.
+pub fn body_count(doc: &Document) -> Result<usize> {
+    let flat = doc.flattened();
+    let view = View::new(&flat)?;
+    Ok(BodyGraph::build(&flat, &view)?.body_count())
+}
+
 /// The robot with its root body raised by `dz` (world z; the root's `pos` is in the world
 /// frame): how a longer leg that would dig into the floor instead lifts the robot onto it.
 pub fn raise_root(doc: &Document, dz: f64) -> Result<Document> {
