@@ -358,7 +358,9 @@ pub struct EvolveArgs {
     /// [default: the task's template's].
     #[arg(long)]
     pub space: Option<PathBuf>,
-    /// Pert-Graph's relative σ, replacing the design space's `pert_sigma` (0.1 in the templates)
+    /// Pert-Graph's relative σ, replacing the design space's `pert_sigma` (0.1 in the templates).
+    /// From scratch at 5M steps, 3 seeds, 0.05 gave the walker 982 ± 124 against 846 ± 71 and the
+    /// cheetah 1318 ± 474 against 1622 ± 223, so the search keeps the space's (docs/RESULTS.md)
     /// [default: the space's].
     #[arg(long)]
     pub pert_sigma: Option<f64>,
