@@ -803,44 +803,47 @@ fn random_graphs_start_at_the_design_spaces_least_bodies_and_deletions_stop_ther
     // The fish's space with at least 4 bodies: the first population grows to 4 (one growth is all
     // `--initial-limbs 1` asks for), and no later deletion takes a species below it.
     let dir = tempdir();
-    let fish = nge::templates::get("fish").unwrap().design;
-    let least = fish.replace("min_bodies = 1", "min_bodies = 4");
-    assert_ne!(least, fish, "the fish's space names its least bodies");
-    let space = write(dir.path(), "least.toml", &least);
+    let space = fish_space_with(dir.path(), "min_bodies = 1", "min_bodies = 4");
     let args = ["--generations", "4", "--initial-mutations", "3", "--space", space.to_str().unwrap()];
     ok(&mut evolve(dir.path(), "run", &args));
-    let run = dir.path().join("run");
-    let gens = generations(&run);
-    assert_eq!(gens.len(), 4);
-    for g in gens {
-        for s in &g.species {
+    let bodies = species_bodies(&dir.path().join("run"));
+    assert_eq!(bodies.iter().map(|b| b.0).max(), Some(3), "4 generations");
+    for (g, id, n) in bodies {
+        assert!(n >= 4, "generation {g}: {id} has {n} bodies");
+    }
+}
+
+/// The fish template's design space with one setting's line replaced, written into `dir`.
+fn fish_space_with(dir: &Path, line: &str, by: &str) -> PathBuf {
+    let fish = nge::templates::get("fish").unwrap().design;
+    let changed = fish.replace(line, by);
+    assert_ne!(changed, fish, "the fish's space has the line {line}");
+    write(dir, "space.toml", &changed)
+}
+
+/// Every species of a run's generations with its body count: (generation, id, bodies).
+fn species_bodies(run: &Path) -> Vec<(usize, String, usize)> {
+    let mut out = Vec::new();
+    for g in generations(run) {
+        for s in g.species {
             let xml = run.join("generations").join(g.generation.to_string()).join(&s.id).join("species.xml");
-            let bodies = std::fs::read_to_string(xml).unwrap().matches("<body").count();
-            assert!(bodies >= 4, "generation {}: {} has {bodies} bodies", g.generation, s.id);
+            out.push((g.generation, s.id, std::fs::read_to_string(xml).unwrap().matches("<body").count()));
         }
     }
+    out
 }
 
 #[test]
 fn evolve_takes_a_design_space_of_its_own_and_keeps_it_in_the_run() {
     // The fish's space, with at most 2 bodies: every species of the search stays within it.
     let dir = tempdir();
-    let fish = nge::templates::get("fish").unwrap().design;
-    let small = fish.replace("max_bodies = 10", "max_bodies = 2");
-    assert_ne!(small, fish, "the fish's space names its most bodies");
-    let space = write(dir.path(), "small.toml", &small);
+    let space = fish_space_with(dir.path(), "max_bodies = 10", "max_bodies = 2");
     ok(&mut evolve(dir.path(), "run", &["--generations", "3", "--space", space.to_str().unwrap()]));
     let run = dir.path().join("run");
     let kept = std::fs::read_to_string(run.join("design.toml")).unwrap();
     assert!(kept.contains("max_bodies = 2"), "{kept}");
-    for g in generations(&run) {
-        for s in &g.species {
-            let xml = std::fs::read_to_string(
-                run.join("generations").join(g.generation.to_string()).join(&s.id).join("species.xml"),
-            );
-            let bodies = xml.unwrap().matches("<body").count();
-            assert!(bodies <= 2, "{} has {bodies} bodies", s.id);
-        }
+    for (g, id, n) in species_bodies(&run) {
+        assert!(n <= 2, "generation {g}: {id} has {n} bodies");
     }
     let bad = write(dir.path(), "bad.toml", "max_bodies = \"many\"\n");
     let o = evolve(dir.path(), "bad", &["--generations", "1", "--space", bad.to_str().unwrap()]).output().unwrap();
