@@ -345,10 +345,15 @@ fn finetune_starts_from_the_users_robot_and_keep_topology_only_perturbs() {
 /// A 5-generation fine-tuning of the cheetah asset into `dir/out`: 3 species, two of them
 /// eliminated each generation, 50-step episodes.
 fn small_finetune(dir: &Path, out: &str, extra: &[&str]) -> PathBuf {
+    small_finetune_of(dir, &assets()[2], "cheetah", out, extra)
+}
+
+/// A small fine-tuning of `robot` on `task` in `dir/out`.
+fn small_finetune_of(dir: &Path, robot: &Path, task: &str, out: &str, extra: &[&str]) -> PathBuf {
     let short = write(dir, "short.toml", "episode_steps = 50\n");
     let run = dir.join(out);
     ok(nge()
-        .args(["finetune", assets()[2].to_str().unwrap(), "--task", "cheetah", "--population", "3"])
+        .args(["finetune", robot.to_str().unwrap(), "--task", task, "--population", "3"])
         .args(["--eliminate", "0.67", "--envs", "2", "--steps-per-generation", "100", "--generations", "5"])
         .args(["--epochs", "1", "--final-fraction", "0", "--task-config", short.to_str().unwrap()])
         .args(["--out", run.to_str().unwrap()])
@@ -373,6 +378,37 @@ fn finetune_keep_start_keeps_the_users_robot_in_every_generation() {
     assert!(std::fs::read_to_string(free.join("run.toml")).unwrap().contains("keep_start = false"));
     let kept = generations(&free).iter().filter(|r| r.species.iter().any(|s| s.id == start.id)).count();
     assert!(kept < 5, "the start is not kept without --keep-start: in {kept} of 5 generations");
+}
+
+#[test]
+fn a_spaces_finetune_sigma_replaces_the_fast_presets_and_a_bad_one_is_refused() {
+    let dir = tempdir();
+    let sigma_of = |out: &Path| {
+        let space = std::fs::read_to_string(out.join("design.toml")).unwrap();
+        let line = space.lines().find(|l| l.starts_with("pert_sigma = ")).map(str::to_owned);
+        line.unwrap_or_else(|| panic!("no pert_sigma in {space}"))
+    };
+    // The fish template fine-tunes with its own 0.1, not the fast preset's 0.05.
+    let fish = small_finetune_of(dir.path(), &assets()[0], "fish", "fish", &[]);
+    assert_eq!(sigma_of(&fish), "pert_sigma = 0.1");
+    let given = small_finetune_of(dir.path(), &assets()[0], "fish", "fish-given", &["--pert-sigma", "0.05"]);
+    assert_eq!(sigma_of(&given), "pert_sigma = 0.05", "--pert-sigma overrides the space's");
+    // A space given with its own finetune_pert_sigma: used under the fast preset, not the reference.
+    let cheetah = std::fs::read_to_string(root().join("mjcf_templates/cheetah/design.toml")).unwrap();
+    let with = |v: &str| cheetah.replace("[mutation]\n", &format!("[mutation]\nfinetune_pert_sigma = {v}\n"));
+    let space = write(dir.path(), "ft02.toml", &with("0.2"));
+    let own = small_finetune(dir.path(), "own", &["--space", space.to_str().unwrap()]);
+    assert_eq!(sigma_of(&own), "pert_sigma = 0.2");
+    let reference = small_finetune(dir.path(), "ref", &["--space", space.to_str().unwrap(), "--preset", "reference"]);
+    assert_eq!(sigma_of(&reference), "pert_sigma = 0.1", "the reference preset keeps the space's pert_sigma");
+    let bad = write(dir.path(), "ft3.toml", &with("3.0"));
+    let o = nge()
+        .args(["finetune", assets()[2].to_str().unwrap(), "--task", "cheetah", "--space", bad.to_str().unwrap()])
+        .args(["--out", dir.path().join("bad").to_str().unwrap()])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("finetune_pert_sigma 3 must be in 0..=1"), "{err}");
 }
 
 #[test]

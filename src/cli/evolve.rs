@@ -396,8 +396,10 @@ pub struct FinetuneArgs {
     pub space: Option<PathBuf>,
     /// Pert-Graph's relative σ, replacing the design space's `pert_sigma` (0.1 in the templates
     /// and in an inferred space). Measured at 5M steps, 3 seeds, against the hand design trained
-    /// alone: the walker 1657 ± 188 with 0.05 against 1427 ± 158 with 0.1 (alone 1510 ± 125),
-    /// docs/RESULTS.md [default: with --space, the space's; else the preset's, 0.05 / the space's]
+    /// alone: the walker 1657 ± 188 with 0.05 against 1427 ± 158 with 0.1 (alone 1510 ± 125), the
+    /// fish 11.78 ± 0.87 with 0.05 against 14.82 ± 2.52 with 0.1 (alone 7.37), docs/RESULTS.md
+    /// [default: the space's `finetune_pert_sigma` (the fish template's: 0.1); else, with
+    /// --space, the space's `pert_sigma`; else the preset's (fast 0.05, reference the space's)]
     #[arg(long)]
     pub pert_sigma: Option<f64>,
     /// Search settings.
@@ -544,11 +546,19 @@ pub fn run_finetune(a: FinetuneArgs) -> Result<i32> {
             DesignSpace::infer(&doc, &view, &BodyGraph::build(&doc, &view)?)?
         }
     };
-    let preset_sigma = a.search.preset.values().finetune_pert_sigma.filter(|_| a.space.is_none());
+    let preset_sigma = finetune_sigma(&space, a.search.preset, a.space.is_some());
     let space = with_sigma(space, a.pert_sigma.or(preset_sigma))?;
     let cfg = RunConfig { keep_start: a.keep_start, ..a.search.config(task, 0, 1, a.keep_topology)? };
     let evo = Evolution::create(dir, cfg, space, doc, true)?;
     drive(evo, &a.search)
+}
+
+/// Pert-Graph's σ of a fine-tuning without `--pert-sigma`: under a preset that sets one, the
+/// space's `finetune_pert_sigma`, else the preset's unless the space was given (`None`: the
+/// space's `pert_sigma`).
+fn finetune_sigma(space: &DesignSpace, preset: Preset, given: bool) -> Option<f64> {
+    let preset = preset.values().finetune_pert_sigma?;
+    space.mutation.finetune_pert_sigma.or((!given).then_some(preset))
 }
 
 /// The design space with Pert-Graph's σ from `--pert-sigma`, when given, checked.

@@ -127,6 +127,11 @@ pub struct MutationMix {
     pub mirror: f64,
     /// Relative standard deviation of Pert-Graph's noise.
     pub pert_sigma: f64,
+    /// Pert-Graph's σ for `nge finetune` in this space under the fast preset, in place of the
+    /// preset's 0.05 (a robot that gains by reshaping, as the fish, fine-tunes better with larger
+    /// steps). Absent: the preset's; `--pert-sigma` overrides both.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub finetune_pert_sigma: Option<f64>,
     /// Probability that Pert-Graph, on a limb with a mirror twin (a sibling that is its exact
     /// mirror image, as a hand biped's legs or an Add-Graph mirrored copy), changes the twin
     /// alike, so that a symmetric robot stays symmetric (0: each limb on its own, the paper's).
@@ -143,6 +148,7 @@ impl Default for MutationMix {
             pert_graph: 0.6,
             mirror: 0.5,
             pert_sigma: 0.1,
+            finetune_pert_sigma: None,
             symmetric: 0.0,
         }
     }
@@ -204,8 +210,14 @@ impl DesignSpace {
         if let Some((name, p)) = chances.into_iter().find(|(_, p)| !(0.0..=1.0).contains(p)) {
             return Err(format!("{name} {p} must be a probability in 0..=1"));
         }
-        if !(0.0..=1.0).contains(&self.mutation.pert_sigma) {
-            return Err(format!("mutation.pert_sigma {} must be in 0..=1", self.mutation.pert_sigma));
+        let sigmas = [
+            ("mutation.pert_sigma", Some(self.mutation.pert_sigma)),
+            ("mutation.finetune_pert_sigma", self.mutation.finetune_pert_sigma),
+        ];
+        if let Some((name, s)) =
+            sigmas.into_iter().find_map(|(n, s)| s.filter(|s| !(0.0..=1.0).contains(s)).map(|s| (n, s)))
+        {
+            return Err(format!("{name} {s} must be in 0..=1"));
         }
         if !(0.0..=180.0).contains(&self.limb.tip_turn_deg) {
             return Err(format!("limb.tip_turn_deg {} must be an angle in 0..=180", self.limb.tip_turn_deg));
