@@ -41,8 +41,8 @@ struct PresetValues {
     final_candidates: usize,
     fitness_episodes: usize,
     shared_chains: usize,
-    /// Pert-Graph's σ of a fine-tuning in a template's or an inferred space (`None`: the
-    /// space's).
+    /// Pert-Graph's σ of a fine-tuning in a template's or an inferred space, unless the space
+    /// names its own `finetune_pert_sigma` (`None`: the space's `pert_sigma`).
     finetune_pert_sigma: Option<f64>,
 }
 

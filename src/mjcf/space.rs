@@ -214,9 +214,8 @@ impl DesignSpace {
             ("mutation.pert_sigma", Some(self.mutation.pert_sigma)),
             ("mutation.finetune_pert_sigma", self.mutation.finetune_pert_sigma),
         ];
-        if let Some((name, s)) =
-            sigmas.into_iter().find_map(|(n, s)| s.filter(|s| !(0.0..=1.0).contains(s)).map(|s| (n, s)))
-        {
+        let mut given = sigmas.into_iter().filter_map(|(name, s)| Some((name, s?)));
+        if let Some((name, s)) = given.find(|(_, s)| !(0.0..=1.0).contains(s)) {
             return Err(format!("{name} {s} must be in 0..=1"));
         }
         if !(0.0..=180.0).contains(&self.limb.tip_turn_deg) {
