@@ -198,8 +198,11 @@ fn train_writes_checkpoints_resumes_and_rollout_uses_them() {
         }
         let o = c.output().unwrap();
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8_lossy(&o.stderr).into_owned()
     };
-    train("2000", false);
+    // Output that is not a terminal gets plain progress lines instead of a bar.
+    let log = train("2000", false);
+    assert!(log.contains("steps 2000/2000: return "), "no progress line in: {log}");
     for name in ["policy.safetensors", "optimizer.safetensors", "stats.json", "metrics.jsonl", "train.rrd"] {
         assert!(out.join(name).is_file(), "{name} missing");
     }
@@ -207,7 +210,8 @@ fn train_writes_checkpoints_resumes_and_rollout_uses_them() {
         serde_json::from_str(&std::fs::read_to_string(out.join("stats.json")).unwrap()).unwrap();
     assert_eq!(stats["updates"], 1);
     assert_eq!(stats["net"]["kind"], "mlp");
-    train("4000", true);
+    let log = train("4000", true);
+    assert!(log.contains("steps 4000/4000: return ") && !log.contains("steps 2000/"), "{log}");
     let metrics = std::fs::read_to_string(out.join("metrics.jsonl")).unwrap();
     let lines: Vec<serde_json::Value> = metrics.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
     assert_eq!(lines.len(), 2);

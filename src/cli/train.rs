@@ -196,6 +196,9 @@ pub fn run(a: TrainArgs) -> Result<i32> {
         crate::viz::log_update(&rec, &line)?;
         bar.set_position(steps.min(a.steps) as u64);
         bar.set_message(format!("return {:.2}  {:.0} steps/s", s.mean_return, speed));
+        if bar.is_hidden() && twentieths(steps, a.steps) > twentieths(steps - s.steps, a.steps) {
+            eprintln!("steps {steps}/{}: return {:.2}, {speed:.0} steps/s", a.steps, s.mean_return);
+        }
         if let Some(why) = &env.invalid {
             bar.abandon();
             eprintln!("stopped after {steps} steps: the robot is invalid: {why} (checkpoint in {})", a.out.display());
@@ -206,6 +209,12 @@ pub fn run(a: TrainArgs) -> Result<i32> {
     rec.flush_blocking().map_err(|e| anyhow::anyhow!("{e}"))?;
     println!("trained {steps} steps; checkpoint in {} (curves in train.rrd)", a.out.display());
     Ok(0)
+}
+
+/// How many twentieths of `total` steps `steps` has done: when output is not a terminal (the bar
+/// is hidden), a plain progress line is printed each time this grows, about 20 in a training.
+fn twentieths(steps: usize, total: usize) -> usize {
+    steps.min(total) * 20 / total.max(1)
 }
 
 /// The configuration of a fresh network: the kind's defaults with the keys of a TOML file replaced
