@@ -63,3 +63,29 @@ fn violations_name_what_lies_outside_the_space() {
     assert!(v.iter().any(|s| s.contains("7 bodies")), "{v:?}");
     assert_eq!(v.iter().filter(|s| s.contains("gear")).count(), 6, "{v:?}");
 }
+
+#[test]
+fn a_template_space_widens_to_hold_a_users_robot() {
+    let doc = load(&assets()[1]);
+    let view = View::new(&doc).unwrap();
+    let graph = BodyGraph::build(&doc, &view).unwrap();
+    let template = nge::templates::get("walker").unwrap().space().unwrap();
+    // A space that holds the robot already is left as it is.
+    let (same, none) = template.clone().holding(&doc, &view, &graph).unwrap();
+    assert!(none.is_empty(), "{none:?}");
+    assert_eq!(same, template);
+    // The hand walker's gears are 30-35, its hinges 90-120 degrees wide, its bodies 7.
+    let mut narrow = template.clone();
+    narrow.bounds.gear = Some([50.0, 60.0]);
+    narrow.bounds.joint_range_deg = [10.0, 20.0];
+    narrow.max_bodies = 3;
+    narrow.min_bodies = 2;
+    let (held, widened) = narrow.holding(&doc, &view, &graph).unwrap();
+    assert!(held.violations(&doc, &view, &graph).unwrap().is_empty(), "{widened:?}");
+    assert_eq!(held.bounds.gear, Some([30.0, 60.0]));
+    assert_eq!(held.bounds.joint_range_deg, [10.0, 120.0]);
+    assert_eq!((held.min_bodies, held.max_bodies), (2, 7));
+    assert_eq!(held.bounds.radius, template.bounds.radius, "bounds the robot lies within stay");
+    assert_eq!(widened.len(), 3, "{widened:?}");
+    assert!(widened.contains(&"gear [50.0, 60.0] to [30.0, 60.0]".to_string()), "{widened:?}");
+}

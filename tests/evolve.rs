@@ -381,6 +381,51 @@ fn finetune_keep_start_keeps_the_users_robot_in_every_generation() {
 }
 
 #[test]
+fn finetuning_a_stronger_robot_than_the_template_allows_keeps_its_strength() {
+    let dir = tempdir();
+    // The walker asset with motors of gear 100 and knees 150 degrees wide, as gymnasium's
+    // Walker2d has: beyond the walker template's gear 20-40 and hinge widths 30-120.
+    let hand = std::fs::read_to_string(&assets()[1]).unwrap();
+    let strong = hand.replace("gear=\"35\"", "gear=\"100\"").replace("gear=\"30\"", "gear=\"100\"");
+    let strong = strong.replace("range=\"0 120\"", "range=\"0 150\"");
+    assert!(!strong.contains("gear=\"3") && strong.contains("0 150"), "the asset changed: {strong}");
+    let robot = write(dir.path(), "strong-walker.xml", &strong);
+    let o = nge()
+        .args(["finetune", robot.to_str().unwrap(), "--task", "walker", "--population", "3", "--eliminate", "0.67"])
+        .args(["--envs", "2", "--steps-per-generation", "100", "--generations", "5", "--epochs", "1"])
+        .args(["--final-fraction", "0", "--out", dir.path().join("ft").to_str().unwrap()])
+        .args(["--task-config", write(dir.path(), "short.toml", "episode_steps = 50\n").to_str().unwrap()])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("gear [20.0, 40.0] to [20.0, 100.0]") && err.contains("[30.0, 150.0]"), "{err}");
+    let space = std::fs::read_to_string(dir.path().join("ft/design.toml")).unwrap();
+    assert!(space.contains("gear = [20.0, 100.0]"), "{space}");
+    // Pert-Graph's small steps (σ 0.05) move each gear a little from 100; a template's bound
+    // would clamp a perturbed limb's to 40.
+    let run = dir.path().join("ft");
+    let mut perturbed = 0;
+    for rec in generations(&run) {
+        for s in &rec.species {
+            let xml = std::fs::read_to_string(run.join(format!("generations/{}/{}/species.xml", rec.generation, s.id)));
+            let doc = Document::parse_str(&xml.unwrap(), "species.xml").unwrap();
+            let gears: Vec<f64> = doc
+                .root()
+                .descendants()
+                .into_iter()
+                .filter(|e| e.tag() == "motor")
+                .filter_map(|e| e.attr("gear").and_then(|g| g.parse().ok()))
+                .collect();
+            assert_eq!(gears.len(), 6, "{}", s.id);
+            assert!(gears.iter().all(|g| *g > 60.0), "{}: gears {gears:?}", s.id);
+            perturbed += gears.iter().any(|g| *g != 100.0) as usize;
+        }
+    }
+    assert!(perturbed > 0, "no species had a gear perturbed");
+}
+
+#[test]
 fn a_spaces_finetune_sigma_replaces_the_fast_presets_and_a_bad_one_is_refused() {
     let dir = tempdir();
     let sigma_of = |out: &Path| {

@@ -391,7 +391,8 @@ pub struct FinetuneArgs {
     /// 118 with it against 1209 ± 62 without, ahead on 2 seeds, level on 1 (docs/RESULTS.md).
     #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
     pub keep_start: bool,
-    /// Design space TOML [default: the task's template's, else inferred from the robot].
+    /// Design space TOML [default: the task's template's, widened where the robot lies outside it
+    /// (a stronger motor, a wider hinge: said on stderr), else inferred from the robot].
     #[arg(long)]
     pub space: Option<PathBuf>,
     /// Pert-Graph's relative σ, replacing the design space's `pert_sigma` (0.1 in the templates
@@ -540,7 +541,7 @@ pub fn run_finetune(a: FinetuneArgs) -> Result<i32> {
     crate::sim::Species::new(&doc, &task).with_context(|| format!("{} cannot be simulated", a.file.display()))?;
     let space = match (&a.space, crate::templates::get(&a.task)) {
         (Some(p), _) => DesignSpace::load(p)?,
-        (None, Some(t)) => t.space()?,
+        (None, Some(t)) => super::template_space_holding(t, &doc, &a.file)?,
         (None, None) => {
             let view = View::new(&doc)?;
             DesignSpace::infer(&doc, &view, &BodyGraph::build(&doc, &view)?)?

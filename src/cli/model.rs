@@ -55,8 +55,8 @@ pub struct MutateArgs {
     /// Add-Graph mirrors its copy about the symmetry plane onto the source's own parent.
     #[arg(long)]
     pub mirror: bool,
-    /// Design space TOML; default: the --task template's, else design.toml beside FILE, else
-    /// inferred from the robot's own limbs (0.5x-2x their sizes).
+    /// Design space TOML; default: the --task template's (widened where FILE lies outside it),
+    /// else design.toml beside FILE, else inferred from the robot's own limbs (0.5x-2x their sizes).
     #[arg(long)]
     pub space: Option<PathBuf>,
     /// Use a bundled template's design space (fish, walker, cheetah), and judge plausibility in
@@ -191,7 +191,7 @@ fn design_space(doc: &Document, file: &Path, space: Option<&Path>, task: Option<
     if let Some(t) = task {
         let names = crate::templates::names().join(", ");
         let tpl = crate::templates::get(t).with_context(|| format!("unknown task '{t}': expected one of {names}"))?;
-        return Ok(tpl.space()?);
+        return super::template_space_holding(tpl, doc, file);
     }
     let beside = file.parent().unwrap_or(Path::new(".")).join("design.toml");
     if beside.is_file() {

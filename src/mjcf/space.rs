@@ -309,55 +309,156 @@ impl DesignSpace {
         if n < self.min_bodies || n > self.max_bodies {
             out.push(format!("{n} bodies, outside {}..={}", self.min_bodies, self.max_bodies));
         }
-        let within = |x: f64, b: [f64; 2]| x >= b[0] * (1.0 - 1e-9) && x <= b[1] * (1.0 + 1e-9);
         for (id, g) in limb_geoms(doc, view, graph)? {
-            let node = &graph.nodes[id];
             if g.shape.name() != self.limb.geom {
-                out.push(format!(
-                    "{}: geom is a {}, the limb primitive a {}",
-                    node.name,
-                    g.shape.name(),
-                    self.limb.geom
-                ));
-            }
-            if !within(g.limb_length(), self.bounds.length) {
-                out.push(format!("{}: half-length {:.4} outside {:?}", node.name, g.limb_length(), self.bounds.length));
-            }
-            for r in g.limb_radii().into_iter().filter(|&r| !within(r, self.bounds.radius)) {
-                out.push(format!("{}: radius {r:.4} outside {:?}", node.name, self.bounds.radius));
+                let name = &graph.nodes[id].name;
+                out.push(format!("{name}: geom is a {}, the limb primitive a {}", g.shape.name(), self.limb.geom));
             }
         }
-        out.extend(self.joint_violations(doc, view, graph)?);
+        for m in measure(doc, view, graph)? {
+            match (&m.value, self.bounds.of(m.quantity)) {
+                (None, _) => out.push(format!("{}: no actuator", m.node)),
+                (Some(v), Some(b)) if !m.quantity.within(*v, b) => {
+                    out.push(format!("{}: {} outside {b:?}", m.node, m.quantity.show(*v)));
+                }
+                _ => {}
+            }
+        }
         Ok(out)
     }
 
-    fn joint_violations(&self, doc: &Document, view: &View, graph: &BodyGraph) -> Result<Vec<String>> {
-        let mut out = Vec::new();
-        let acts = doc.section_items("actuator");
-        for n in graph.nodes.iter().filter(|n| n.kind == NodeKind::Joint) {
-            let j = doc.get(n.element);
-            if let Some(r) = view.nums(j, "range")?.filter(|r| r.len() >= 2) {
-                let w = if view.compiler.degrees { r[1] - r[0] } else { (r[1] - r[0]).to_degrees() };
-                let b = self.bounds.joint_range_deg;
-                if w < b[0] - 1e-6 || w > b[1] + 1e-6 {
-                    out.push(format!("{}: range width {w:.1} deg outside {b:?}", n.name));
-                }
-            }
-            let Some(a) = graph.actuators.iter().find(|a| a.node == n.id).map(|a| acts[a.index]) else {
-                out.push(format!("{}: no actuator", n.name));
-                continue;
-            };
-            for (attr, bounds) in [("gear", self.bounds.gear), ("kp", self.bounds.kp)] {
-                let Some(b) = bounds.filter(|_| super::schema::strength_applies(a.tag(), attr)) else { continue };
-                // MuJoCo's default of both is 1.
-                let v = view.first(a, attr)?.unwrap_or(1.0).abs();
-                if v < b[0] * (1.0 - 1e-9) || v > b[1] * (1.0 + 1e-9) {
-                    out.push(format!("{}: {attr} {v} outside {b:?}", n.name));
-                }
+    /// This space widened to hold a robot: each bound and the body-count limits stretched to its
+    /// own limbs, hinges and actuators where they lie outside (a user's robot in a template's
+    /// space, whose Pert-Graph would otherwise clamp its limbs into the template's bounds: a
+    /// 100-gear motor cut to 40). Returns the space and one line per widened bound.
+    pub fn holding(mut self, doc: &Document, view: &View, graph: &BodyGraph) -> Result<(DesignSpace, Vec<String>)> {
+        let mut widened = Vec::new();
+        let n = graph.body_count();
+        if n < self.min_bodies || n > self.max_bodies {
+            let (lo, hi) = (self.min_bodies.min(n), self.max_bodies.max(n));
+            widened.push(format!("bodies {}..={} to {lo}..={hi}", self.min_bodies, self.max_bodies));
+            (self.min_bodies, self.max_bodies) = (lo, hi);
+        }
+        let measured = measure(doc, view, graph)?;
+        for q in Quantity::ALL {
+            let values = measured.iter().filter(|m| m.quantity == q).filter_map(|m| m.value).filter(|v| *v > 0.0);
+            let (Some(b), Some((lo, hi))) = (self.bounds.of_mut(q), values.fold(None, hull)) else { continue };
+            if lo < b[0] || hi > b[1] {
+                let wide = [b[0].min(lo), b[1].max(hi)];
+                widened.push(format!("{} {b:?} to {wide:?}", q.key()));
+                *b = wide;
             }
         }
-        Ok(out)
+        Ok((self, widened))
     }
+}
+
+/// The smallest interval holding `acc` and `x`.
+fn hull(acc: Option<(f64, f64)>, x: f64) -> Option<(f64, f64)> {
+    Some(acc.map_or((x, x), |(lo, hi)| (lo.min(x), hi.max(x))))
+}
+
+/// A bounded quantity of a robot's limbs and joints.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Quantity {
+    Length,
+    Radius,
+    RangeWidth,
+    Gear,
+    Kp,
+}
+
+impl Quantity {
+    const ALL: [Quantity; 5] = [Quantity::Length, Quantity::Radius, Quantity::RangeWidth, Quantity::Gear, Quantity::Kp];
+
+    /// Its key in `[bounds]`.
+    fn key(self) -> &'static str {
+        match self {
+            Quantity::Length => "length",
+            Quantity::Radius => "radius",
+            Quantity::RangeWidth => "joint_range_deg",
+            Quantity::Gear => "gear",
+            Quantity::Kp => "kp",
+        }
+    }
+
+    /// `v` named as a violation names it.
+    fn show(self, v: f64) -> String {
+        match self {
+            Quantity::Length => format!("half-length {v:.4}"),
+            Quantity::Radius => format!("radius {v:.4}"),
+            Quantity::RangeWidth => format!("range width {v:.1} deg"),
+            Quantity::Gear | Quantity::Kp => format!("{} {v}", self.key()),
+        }
+    }
+
+    /// Whether `v` lies in `b`, up to rounding (range widths in degrees: 1e-6 absolute).
+    fn within(self, v: f64, b: [f64; 2]) -> bool {
+        match self {
+            Quantity::RangeWidth => v >= b[0] - 1e-6 && v <= b[1] + 1e-6,
+            _ => v >= b[0] * (1.0 - 1e-9) && v <= b[1] * (1.0 + 1e-9),
+        }
+    }
+}
+
+impl Bounds {
+    /// The bounds of `q` (`None`: the space leaves it alone).
+    fn of(&self, q: Quantity) -> Option<[f64; 2]> {
+        match q {
+            Quantity::Length => Some(self.length),
+            Quantity::Radius => Some(self.radius),
+            Quantity::RangeWidth => Some(self.joint_range_deg),
+            Quantity::Gear => self.gear,
+            Quantity::Kp => self.kp,
+        }
+    }
+
+    fn of_mut(&mut self, q: Quantity) -> Option<&mut [f64; 2]> {
+        match q {
+            Quantity::Length => Some(&mut self.length),
+            Quantity::Radius => Some(&mut self.radius),
+            Quantity::RangeWidth => Some(&mut self.joint_range_deg),
+            Quantity::Gear => self.gear.as_mut(),
+            Quantity::Kp => self.kp.as_mut(),
+        }
+    }
+}
+
+/// One value of a robot's limb or joint, by its node's name; `None`: a joint without actuator.
+struct Measured {
+    node: String,
+    quantity: Quantity,
+    value: Option<f64>,
+}
+
+/// Every bounded value of a robot: its limbs' half-lengths and radii, its hinges' range widths
+/// and its actuators' gear and `kp` where they apply (MuJoCo's default of both is 1).
+fn measure(doc: &Document, view: &View, graph: &BodyGraph) -> Result<Vec<Measured>> {
+    let mut out = Vec::new();
+    let mut push = |node: &str, quantity, value| out.push(Measured { node: node.to_string(), quantity, value });
+    for (id, g) in limb_geoms(doc, view, graph)? {
+        let node = &graph.nodes[id].name;
+        push(node, Quantity::Length, Some(g.limb_length()));
+        g.limb_radii().into_iter().for_each(|r| push(node, Quantity::Radius, Some(r)));
+    }
+    let acts = doc.section_items("actuator");
+    for n in graph.nodes.iter().filter(|n| n.kind == NodeKind::Joint) {
+        let j = doc.get(n.element);
+        if let Some(r) = view.nums(j, "range")?.filter(|r| r.len() >= 2) {
+            let w = if view.compiler.degrees { r[1] - r[0] } else { (r[1] - r[0]).to_degrees() };
+            push(&n.name, Quantity::RangeWidth, Some(w));
+        }
+        let Some(a) = graph.actuators.iter().find(|a| a.node == n.id).map(|a| acts[a.index]) else {
+            push(&n.name, Quantity::Gear, None);
+            continue;
+        };
+        for (attr, q) in [("gear", Quantity::Gear), ("kp", Quantity::Kp)] {
+            if super::schema::strength_applies(a.tag(), attr) {
+                push(&n.name, q, Some(view.first(a, attr)?.unwrap_or(1.0).abs()));
+            }
+        }
+    }
+    Ok(out)
 }
 
 /// The root body's primary geom, if any.
