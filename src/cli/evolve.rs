@@ -187,8 +187,9 @@ pub struct SearchArgs {
     pub final_fraction: Option<f64>,
     /// Screen this many of the last generation's best designs before the final training: each
     /// trains on from its own policy with an equal share of --final-screen of the final
-    /// training's steps, and the one whose mean action is then best gets the rest [default: the
-    /// preset's, 1: no screening].
+    /// training's steps, and the one whose mean action is then best gets the rest; a fine-tuning
+    /// that keeps your robot (--keep-start) screens it as one of them, whatever its fitness
+    /// [default: the preset's, 1: no screening].
     #[arg(long)]
     pub final_candidates: Option<usize>,
     /// Fraction of the final training's steps the screening shares out among the candidates.

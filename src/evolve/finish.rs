@@ -8,7 +8,8 @@
 //! With `final_candidates` > 1 the phase first screens the last generation's best few designs:
 //! each trains on from its own policy with an equal share of `final_screen` of the phase's
 //! steps (in `screen/`, in parallel on the executor), all are scored by their mean action on the
-//! same starts, and the winner gets the rest. A search's fitness ranks species after a few
+//! same starts, and the winner gets the rest; a fine-tuning that keeps the user's robot screens
+//! it as one of them. A search's fitness ranks species after a few
 //! thousand steps each; which design learns best with many more is what the user takes home
 //! (measured: on the walker and the cheetah the search's best also won every screening,
 //! docs/RESULTS.md, so the default is not to screen).
@@ -16,7 +17,7 @@
 use super::error::{EvolveError, file_error, lost_job};
 use super::job::{Executor, Job};
 use super::run::{Event, Evolution};
-use super::rundir::{BestEval, GenerationRecord, RunDir, SpeciesRecord, save};
+use super::rundir::{BestEval, GenerationRecord, Lineage, RunDir, SpeciesRecord, save};
 use crate::policy::checkpoint::OPTIMIZER_FILE;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -125,10 +126,16 @@ fn copy_species(src: &Path, dst: &Path) -> Result<(), EvolveError> {
 }
 
 /// The `n` best valid species of a generation by fitness, each robot once (a copy of a design
-/// already chosen is skipped).
-fn candidates<'a>(last: &'a GenerationRecord, gen_dir: &Path, n: usize) -> Vec<&'a SpeciesRecord> {
+/// already chosen is skipped). With `start` (a fine-tuning that keeps the user's robot) and
+/// `n` ≥ 2, the robot itself is one of them whatever its fitness: a search ranks designs after a
+/// short training, and the screening is where the user's robot gets a longer one against them.
+fn candidates<'a>(last: &'a GenerationRecord, gen_dir: &Path, n: usize, start: bool) -> Vec<&'a SpeciesRecord> {
     let mut ranked: Vec<&SpeciesRecord> = last.species.iter().filter(|s| s.fitness.is_some()).collect();
     ranked.sort_by(|a, b| b.fitness.partial_cmp(&a.fitness).unwrap_or(std::cmp::Ordering::Equal));
+    // The start moves up to second place, behind the best (which a failed screening falls back on).
+    if let Some(i) = ranked.iter().position(|s| s.mutation == Lineage::Start).filter(|&i| start && n >= 2 && i > 1) {
+        ranked[1..=i].rotate_right(1);
+    }
     let mut seen = Vec::new();
     let mut out = Vec::new();
     for s in ranked {
@@ -258,7 +265,7 @@ impl Evolution {
     /// run screens, the candidate whose mean action is best after its screening.
     fn screen(&self, last: &GenerationRecord, target: usize, exec: &dyn Executor) -> Result<Option<Pick>, EvolveError> {
         let gen_dir = self.dir.generation(last.generation);
-        let ranked = candidates(last, &gen_dir, self.cfg.final_candidates.max(1));
+        let ranked = candidates(last, &gen_dir, self.cfg.final_candidates.max(1), self.cfg.keep_start);
         let pick = |s: &SpeciesRecord| Pick {
             id: s.id.clone(),
             fitness: s.fitness,
