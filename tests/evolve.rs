@@ -384,35 +384,30 @@ fn finetune_keep_start_keeps_the_users_robot_in_every_generation() {
 fn a_finetunings_screening_gives_the_users_robot_its_place_beside_the_best() {
     let dir = tempdir();
     let short = write(dir.path(), "short.toml", "episode_steps = 50\n");
-    let run = dir.path().join("ft");
-    ok(nge()
-        .args(["finetune", assets()[2].to_str().unwrap(), "--task", "cheetah", "--population", "5"])
-        .args(["--eliminate", "0.4", "--envs", "2", "--steps-per-generation", "100", "--generations", "4"])
-        .args(["--epochs", "1", "--final-fraction", "0.5", "--final-candidates", "2", "--seed", "3"])
-        .args(["--task-config", short.to_str().unwrap(), "--out", run.to_str().unwrap()]));
-    let gens = generations(&run);
-    let last = gens.last().unwrap();
-    let mut ranked: Vec<_> = last.species.iter().filter(|s| s.fitness.is_some()).collect();
-    ranked.sort_by(|a, b| b.fitness.partial_cmp(&a.fitness).unwrap());
+    // A fine-tuning screening two designs; its last generation ranked by fitness and its record.
+    let screened = |out: &str, extra: &[&str]| {
+        let run = dir.path().join(out);
+        ok(nge()
+            .args(["finetune", assets()[2].to_str().unwrap(), "--task", "cheetah", "--population", "5"])
+            .args(["--eliminate", "0.4", "--envs", "2", "--steps-per-generation", "100", "--generations", "4"])
+            .args(["--epochs", "1", "--final-fraction", "0.5", "--final-candidates", "2", "--seed", "3"])
+            .args(["--task-config", short.to_str().unwrap(), "--out", run.to_str().unwrap()])
+            .args(extra));
+        let mut ranked: Vec<_> =
+            generations(&run).pop().unwrap().species.into_iter().filter(|s| s.fitness.is_some()).collect();
+        ranked.sort_by(|a, b| b.fitness.partial_cmp(&a.fitness).unwrap());
+        let f: nge::evolve::FinalRecord =
+            serde_json::from_str(&std::fs::read_to_string(run.join("final/final.json")).unwrap()).unwrap();
+        (ranked, f)
+    };
+    let (ranked, f) = screened("ft", &[]);
     let start = ranked.iter().position(|s| s.mutation == Lineage::Start).expect("the start is kept");
     assert!(start > 1, "this seed's start ranks below the two best: {ranked:?}");
-    let f: nge::evolve::FinalRecord =
-        serde_json::from_str(&std::fs::read_to_string(run.join("final/final.json")).unwrap()).unwrap();
     let ids: Vec<&str> = f.screened.iter().map(|c| c.id.as_str()).collect();
     assert_eq!(ids, [ranked[0].id.as_str(), ranked[start].id.as_str()], "the best, then the user's robot");
     assert!(f.screened.iter().all(|c| c.steps > 0 && c.eval.is_some()), "{f:?}");
     // Without a kept start the screening is the best two by fitness.
-    let free = dir.path().join("free");
-    ok(nge()
-        .args(["finetune", assets()[2].to_str().unwrap(), "--task", "cheetah", "--population", "5"])
-        .args(["--eliminate", "0.4", "--envs", "2", "--steps-per-generation", "100", "--generations", "4"])
-        .args(["--epochs", "1", "--final-fraction", "0.5", "--final-candidates", "2", "--seed", "3"])
-        .args(["--keep-start", "false", "--task-config", short.to_str().unwrap(), "--out", free.to_str().unwrap()]));
-    let f: nge::evolve::FinalRecord =
-        serde_json::from_str(&std::fs::read_to_string(free.join("final/final.json")).unwrap()).unwrap();
-    let last = generations(&free).pop().unwrap();
-    let mut ranked: Vec<_> = last.species.iter().filter(|s| s.fitness.is_some()).collect();
-    ranked.sort_by(|a, b| b.fitness.partial_cmp(&a.fitness).unwrap());
+    let (ranked, f) = screened("free", &["--keep-start", "false"]);
     let ids: Vec<&str> = f.screened.iter().map(|c| c.id.as_str()).collect();
     assert_eq!(ids, [ranked[0].id.as_str(), ranked[1].id.as_str()]);
 }
