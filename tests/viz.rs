@@ -194,7 +194,9 @@ fn plot_draws_fitness_against_steps_for_runs_and_train_folders() {
         .count();
     assert!(updates > 0);
     assert_eq!(curve.points.iter().filter(|p| p.0 > search).count(), updates, "each final update is drawn");
-    assert_eq!(curve.eval.last().unwrap(), &(end, fin["eval"]["mean_return"].as_f64().unwrap()));
+    // The final design's mean action is its own dot at the end, not the search's dashed line's last point.
+    assert_eq!(curve.final_eval, Some((end, fin["eval"]["mean_return"].as_f64().unwrap())));
+    assert!(curve.eval.iter().all(|p| p.0 <= search), "the dashed line ends with the search");
     let png = dir.path().join("plots/fitness.png");
     ok(nge().args(["plot", run.to_str().unwrap(), train.to_str().unwrap(), "-o", png.to_str().unwrap()]));
     assert!(is_png_with_content(&png));

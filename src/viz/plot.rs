@@ -3,7 +3,8 @@
 //! evaluation of each generation's best species (its mean action); runs that differ only by their
 //! `-s<seed>` suffix share a color and a legend entry. A run's line goes on through its final
 //! training (the design taken home, trained with the rest of the budget), so runs compare at the
-//! whole budget they used. Evolution runs and `nge train` folders can be mixed. Text uses the DejaVu
+//! whole budget they used; the final design's mean action is a dot at the run's end, not joined to
+//! the search's dashed line (nothing is evaluated in between). Evolution runs and `nge train` folders can be mixed. Text uses the DejaVu
 //! Sans font of Debian's `fonts-dejavu-core` (installed by scripts/setup.sh).
 
 use super::error::{VizError, file_error};
@@ -23,6 +24,8 @@ pub struct Curve {
     pub points: Vec<(f64, f64)>,
     /// (environment steps, mean-action return of the generation's best species), when recorded.
     pub eval: Vec<(f64, f64)>,
+    /// (environment steps, mean-action return of the final design) after the final training.
+    pub final_eval: Option<(f64, f64)>,
 }
 
 /// Fonts tried, in order.
@@ -53,6 +56,7 @@ fn running_max(raw: impl Iterator<Item = (f64, f64)>) -> Vec<(f64, f64)> {
 pub fn curve(dir: &Path) -> Result<Curve, VizError> {
     let run = RunDir::new(dir);
     let mut eval = Vec::new();
+    let mut final_eval = None;
     let points = if run.config_path().is_file() {
         let gens = run.complete_generations();
         let recs: Vec<_> = gens.iter().map(|&g| run.read_generation(g)).collect::<Result<_, _>>()?;
@@ -63,8 +67,8 @@ pub fn curve(dir: &Path) -> Result<Curve, VizError> {
             .collect();
         let search =
             recs.iter().map(|r| (r.steps_total as f64, r.fitnesses().into_iter().fold(f64::NEG_INFINITY, f64::max)));
-        let (train, final_eval) = final_training(&run, recs.last().map_or(0, |r| r.steps_total));
-        eval.extend(final_eval);
+        let (train, last) = final_training(&run, recs.last().map_or(0, |r| r.steps_total));
+        final_eval = last;
         running_max(search.chain(train))
     } else {
         let p = dir.join("metrics.jsonl");
@@ -75,7 +79,7 @@ pub fn curve(dir: &Path) -> Result<Curve, VizError> {
     if points.is_empty() {
         return Err(VizError::Nothing { path: dir.to_path_buf(), message: "no fitness yet".into() });
     }
-    Ok(Curve { group: group_of(dir), points, eval })
+    Ok(Curve { group: group_of(dir), points, eval, final_eval })
 }
 
 /// The final training's returns, at steps counted from the start of the run (after the search and
@@ -113,7 +117,8 @@ pub fn plot(curves: &[Curve], title: &str, output: &PathBuf) -> Result<(), VizEr
     load_font(output)?;
     let e = |x: &dyn std::fmt::Display| VizError::Plot { path: output.clone(), message: x.to_string() };
     let xmax = curves.iter().flat_map(|c| c.points.iter().map(|p| p.0)).fold(1.0, f64::max);
-    let ys: Vec<f64> = curves.iter().flat_map(|c| c.points.iter().chain(&c.eval).map(|p| p.1)).collect();
+    let ys: Vec<f64> =
+        curves.iter().flat_map(|c| c.points.iter().chain(&c.eval).chain(&c.final_eval).map(|p| p.1)).collect();
     let (lo, hi) =
         (ys.iter().cloned().fold(f64::INFINITY, f64::min), ys.iter().cloned().fold(f64::NEG_INFINITY, f64::max));
     let pad = ((hi - lo) * 0.08).max(1e-3);
@@ -129,7 +134,7 @@ pub fn plot(curves: &[Curve], title: &str, output: &PathBuf) -> Result<(), VizEr
     chart
         .configure_mesh()
         .x_desc("environment steps")
-        .y_desc("best fitness so far (dashed: best's mean action)")
+        .y_desc("best fitness so far (dashed: best's mean action; dot: the final design's)")
         .x_label_formatter(&|x| format!("{:.0}k", x / 1000.0))
         .draw()
         .map_err(|x| e(&x))?;
@@ -143,6 +148,9 @@ pub fn plot(curves: &[Curve], title: &str, output: &PathBuf) -> Result<(), VizEr
             if !c.eval.is_empty() {
                 let dashed = DashedLineSeries::new(c.eval.clone(), 6, 4, color.stroke_width(1));
                 chart.draw_series(dashed).map_err(|x| e(&x))?;
+            }
+            if let Some(p) = c.final_eval {
+                chart.draw_series(std::iter::once(Circle::new(p, 5, color.filled()))).map_err(|x| e(&x))?;
             }
             let s = chart.draw_series(LineSeries::new(c.points.clone(), color.stroke_width(2))).map_err(|x| e(&x))?;
             if k == 0 {
