@@ -119,8 +119,9 @@ def episode(body, args):
         noise[0] = 0.0  # the current plan is always a candidate
         plans = np.clip(plan[None] + noise, body.lo, body.hi)
         r = plan_returns(body, threads, state, com0, plans)
-        w = np.exp((r - r.max()) / (args.temperature * max(r.std(), 1e-6)))
-        plan = (w[:, None, None] * plans).sum(0) / w.sum()
+        w = np.exp((r - r.max()) / (args.temperature * max(1e-6, r.std()) + 1e-9))
+        w /= w.sum()
+        plan = (w[:, None, None] * plans).sum(0)
         a = plan[0].copy()
         d.ctrl[:] = a
         for _ in range(FRAME_SKIP):
