@@ -229,6 +229,12 @@ struct Builder<'a> {
 }
 
 impl BodyGraph {
+    /// The actuator element driving node `node`, from the document's actuators (`acts`, as
+    /// `Document::section_items("actuator")` lists them), if any.
+    pub fn actuator_of<'d>(&self, acts: &[ElementRef<'d>], node: usize) -> Option<ElementRef<'d>> {
+        self.actuators.iter().find(|a| a.node == node).map(|a| acts[a.index])
+    }
+
     /// Builds the graph of a flattened document.
     pub fn build<'a>(doc: &'a Document, view: &'a View) -> Result<BodyGraph> {
         // A scene may have several <worldbody> sections (its own floor, the robot's include):
@@ -581,7 +587,7 @@ impl<'a> Builder<'a> {
     fn finish_joint_attrs(&mut self, doc: &Document) -> Result<()> {
         let acts = doc.section_items("actuator");
         for (id, e, pose, at) in std::mem::take(&mut self.joint_elems) {
-            let act = self.graph.actuators.iter().find(|a| a.node == id).map(|a| acts[a.index]);
+            let act = self.graph.actuator_of(&acts, id);
             self.graph.nodes[id].attributes = joint_attrs(self.view, e, &pose, &at, act)?;
         }
         Ok(())

@@ -443,12 +443,10 @@ fn measure(doc: &Document, view: &View, graph: &BodyGraph) -> Result<Vec<Measure
     }
     let acts = doc.section_items("actuator");
     for n in graph.nodes.iter().filter(|n| n.kind == NodeKind::Joint) {
-        let j = doc.get(n.element);
-        if let Some(r) = view.nums(j, "range")?.filter(|r| r.len() >= 2) {
-            let w = if view.compiler.degrees { r[1] - r[0] } else { (r[1] - r[0]).to_degrees() };
+        if let Some(w) = range_width_deg(view, doc.get(n.element))? {
             push(&n.name, Quantity::RangeWidth, Some(w));
         }
-        let Some(a) = graph.actuators.iter().find(|a| a.node == n.id).map(|a| acts[a.index]) else {
+        let Some(a) = graph.actuator_of(&acts, n.id) else {
             push(&n.name, Quantity::Gear, None);
             continue;
         };
@@ -459,6 +457,12 @@ fn measure(doc: &Document, view: &View, graph: &BodyGraph) -> Result<Vec<Measure
         }
     }
     Ok(out)
+}
+
+/// A joint's range width in degrees (`range="lo hi"` in the compiler's angle unit), if it has one.
+fn range_width_deg(view: &View, joint: ElementRef) -> Result<Option<f64>> {
+    let width = |r: Vec<f64>| if view.compiler.degrees { r[1] - r[0] } else { (r[1] - r[0]).to_degrees() };
+    Ok(view.nums(joint, "range")?.filter(|r| r.len() >= 2).map(width))
 }
 
 /// The root body's primary geom, if any.
@@ -500,8 +504,7 @@ fn joint_prototype(doc: &Document, view: &View, graph: &BodyGraph, planar: bool)
     let mut spec = None;
     for n in graph.nodes.iter().filter(|n| n.kind == NodeKind::Joint) {
         let j = doc.get(n.element);
-        if let Some(r) = view.nums(j, "range")?.filter(|r| r.len() >= 2 && r[1] > r[0]) {
-            let w = if view.compiler.degrees { r[1] - r[0] } else { (r[1] - r[0]).to_degrees() };
+        if let Some(w) = range_width_deg(view, j)?.filter(|&w| w > 0.0) {
             widths.push(w);
         }
         if axes.is_none() {
@@ -510,7 +513,7 @@ fn joint_prototype(doc: &Document, view: &View, graph: &BodyGraph, planar: bool)
                 siblings.into_iter().filter(|e| e.tag() == "joint").map(|e| view.vec(e, "axis", [0.0, 0.0, 1.0]));
             axes = Some(hinges.collect::<Result<Vec<_>>>()?);
         }
-        if let Some(a) = graph.actuators.iter().find(|a| a.node == n.id).map(|a| acts[a.index]) {
+        if let Some(a) = graph.actuator_of(&acts, n.id) {
             if let Some(g) = view.first(a, "gear")? {
                 gears.push(g.abs());
             }
