@@ -210,6 +210,17 @@ fn rollout_and_bench_commands_print_json() {
     assert!(f("env_steps_per_s") * 10.0 <= f("raw_mj_steps_per_s") * 1.5, "{v}");
     let overhead = 1.0 - f("env_steps_per_s") * 10.0 / f("raw_mj_steps_per_s");
     assert!((f("overhead") - overhead).abs() < 1e-9 && f("overhead") < 0.9, "{v}");
+    let walker = root().join("assets/walker.xml");
+    let out = nge()
+        .args(["bench", "mutate", walker.to_str().unwrap(), "--task", "walker", "--count", "3", "--json"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let f = |k: &str| v[k].as_f64().unwrap_or_else(|| panic!("missing {k}: {v}"));
+    assert_eq!(v["count"].as_u64(), Some(3), "{v}");
+    // A checked mutation compiles the child at least once: it cannot cost less than a compile.
+    assert!(f("compile_ms") > 0.0 && f("mutation_ms") >= f("compile_ms") && f("unchecked_ms") > 0.0, "{v}");
 }
 
 const HUMANOID: &str = r#"<mujoco model="mini-humanoid">
@@ -421,4 +432,20 @@ fn mujocos_warnings_go_to_stderr_and_leave_json_on_stdout_alone() {
     assert!(err.contains("mujoco: warning:"), "MuJoCo's contact warnings: {err}");
     // Repeats are counted, not printed: a few lines per kind of message.
     assert!(err.lines().filter(|l| l.starts_with("mujoco:")).count() <= 2 * nge::sim::messages::REPEATS_SHOWN, "{err}");
+}
+
+#[test]
+fn procedural_textures_are_compiled_small_and_the_document_keeps_them() {
+    let xml = r#"<mujoco><asset>
+        <texture name="sky" type="skybox" builtin="gradient" rgb1=".4 .6 .8" rgb2="0 0 0" width="800" height="800" mark="random" markrgb="1 1 1" random="0.01"/>
+        <texture name="grid" type="2d" builtin="checker" rgb1=".1 .2 .3" rgb2=".2 .3 .4" width="300" height="300"/>
+        <material name="grid" texture="grid" texrepeat="1 1"/></asset>
+      <worldbody><geom type="plane" size="5 5 .1" material="grid"/>
+        <body pos="0 0 1"><freejoint/><geom type="sphere" size="0.1"/></body></worldbody></mujoco>"#;
+    let doc = Document::parse_str(xml, "sky.xml").unwrap();
+    let model = nge::sim::compile_doc(&doc).unwrap();
+    assert_eq!(model.ntex(), 2, "both textures are compiled (the material still names one)");
+    assert!(model.tex_width().iter().all(|&w| w <= 8), "widths {:?}", model.tex_width());
+    // The document, and so every file nge writes from it, keeps the author's sizes.
+    assert!(doc.to_xml().contains(r#"width="800""#));
 }

@@ -114,6 +114,7 @@ pub fn main() -> i32 {
         Command::Bench(simulate::BenchCommand::Sim(a)) => simulate::run_bench_sim(a),
         Command::Bench(simulate::BenchCommand::Policy(a)) => simulate::run_bench_policy(a),
         Command::Bench(simulate::BenchCommand::Train(a)) => on_pool(0, || simulate::run_bench_train(a)),
+        Command::Bench(simulate::BenchCommand::Mutate(a)) => model::run_bench_mutate(a),
         // A cluster job has the one core it asked for.
         Command::Job(evolve::JobCommand::Run(a)) => on_pool(1, || evolve::run_job_file(a)),
     };

@@ -231,3 +231,84 @@ pub fn mutate(a: MutateArgs) -> Result<i32> {
     }
     Ok(0)
 }
+
+/// `nge bench mutate`.
+#[derive(Debug, Args)]
+pub struct BenchMutateArgs {
+    /// The MJCF file.
+    pub file: PathBuf,
+    /// The template whose design space and world are used (fish, walker, cheetah); default: the
+    /// robot's own world and the space `nge mutate` would use.
+    #[arg(long)]
+    pub task: Option<String>,
+    /// The operator (as `nge mutate --op`).
+    #[arg(long, default_value = "random")]
+    pub op: String,
+    /// Mutations to time, each made from the robot itself (as a generation's children are).
+    #[arg(long, default_value_t = 16)]
+    pub count: usize,
+    /// Seed of the random choices.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Print one JSON object.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// What `nge bench mutate` measured.
+#[derive(Debug, serde::Serialize)]
+struct MutateBench {
+    /// The robot.
+    file: PathBuf,
+    /// One compile of the robot in its world, ms (mean over the compiles timed).
+    compile_ms: f64,
+    /// One plausibility-checked mutation, redraws included, ms (mean).
+    mutation_ms: f64,
+    /// The same without the check, ms (mean).
+    unchecked_ms: f64,
+    /// Mutations timed (each way).
+    count: usize,
+    /// Of them, how many found no plausible proposal.
+    implausible: usize,
+}
+
+/// Mean wall time of `n` calls, ms.
+fn mean_ms(n: usize, mut f: impl FnMut()) -> f64 {
+    let t = std::time::Instant::now();
+    (0..n).for_each(|_| f());
+    t.elapsed().as_secs_f64() * 1e3 / n as f64
+}
+
+/// `nge bench mutate FILE`: the driver's cost per child, with and without the plausibility check.
+pub fn run_bench_mutate(a: BenchMutateArgs) -> Result<i32> {
+    let op = parse_op(&a.op)?;
+    super::ensure_usage((1..=10_000).contains(&a.count), "--count must be in 1..=10000")?;
+    let doc = load(&a.file)?.flattened();
+    let space = design_space(&doc, &a.file, None, a.task.as_deref())?;
+    let task = super::named_task(a.task.as_deref().unwrap_or("forward"), None)?;
+    let composed = crate::sim::task::compose(&doc, &task)?;
+    sim::compile_doc(&composed)?;
+    let compile_ms = mean_ms(a.count.min(16), || {
+        let _ = sim::compile_doc(&composed);
+    });
+    let req = Request { op, mirror: None, keep_topology: false };
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(a.seed);
+    let mut implausible = 0;
+    let mutation_ms = mean_ms(a.count, || {
+        implausible +=
+            usize::from(crate::sim::plausible::mutate_plausibly(&doc, &space, req, &task, &mut rng).is_err());
+    });
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(a.seed);
+    let unchecked_ms = mean_ms(a.count, || {
+        let _ = crate::mjcf::mutate::mutate(&doc, &space, req, &mut rng);
+    });
+    let b = MutateBench { file: a.file, compile_ms, mutation_ms, unchecked_ms, count: a.count, implausible };
+    if a.json {
+        println!("{}", serde_json::to_string(&b)?);
+    } else {
+        println!("compile in the task's world: {:.1} ms", b.compile_ms);
+        println!("mutation, checked by MuJoCo: {:.1} ms ({} of {} implausible)", b.mutation_ms, implausible, b.count);
+        println!("mutation, unchecked: {:.2} ms", b.unchecked_ms);
+    }
+    Ok(0)
+}

@@ -95,6 +95,10 @@ pub enum BenchCommand {
     /// End-to-end training throughput of one PPO iteration of 2000 steps.
     #[command(after_help = "Example:\n  nge bench train assets/cheetah.xml --task cheetah --json")]
     Train(BenchTrainArgs),
+    /// The search's cost per child outside training: a compile, and a mutation with and without
+    /// MuJoCo's plausibility check.
+    #[command(after_help = "Example:\n  nge bench mutate assets/walker.xml --task walker --json")]
+    Mutate(super::model::BenchMutateArgs),
 }
 
 /// `nge bench policy`.

@@ -140,7 +140,8 @@ pub fn compile_doc(doc: &Document) -> Result<MjModel, SimError> {
 }
 
 fn compile_as_written(doc: &Document) -> Result<MjModel, SimError> {
-    let written = doc.relocated(None);
+    let mut written = doc.relocated(None);
+    shrink_builtin_textures(&mut written);
     let xml = written.to_xml();
     MjModel::from_xml_string(&xml).map_err(|e| {
         let message = error_text(e);
@@ -148,6 +149,31 @@ fn compile_as_written(doc: &Document) -> Result<MjModel, SimError> {
         let pos = pos.unwrap_or_else(|| doc.path.as_ref().map_or("<generated>".into(), |p| p.display().to_string()));
         SimError::Compile { pos, message: tidy(&message) }
     })
+}
+
+/// The side, in pixels, of a procedural texture in the models nge compiles.
+const TEXTURE_PIXELS: u32 = 8;
+
+/// Shrinks every procedural (`builtin`) texture to [`TEXTURE_PIXELS`] a side. Nothing nge simulates,
+/// checks or logs looks at a texture, and drawing them dominated a compile: dm_control's 800-pixel
+/// skybox with random dots took 90% of the time of a mutation's plausibility check (0.6 s of
+/// 0.7). Files the user renders (`nge export`, `nge render`) keep the author's textures.
+fn shrink_builtin_textures(doc: &mut Document) {
+    let procedural: Vec<_> = doc
+        .root()
+        .descendants()
+        .into_iter()
+        .filter(|e| e.tag() == "texture" && e.attr("builtin").is_some_and(|b| b != "none"))
+        .map(|e| e.id())
+        .collect();
+    for id in procedural {
+        for side in ["width", "height"] {
+            let written = doc.get(id).attr(side).and_then(|v| v.trim().parse::<u32>().ok());
+            if written.is_none_or(|w| w > TEXTURE_PIXELS) {
+                doc.set_attr(id, side, TEXTURE_PIXELS.to_string());
+            }
+        }
+    }
 }
 
 /// Maps a line of the XML we wrote back to the source position of the element written there.
