@@ -197,6 +197,9 @@ fn rollout_and_bench_commands_print_json() {
     assert_eq!(v["returns"].as_array().unwrap().len(), 2);
     assert_eq!(v["lengths"][0], 1000);
     assert!(v["invalid"].is_null());
+    // The zero policy writes 2 × 1000 actions of every actuator, none beyond its ctrlrange.
+    let controls = v["controls"].as_u64().unwrap();
+    assert!(controls >= 2000 && controls.is_multiple_of(2000) && v["clipped"] == 0, "{v}");
     let out = nge()
         .args(["bench", "sim", fish.to_str().unwrap(), "--task", "fish", "--envs", "2", "--seconds", "0.3", "--json"])
         .output()

@@ -77,7 +77,7 @@ pub struct RolloutArgs {
     /// Seed of the reset noise and the random policy.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Print one JSON object: returns, lengths, invalid.
+    /// Print one JSON object: returns, lengths, invalid, exploded, controls and clipped.
     #[arg(long)]
     pub json: bool,
 }
@@ -237,6 +237,13 @@ pub fn run_rollout(a: RolloutArgs) -> Result<i32> {
     } else {
         for (i, (ret, len)) in r.returns.iter().zip(&r.lengths).enumerate() {
             println!("episode {i}: return {ret:.3} over {len} steps");
+        }
+        if r.clipped > 0 {
+            println!(
+                "clipped to ctrlrange: {:.1}% of {} controls",
+                100.0 * r.clipped as f64 / r.controls as f64,
+                r.controls
+            );
         }
         if let Some(why) = &r.invalid {
             println!("invalid: {why}");

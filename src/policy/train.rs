@@ -399,5 +399,5 @@ fn evaluate_round(
         hidden = h * Tensor::from_slice(&keep).view([env.envs() as i64, 1, 1]);
     }
     let eps: Vec<_> = first.into_iter().flatten().collect();
-    crate::sim::rollout::RolloutResult::from_episodes(&eps, env.invalid.clone())
+    crate::sim::rollout::RolloutResult::from_episodes(&eps, &env)
 }

@@ -105,6 +105,9 @@ pub struct VecEnv {
     pub explosions_allowed: usize,
     /// Episodes finished so far.
     pub episodes: Vec<Episode>,
+    /// Controls written so far, and how many of them the ctrlrange clipped (a policy whose
+    /// means lie beyond the range explores nothing there: its samples are clipped alike).
+    pub controls: (u64, u64),
 }
 
 impl VecEnv {
@@ -144,6 +147,7 @@ impl VecEnv {
             exploded: 0,
             explosions_allowed: EXPLOSIONS_ALLOWED,
             episodes: Vec::new(),
+            controls: (0, 0),
             layout,
             model,
         };
@@ -217,15 +221,18 @@ impl VecEnv {
 
     /// Writes one environment's clipped action into its controls; returns its squared norm.
     fn apply(&mut self, i: usize, action: &[f32]) -> f64 {
-        let mut cost = 0.0;
+        let (mut cost, mut clipped) = (0.0, 0);
         let ctrl = self.datas[i].ctrl_mut();
         for ((&a, range), &k) in action.iter().zip(&self.ctrl_range).zip(&self.ctrl_index) {
             let a = a as f64;
             let a = if a.is_finite() { a } else { 0.0 };
-            let a = range.map_or(a, |(lo, hi)| a.clamp(lo, hi));
-            ctrl[k] = a;
-            cost += a * a;
+            let c = range.map_or(a, |(lo, hi)| a.clamp(lo, hi));
+            clipped += u64::from(c != a);
+            ctrl[k] = c;
+            cost += c * c;
         }
+        self.controls.0 += action.len() as u64;
+        self.controls.1 += clipped;
         cost
     }
 
@@ -337,6 +344,24 @@ mod tests {
             explode(&mut e);
         }
         assert!(e.invalid.as_deref().is_some_and(|w| w.contains("12 of 112")), "{:?}", e.invalid);
+    }
+
+    #[test]
+    fn controls_beyond_the_ctrlrange_are_clipped_and_counted() {
+        let limited =
+            CART.replace("<motor joint=\"s\"/>", "<motor joint=\"s\" ctrlrange=\"-1 1\" ctrllimited=\"true\"/>");
+        let task = TaskConfig::named("forward", None).unwrap();
+        let s = Species::new(&Document::parse_str(&limited, "cart").unwrap(), &task).unwrap();
+        let mut e = VecEnv::new(&s, &task, 2, 0);
+        e.step(&[2.0, 0.5]);
+        e.step(&[-1.5, f32::NAN]);
+        // 2.0 and -1.5 are clipped to ±1; 0.5 is in range and NaN is written as 0.
+        assert_eq!(e.controls, (4, 2));
+        assert_eq!(e.datas[0].ctrl()[0], -1.0);
+        // Without a ctrlrange nothing is clipped.
+        let mut e = env();
+        e.step(&[2.0, -3.0]);
+        assert_eq!(e.controls, (2, 0));
     }
 
     /// Steps the cheetah asset's environments on a pool of `threads` with the same actions.

@@ -33,16 +33,24 @@ pub struct RolloutResult {
     pub invalid: Option<String>,
     /// Episodes that ended in unstable physics (their returns are in `returns` too).
     pub exploded: usize,
+    /// Controls the policy wrote (actions × actuators).
+    pub controls: u64,
+    /// How many of them lay beyond their actuator's ctrlrange and were clipped: a trained
+    /// policy that clips most of its controls explores nothing there (its samples clip alike).
+    pub clipped: u64,
 }
 
 impl RolloutResult {
-    /// The result of finished episodes (one per environment) and the environments' verdict.
-    pub fn from_episodes(eps: &[super::Episode], invalid: Option<String>) -> RolloutResult {
+    /// The result of finished episodes (one per environment), the environments' verdict and
+    /// their count of clipped controls.
+    pub fn from_episodes(eps: &[super::Episode], env: &VecEnv) -> RolloutResult {
         RolloutResult {
             returns: eps.iter().map(|e| e.ret).collect(),
             lengths: eps.iter().map(|e| e.len).collect(),
-            invalid,
+            invalid: env.invalid.clone(),
             exploded: eps.iter().filter(|e| e.exploded).count(),
+            controls: env.controls.0,
+            clipped: env.controls.1,
         }
     }
 
@@ -64,7 +72,8 @@ pub fn rollout(species: &Species, task: &TaskConfig, policy: FixedPolicy, episod
 /// Runs `episodes` episodes as rounds of at most [`MAX_LOCKSTEP`]: `round(n, seed)` runs `n`
 /// episodes in lockstep. Stops early when the species turns out invalid.
 pub fn in_rounds(episodes: usize, seed: u64, mut round: impl FnMut(usize, u64) -> RolloutResult) -> RolloutResult {
-    let mut all = RolloutResult { returns: Vec::new(), lengths: Vec::new(), invalid: None, exploded: 0 };
+    let mut all =
+        RolloutResult { returns: Vec::new(), lengths: Vec::new(), invalid: None, exploded: 0, controls: 0, clipped: 0 };
     let mut k = 0u64;
     while all.returns.len() < episodes.max(1) && all.invalid.is_none() {
         let n = (episodes.max(1) - all.returns.len()).min(MAX_LOCKSTEP);
@@ -73,6 +82,8 @@ pub fn in_rounds(episodes: usize, seed: u64, mut round: impl FnMut(usize, u64) -
         all.returns.extend(r.returns);
         all.lengths.extend(r.lengths);
         all.exploded += r.exploded;
+        all.controls += r.controls;
+        all.clipped += r.clipped;
         all.invalid = r.invalid;
         if short && all.invalid.is_none() {
             break;
@@ -111,7 +122,7 @@ fn rollout_round(
         }
     }
     let eps: Vec<_> = out.into_iter().flatten().collect();
-    RolloutResult::from_episodes(&eps, env.invalid)
+    RolloutResult::from_episodes(&eps, &env)
 }
 
 /// Rolls out many species at once on the rayon pool, one species per worker.
