@@ -31,11 +31,14 @@ fn each_operator_on_each_bundled_model_compiles_and_changes_what_it_should() {
         let space = space_for(&path);
         let before = sim::stats(&compiles(&doc, "original"));
         let mut rng = ChaCha8Rng::seed_from_u64(7);
-        let (grown, _) = mutate(&doc, &space, with_op(Op::AddNode), &mut rng).unwrap();
+        let (grown, m) = mutate(&doc, &space, with_op(Op::AddNode), &mut rng).unwrap();
         let s = sim::stats(&compiles(&grown, "add-node"));
-        assert_eq!(s.nbody, before.nbody + 1, "{}", path.display());
-        assert_eq!(s.nu, before.nu + space.limb.joint_axes.len());
-        assert_eq!(s.njnt, before.njnt + space.limb.joint_axes.len());
+        // One limb, or a leg of up to `leg_segments` (the walker's: 2), each with its joints.
+        let limbs = m.added.len();
+        assert!((1..=space.limb.leg_segments).contains(&limbs), "{}: {limbs} limbs", path.display());
+        assert_eq!(s.nbody, before.nbody + limbs, "{}", path.display());
+        assert_eq!(s.nu, before.nu + limbs * space.limb.joint_axes.len());
+        assert_eq!(s.njnt, before.njnt + limbs * space.limb.joint_axes.len());
         let (copied, m) = mutate(&grown, &space, with_op(Op::AddGraph), &mut rng).unwrap();
         let s2 = sim::stats(&compiles(&copied, "add-graph"));
         assert_eq!(s2.nbody, s.nbody + m.added.len());
@@ -452,7 +455,8 @@ fn limbs_born_on_a_tip_turn_from_their_parent_by_up_to_the_spaces_angle() {
     // default, up to `tip_turn_deg` (a foot at a right angle) when the space says so.
     let path = root().join("assets/walker.xml");
     let (hand, mut space) = (load(&path), space_for(&path));
-    assert_eq!(space.limb.tip_turn_deg, 0.0, "the template's limbs continue their parent unless its space says");
+    assert_eq!(space.limb.tip_turn_deg, 90.0, "the walker's template turns a foot off a shin by up to 90°");
+    space.limb.tip_turn_deg = 0.0;
     let angles = |space: &DesignSpace| -> Vec<f64> {
         (0..80u64)
             .filter_map(|seed| {
@@ -551,7 +555,7 @@ fn knees_fold_one_way_from_where_they_were_born_as_often_as_the_space_says_and_k
     // the shin on the thigh (one-sided with `one_sided = 1`, centred with 0).
     let template = nge::templates::get("walker").unwrap();
     let (doc, mut space) = (template.document().unwrap(), template.space().unwrap());
-    assert_eq!(space.limb.one_sided, 0.0, "the template's knees are centred unless its space says otherwise");
+    assert_eq!(space.limb.one_sided, 1.0, "the walker's template's knees fold one way");
     (space.limb.down, space.limb.leg_segments) = (1.0, 2);
     let (mut folds_back, mut folds_forward) = (0, 0);
     for one_sided in [0.0, 1.0] {
@@ -653,7 +657,8 @@ fn a_split_limb_keeps_its_shape_and_mass_and_gains_a_knee_with_a_motor() {
     let path = root().join("assets/walker.xml");
     let task = sim::TaskConfig::named("walker", None).unwrap();
     let (doc, mut space) = (load(&path), space_for(&path));
-    space.limb.one_sided = 1.0;
+    // Legs of one segment: a grown limb is one body, as a split one is.
+    (space.limb.one_sided, space.limb.leg_segments) = (1.0, 1);
     let before = compiles(&doc, "the hand walker");
     let (frames0, stats0) = (sim::stability::body_frames(&before), sim::stats(&before));
     let mass = |m: &mujoco_rs::prelude::MjModel| m.body_mass().iter().sum::<f64>();

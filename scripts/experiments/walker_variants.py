@@ -1,21 +1,31 @@
 #!/usr/bin/env python3
 """The hand walker without its knees, its feet, or both, as the sections of docs/RESULTS.md train
 and plan them: knees welded (their hinges limited to +-0.1 degrees, their motors removed), feet
-removed (the foot bodies and the ankle motors), and stilts (both).
+removed (the foot bodies and the ankle motors), stilts (both), and one leg (the left leg's
+bodies and motors removed: the one-legged plan the searches grow).
 
 Usage: walker_variants.py OUTDIR [WALKER_XML]
-  Writes OUTDIR/welded.xml, OUTDIR/footless.xml and OUTDIR/stilts.xml from WALKER_XML
+  Writes OUTDIR/welded.xml, footless.xml, stilts.xml and oneleg.xml from WALKER_XML
   (default: assets/walker.xml beside this script's repository)."""
 import os, sys
 import xml.etree.ElementTree as ET
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-VARIANTS = {"welded.xml": (True, False), "footless.xml": (False, True), "stilts.xml": (True, True)}
+VARIANTS = {
+    "welded.xml": (True, False, False),
+    "footless.xml": (False, True, False),
+    "stilts.xml": (True, True, False),
+    "oneleg.xml": (False, False, True),
+}
 
 
-def variant(source, weld, footless):
-    """The walker's tree with its knees welded and/or its feet removed."""
+def variant(source, weld, footless, one_leg=False):
+    """The walker's tree with its knees welded, its feet removed and/or its left leg removed."""
     root = ET.fromstring(source)
+    if one_leg:
+        for parent in list(root.iter("body")):
+            for child in [c for c in parent if c.tag == "body" and c.get("name") == "left_thigh"]:
+                parent.remove(child)
     for leg in (b for b in root.iter("body") if b.get("name", "").endswith("_leg")):
         if footless:
             for child in [c for c in leg if c.tag == "body"]:
@@ -26,7 +36,8 @@ def variant(source, weld, footless):
     actuators = root.find("actuator")
     for motor in list(actuators):
         name = motor.get("joint", "")
-        if (weld and name.endswith("_knee")) or (footless and name.endswith("_ankle")):
+        cut = (weld and name.endswith("_knee")) or (footless and name.endswith("_ankle"))
+        if cut or (one_leg and name.startswith("left_")):
             actuators.remove(motor)
     return ET.ElementTree(root)
 
@@ -38,8 +49,8 @@ def main():
     src = sys.argv[2] if len(sys.argv) > 2 else os.path.join(HERE, "..", "..", "assets", "walker.xml")
     os.makedirs(out, exist_ok=True)
     text = open(src).read()
-    for name, (weld, footless) in VARIANTS.items():
-        variant(text, weld, footless).write(os.path.join(out, name))
+    for name, (weld, footless, one_leg) in VARIANTS.items():
+        variant(text, weld, footless, one_leg).write(os.path.join(out, name))
         print("wrote", os.path.join(out, name))
 
 
