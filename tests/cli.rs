@@ -63,6 +63,24 @@ fn inspect_json_lists_nodes_edges_and_actuators() {
 }
 
 #[test]
+fn output_into_a_closed_pipe_ends_the_command_without_a_panic() {
+    // `nge inspect robot.xml | head -0`: the reader is gone before the first line is written.
+    use std::os::unix::process::ExitStatusExt;
+    let walker = root().join("assets/walker.xml");
+    let mut child = nge()
+        .args(["inspect", walker.to_str().unwrap()])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!err.contains("panicked"), "{err}");
+    assert_eq!(out.status.signal(), Some(libc::SIGPIPE), "ended by SIGPIPE as other tools are: {:?}", out.status);
+}
+
+#[test]
 fn flatten_writes_a_standalone_file_that_compiles_the_same() {
     let dir = tempdir();
     write(

@@ -649,23 +649,30 @@ fn drive(mut evo: Evolution, a: &SearchArgs) -> Result<i32> {
         let v = serde_json::json!({"run": evo.dir.root, "generations": history.len(), "steps": steps,
             "best": best.map(|(g, s)| serde_json::json!({"generation": g, "id": s.id, "fitness": s.fitness})),
             "last_best_eval": eval, "final": fin});
-        println!("{v}");
+        report(&v.to_string());
     } else {
         match best {
-            Some((g, s)) => println!(
+            Some((g, s)) => report(&format!(
                 "{} generations, {steps} env steps; best: {} (generation {g}) fitness {:.2}; run in {}",
                 history.len(),
                 s.id,
                 s.fitness.unwrap_or(f64::NAN),
                 evo.dir.root.display()
-            ),
+            )),
             None => bail!("no valid species in {} generations", history.len()),
         }
         if let Some(f) = &fin {
-            println!("{}; `nge export {} -o robot.xml` takes it", final_line(f), evo.dir.root.display());
+            report(&format!("{}; `nge export {} -o robot.xml` takes it", final_line(f), evo.dir.root.display()));
         }
     }
     Ok(0)
+}
+
+/// Prints a run's closing line on stdout; a reader that has gone (`| head`) loses it, and the
+/// run, already saved, still ends well (these commands keep SIGPIPE ignored: see `cli::main`).
+fn report(line: &str) {
+    use std::io::Write;
+    let _ = writeln!(std::io::stdout(), "{line}");
 }
 
 /// Prints a line above the progress bar, or on stderr when the bar is drawn nowhere (output is

@@ -97,6 +97,10 @@ pub enum Command {
 pub fn main() -> i32 {
     let cli = Cli::parse();
     crate::sim::messages::route_to_stderr();
+    // Evolution may drive a Ray driver through a pipe, whose end must stay an error it reports.
+    if !matches!(cli.command, Command::Evolve(_) | Command::Finetune(_)) {
+        quiet_broken_pipe();
+    }
     let result = match cli.command {
         Command::Check(a) => model::check(a),
         Command::Inspect(a) => model::inspect(a),
@@ -124,6 +128,17 @@ pub fn main() -> i32 {
             eprintln!("error: {e:#}");
             if e.downcast_ref::<Usage>().is_some() { 2 } else { 1 }
         }
+    }
+}
+
+/// Output piped into a reader that stops early (`nge inspect robot.xml | head -1`) ends the
+/// process as it ends other command-line tools, by SIGPIPE, instead of a panic in `println!`
+/// (Rust ignores SIGPIPE, so the write fails and `println!` panics).
+fn quiet_broken_pipe() {
+    // SAFETY: called before any thread is spawned; it resets one signal's disposition.
+    #[cfg(unix)]
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
 }
 
