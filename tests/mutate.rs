@@ -33,9 +33,11 @@ fn each_operator_on_each_bundled_model_compiles_and_changes_what_it_should() {
         let mut rng = ChaCha8Rng::seed_from_u64(7);
         let (grown, m) = mutate(&doc, &space, with_op(Op::AddNode), &mut rng).unwrap();
         let s = sim::stats(&compiles(&grown, "add-node"));
-        // One limb, or a leg of up to `leg_segments` (the walker's: 2), each with its joints.
+        // One limb, or a leg of up to `leg_segments` (the walker's: 2), each with its joints; with
+        // `pair` (the walker's) maybe twice that.
         let limbs = m.added.len();
-        assert!((1..=space.limb.leg_segments).contains(&limbs), "{}: {limbs} limbs", path.display());
+        let most = space.limb.leg_segments * if space.mutation.pair > 0.0 { 2 } else { 1 };
+        assert!((1..=most).contains(&limbs), "{}: {limbs} limbs", path.display());
         assert_eq!(s.nbody, before.nbody + limbs, "{}", path.display());
         assert_eq!(s.nu, before.nu + limbs * space.limb.joint_axes.len());
         assert_eq!(s.njnt, before.njnt + limbs * space.limb.joint_axes.len());
@@ -111,6 +113,7 @@ fn small_space() -> DesignSpace {
     let mut s = nge::templates::get("walker").unwrap().space().unwrap();
     s.limb.planar = false;
     s.min_bodies = 1;
+    s.mutation.pair = 0.0;
     s
 }
 
@@ -504,7 +507,7 @@ fn legs_born_under_the_torso_have_as_many_segments_as_the_space_allows_each_on_t
     let template = nge::templates::get("walker").unwrap();
     let task = sim::TaskConfig::named("walker", None).unwrap();
     let (doc, mut space) = (template.document().unwrap(), template.space().unwrap());
-    (space.limb.down, space.limb.leg_segments) = (1.0, 3);
+    (space.limb.down, space.limb.leg_segments, space.mutation.pair) = (1.0, 3, 0.0);
     let mut counts = [0usize; 4];
     for seed in 0..40u64 {
         let (grown, m) = mutate(&doc, &space, with_op(Op::AddNode), &mut ChaCha8Rng::seed_from_u64(seed)).unwrap();
@@ -556,7 +559,7 @@ fn knees_fold_one_way_from_where_they_were_born_as_often_as_the_space_says_and_k
     let template = nge::templates::get("walker").unwrap();
     let (doc, mut space) = (template.document().unwrap(), template.space().unwrap());
     assert_eq!(space.limb.one_sided, 1.0, "the walker's template's knees fold one way");
-    (space.limb.down, space.limb.leg_segments) = (1.0, 2);
+    (space.limb.down, space.limb.leg_segments, space.mutation.pair) = (1.0, 2, 0.0);
     let (mut folds_back, mut folds_forward) = (0, 0);
     for one_sided in [0.0, 1.0] {
         space.limb.one_sided = one_sided;
@@ -658,7 +661,7 @@ fn a_split_limb_keeps_its_shape_and_mass_and_gains_a_knee_with_a_motor() {
     let task = sim::TaskConfig::named("walker", None).unwrap();
     let (doc, mut space) = (load(&path), space_for(&path));
     // Legs of one segment: a grown limb is one body, as a split one is.
-    (space.limb.one_sided, space.limb.leg_segments) = (1.0, 1);
+    (space.limb.one_sided, space.limb.leg_segments, space.mutation.pair) = (1.0, 1, 0.0);
     let before = compiles(&doc, "the hand walker");
     let (frames0, stats0) = (sim::stability::body_frames(&before), sim::stats(&before));
     let mass = |m: &mujoco_rs::prelude::MjModel| m.body_mass().iter().sum::<f64>();
@@ -785,7 +788,7 @@ fn a_planar_limb_and_its_copy_beside_it_stay_alike_under_a_symmetric_pert_graph(
     // y): Pert-Graph with `symmetric = 1` keeps the copy the leg's, offset along y kept.
     let template = nge::templates::get("walker").unwrap();
     let (doc, mut space) = (template.document().unwrap(), template.space().unwrap());
-    space.limb.down = 1.0;
+    (space.limb.down, space.mutation.pair) = (1.0, 0.0);
     let mut rng = ChaCha8Rng::seed_from_u64(3);
     let (one, grown) = mutate(&doc, &space, with_op(Op::AddNode), &mut rng).unwrap();
     let req = Request { op: Some(Op::AddGraph), mirror: Some(true), keep_topology: false };
@@ -813,4 +816,58 @@ fn a_planar_limb_and_its_copy_beside_it_stay_alike_under_a_symmetric_pert_graph(
     assert!(changed >= 10, "Pert-Graph changed the pair ({changed} of 12)");
     space.mutation.symmetric = 1.5;
     assert!(space.check().unwrap_err().contains("mutation.symmetric"), "a chance above 1 is refused");
+}
+
+#[test]
+fn add_node_grows_limbs_in_pairs_when_the_space_says_so() {
+    // `pair = 1`: a limb grown on the hand walker's torso comes with its copy beside it (planar:
+    // the same limb offset along y), one grown on a leg with the same limb on the other leg,
+    // mirrored about y = 0 as the legs are.
+    let walker = nge::templates::get("walker").unwrap().space().unwrap();
+    assert_eq!(walker.mutation.pair, 1.0, "the walker's template grows its legs in pairs");
+    let path = root().join("assets/walker.xml");
+    let (hand, mut space) = (load(&path), space_for(&path));
+    // Room for both limbs of a pair (a leg of two segments and its copy on a body of 7); without
+    // room for the pair a limb grows single.
+    (space.mutation.pair, space.max_bodies) = (1.0, 11);
+    let (mut on_torso, mut on_legs) = (0, 0);
+    for seed in 0..30u64 {
+        let (p, m) = mutate(&hand, &space, with_op(Op::AddNode), &mut ChaCha8Rng::seed_from_u64(seed)).unwrap();
+        let model = compiles(&p, "paired add-node");
+        assert!(m.mirrored && m.added.len() % 2 == 0, "seed {seed}: a pair on {}: {:?}", m.target, m.added);
+        assert!(sim::stats(&model).nbody <= 12, "seed {seed}: within 11 bodies and the world");
+        let (first, second) = (&m.added[0], &m.added[m.added.len() / 2]);
+        let parent = |b: &str| body_named(&p, b).unwrap().parent().unwrap().attr("name").unwrap().to_string();
+        let at = |b: &str| sim::stability::body_frames(&model)[sim::stability::body_id(&model, b).unwrap()].0;
+        let (a, b) = (at(first), at(second));
+        assert!((a[0] - b[0]).abs() < 1e-9 && (a[2] - b[2]).abs() < 1e-9, "seed {seed}: {a:?} and {b:?}");
+        assert_eq!(limb_attrs(&p, first), limb_attrs(&p, second), "seed {seed}: the pair alike");
+        if m.target == "torso" {
+            assert_eq!(parent(second), "torso");
+            assert!((a[1] - b[1]).abs() > 1e-3, "seed {seed}: the copy beside the limb: {a:?} {b:?}");
+            on_torso += 1;
+        } else {
+            let twin = m.target.replace("right_", "RIGHT").replace("left_", "right_").replace("RIGHT", "left_");
+            assert_eq!((parent(first), parent(second)), (m.target.clone(), twin), "seed {seed}");
+            assert!((a[1] + b[1]).abs() < 1e-9, "seed {seed}: mirrored about y = 0: {a:?} {b:?}");
+            on_legs += 1;
+        }
+    }
+    assert!(on_torso >= 2 && on_legs >= 15, "on the torso {on_torso}, on the legs {on_legs} of 30");
+    // The cheetah's legs have no twins: a limb grown on one stays single.
+    let path = root().join("assets/cheetah.xml");
+    let (cheetah, mut space) = (load(&path), space_for(&path));
+    space.mutation.pair = 1.0;
+    let mut single = 0;
+    for seed in 0..12u64 {
+        let (p, m) = mutate(&cheetah, &space, with_op(Op::AddNode), &mut ChaCha8Rng::seed_from_u64(seed)).unwrap();
+        compiles(&p, "paired add-node on the cheetah");
+        if m.target != "torso" {
+            assert!(!m.mirrored && m.added.len() <= space.limb.leg_segments, "seed {seed}: {:?}", m.added);
+            single += 1;
+        }
+    }
+    assert!(single >= 6, "{single} of 12 grew on a leg");
+    space.mutation.pair = -0.5;
+    assert!(space.check().unwrap_err().contains("mutation.pair"), "a negative chance is refused");
 }

@@ -38,8 +38,8 @@ pub enum Op {
 pub struct Mutation {
     /// The operator.
     pub op: Op,
-    /// Whether Add-Graph mirrored its copy, or Pert-Graph changed the limb's mirror twin alike
-    /// ([`super::twin`]).
+    /// Whether Add-Graph mirrored its copy, Add-Node grew a pair of limbs (the space's `pair`), or
+    /// Pert-Graph changed the limb's mirror twin alike ([`super::twin`]).
     pub mirrored: bool,
     /// The body the operator acted on (parent, source or sub-tree root).
     pub target: String,
@@ -189,6 +189,14 @@ fn sample_op(
         }
     }
     Err(MjcfError::Mutation { op: "random".into(), reason: "no operator left to try".into() })
+}
+
+/// Where a limb grown as a pair gets its partner.
+enum PairSite {
+    /// Mirrored onto the root, beside the new limb.
+    Root,
+    /// On the mirror twin of the limb the new one grew on.
+    Twin(twin::Twin),
 }
 
 struct Ctx<'a> {
@@ -348,13 +356,59 @@ impl Ctx<'_> {
         let most = if at.leg { self.space.limb.leg_segments.min(room) } else { 1 };
         let segments = if most > 1 { rng.random_range(1..=most) } else { 1 };
         let on_limb = self.graph.nodes[parent].kind != NodeKind::Root;
+        let pair = if 2 * segments <= room { self.pair_site(doc, parent, rng)? } else { None };
         let (body, actuators, added) = self.new_chain(segments, on_limb, at.point, at.dir, rng);
-        doc.append(self.element(parent), body);
+        let top = doc.append(self.element(parent), body);
         let section = doc.section("actuator");
         for a in actuators {
             doc.append(section, a);
         }
-        Ok(Mutation::grown(self.name_of(parent), added))
+        let mut m = Mutation::grown(self.name_of(parent), added);
+        if let Some(site) = pair {
+            m.added.extend(self.pair_up(doc, parent, site, top)?);
+            m.mirrored = true;
+        }
+        Ok(m)
+    }
+
+    /// Where Add-Node's new limb on `parent` gets its pair, when the space's `pair` draw says so
+    /// (no draw when `pair` is 0, so such runs keep their random stream); a limb without a mirror
+    /// twin gets none.
+    fn pair_site(&self, doc: &Document, parent: usize, rng: &mut impl Rng) -> Result<Option<PairSite>> {
+        let p = self.space.mutation.pair;
+        if p <= 0.0 || rng.random::<f64>() >= p {
+            return Ok(None);
+        }
+        if self.graph.nodes[parent].kind == NodeKind::Root {
+            return Ok(Some(PairSite::Root));
+        }
+        Ok(twin::find(doc, self.view, self.graph, self.space, self.element(parent))?.map(PairSite::Twin))
+    }
+
+    /// Copies the limb just grown (`grown`, on `parent`) to its pair's site: mirrored onto the
+    /// root (beside it, for a planar limb in its own plane), or onto the parent's twin as the twin
+    /// mirrors the parent. Returns the copied bodies' names.
+    fn pair_up(&mut self, doc: &mut Document, parent: usize, site: PairSite, grown: ElementId) -> Result<Vec<String>> {
+        let copy = match site {
+            PairSite::Twin(twin) => {
+                let copy = doc.copy(grown, twin.body());
+                if let Some(n) = twin.normal() {
+                    mirror_subtree(doc, copy, self.view, &n)?;
+                }
+                copy
+            }
+            PairSite::Root => {
+                let target = self.element(parent);
+                let copy = doc.copy(grown, target);
+                let n = self.graph.pose_in_root(doc, self.view, target)?.1.inverse() * self.space.normal();
+                mirror_subtree(doc, copy, self.view, &n)?;
+                self.beside_if_on_itself(doc, grown, copy, &n)?;
+                copy
+            }
+        };
+        let renames = rename_subtree(doc, copy, &mut self.names);
+        duplicate_actuators(doc, &renames, &mut self.names);
+        Ok(body_names(doc.get(copy)))
     }
 
     /// The limbs Add-Node can split, with the geom it would cut: bodies other than the root whose

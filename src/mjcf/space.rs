@@ -137,6 +137,12 @@ pub struct MutationMix {
     /// alike, so that a symmetric robot stays symmetric (0: each limb on its own, the paper's).
     #[serde(default)]
     pub symmetric: f64,
+    /// Probability that Add-Node grows a new limb as a pair: the limb and its mirror image (in a
+    /// planar space, its copy beside it), on the root itself (two legs at one hip), or, on a limb
+    /// that has a mirror twin, one on the limb and one on its twin (a foot on each leg). A limb
+    /// grown on a limb without a twin stays single (0: every limb single, the paper's).
+    #[serde(default)]
+    pub pair: f64,
 }
 
 impl Default for MutationMix {
@@ -150,6 +156,7 @@ impl Default for MutationMix {
             pert_sigma: 0.1,
             finetune_pert_sigma: None,
             symmetric: 0.0,
+            pair: 0.0,
         }
     }
 }
@@ -206,6 +213,7 @@ impl DesignSpace {
             ("limb.split", self.limb.split),
             ("mutation.mirror", self.mutation.mirror),
             ("mutation.symmetric", self.mutation.symmetric),
+            ("mutation.pair", self.mutation.pair),
         ];
         if let Some((name, p)) = chances.into_iter().find(|(_, p)| !(0.0..=1.0).contains(p)) {
             return Err(format!("{name} {p} must be a probability in 0..=1"));

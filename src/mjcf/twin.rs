@@ -33,6 +33,21 @@ pub struct Twin {
     top: bool,
 }
 
+impl Twin {
+    /// The twin's body that matches the limb's body.
+    pub fn body(&self) -> ElementId {
+        self.pairs[0].1
+    }
+
+    /// The normal (parent frame) the twin mirrors the limb about; `None` for a copy beside it.
+    pub fn normal(&self) -> Option<Vector3<f64>> {
+        match self.relation {
+            Relation::Mirror(n) => Some(n),
+            Relation::Beside(_) => None,
+        }
+    }
+}
+
 /// The twin of the limb at `body`: found at the nearest ancestor (or the limb itself) below the
 /// robot's root that has a sibling which is its exact mirror image (or, planar, its copy beside
 /// it), actuator strengths included; the limb's twin is then the matching body in that sibling.
