@@ -165,10 +165,13 @@ fn template_grown_creatures_compose_into_their_world() {
         let space = tpl.space().unwrap();
         let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(4);
         let req = nge::mjcf::Request { op: Some(nge::mjcf::Op::AddNode), ..Default::default() };
-        let (doc, _) = nge::mjcf::mutate::mutate_chain(&tpl.document().unwrap(), &space, req, 3, &mut rng).unwrap();
+        let (doc, log) = nge::mjcf::mutate::mutate_chain(&tpl.document().unwrap(), &space, req, 3, &mut rng).unwrap();
         let task = short(task_name, 50);
         let s = Species::new(&doc, &task).unwrap();
-        assert_eq!(s.model.nu() as usize, 3 * space.limb.joint_axes.len(), "{task_name}");
+        // Each Add-Node grows a limb, a leg of segments or (the walker's `pair`) two of either.
+        let limbs: usize = log.iter().map(|m| m.added.len()).sum();
+        assert!(limbs >= 3, "{task_name}: {limbs} limbs from 3 Add-Nodes");
+        assert_eq!(s.model.nu() as usize, limbs * space.limb.joint_axes.len(), "{task_name}");
         let r = rollout(&s, &task, FixedPolicy::Random, 1, 0);
         assert!(r.invalid.is_none(), "{task_name}: {r:?}");
     }
