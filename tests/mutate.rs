@@ -783,6 +783,48 @@ fn pert_graph_changes_a_mirror_twin_alike_when_the_space_says_so() {
 }
 
 #[test]
+fn del_graph_removes_a_mirror_twin_alike_when_the_space_says_so() {
+    // With `symmetric = 1` a Del-Graph on one of the hand walker's legs (or a part of it) removes
+    // the twin part of the other leg too, so the walker stays two-legged and symmetric; with 0
+    // only the one sub-tree goes. A body count that leaves no room for both removes one.
+    let path = root().join("assets/walker.xml");
+    let (hand, mut space) = (load(&path), space_for(&path));
+    let bodies = |d: &Document| d.root().descendants().into_iter().filter(|e| e.tag() == "body").count();
+    let motors = |d: &Document| d.section_items("actuator").len();
+    let (before, before_motors) = (bodies(&hand), motors(&hand));
+    let mut pairs = 0;
+    for symmetric in [1.0, 0.0] {
+        space.mutation.symmetric = symmetric;
+        for seed in 0..12u64 {
+            let (p, m) = mutate(&hand, &space, with_op(Op::DelGraph), &mut ChaCha8Rng::seed_from_u64(seed)).unwrap();
+            compiles(&p, "symmetric del-graph");
+            let side = if m.target.starts_with("right") { "right" } else { "left" };
+            let part = m.target.trim_start_matches(side);
+            let other = if side == "right" { "left" } else { "right" };
+            let twin = format!("{other}{part}");
+            let gone = m.removed.len();
+            assert_eq!(bodies(&p), before - gone, "seed {seed}: removed bodies are counted");
+            assert_eq!(motors(&p), before_motors - gone, "seed {seed}: one motor per removed body");
+            if symmetric == 1.0 {
+                assert!(m.mirrored, "seed {seed}: {} has a twin", m.target);
+                assert!(m.removed.contains(&twin) && body_named(&p, &twin).is_none(), "seed {seed}: {twin} goes too");
+                assert_eq!(gone % 2, 0, "seed {seed}: both sides lose the same bodies: {:?}", m.removed);
+                pairs += 1;
+            } else {
+                assert!(!m.mirrored && body_named(&p, &twin).is_some(), "seed {seed}: {twin} stays");
+            }
+        }
+    }
+    assert_eq!(pairs, 12);
+    // No room for both: with at least 5 bodies, removing both thighs (6 bodies) would leave 1.
+    (space.mutation.symmetric, space.min_bodies) = (1.0, 5);
+    for seed in 0..12u64 {
+        let (p, m) = mutate(&hand, &space, with_op(Op::DelGraph), &mut ChaCha8Rng::seed_from_u64(seed)).unwrap();
+        assert!(bodies(&p) >= 5, "seed {seed}: {} bodies left after {:?}", bodies(&p), m.removed);
+    }
+}
+
+#[test]
 fn a_planar_limb_and_its_copy_beside_it_stay_alike_under_a_symmetric_pert_graph() {
     // A leg grown on the walker template's torso, then its mirrored copy (planar: beside it along
     // y): Pert-Graph with `symmetric = 1` keeps the copy the leg's, offset along y kept.

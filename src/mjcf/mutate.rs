@@ -593,7 +593,8 @@ impl Ctx<'_> {
             self.body_nodes(false).into_iter().filter(|&b| n - self.subtree_size(doc, b) >= min).collect();
         let node = pick(&cands, rng)
             .ok_or_else(|| fail("del-graph", format!("no sub-tree can go without leaving fewer than {min} bodies")))?;
-        let removed_bodies = self
+        let twin = self.symmetric_twin(doc, node, rng)?.filter(|_| n - 2 * self.subtree_size(doc, node) >= min);
+        let mut removed_bodies: Vec<String> = self
             .body_nodes(false)
             .into_iter()
             .filter(|&b| self.in_subtree(doc, b, node))
@@ -602,10 +603,15 @@ impl Ctx<'_> {
         let mut removed = Removed::default();
         removed.add_subtree(doc.get(self.element(node)));
         doc.remove(self.element(node));
+        if let Some(t) = &twin {
+            removed_bodies.extend(body_names(doc.get(t.body())));
+            removed.add_subtree(doc.get(t.body()));
+            doc.remove(t.body());
+        }
         refs::purge(doc, &mut removed);
         Ok(Mutation {
             op: Op::DelGraph,
-            mirrored: false,
+            mirrored: twin.is_some(),
             target: self.name_of(node),
             added: vec![],
             removed: removed_bodies,

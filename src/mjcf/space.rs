@@ -134,7 +134,8 @@ pub struct MutationMix {
     pub finetune_pert_sigma: Option<f64>,
     /// Probability that Pert-Graph, on a limb with a mirror twin (a sibling that is its exact
     /// mirror image, as a hand biped's legs or an Add-Graph mirrored copy), changes the twin
-    /// alike, so that a symmetric robot stays symmetric (0: each limb on its own, the paper's).
+    /// alike, and that Del-Graph removes the twin with it (when enough bodies stay), so that a
+    /// symmetric robot stays symmetric (0: each limb on its own, the paper's).
     #[serde(default)]
     pub symmetric: f64,
     /// Probability that Add-Node grows a new limb as a pair: the limb and its mirror image (in a
