@@ -861,6 +861,39 @@ fn a_planar_limb_and_its_copy_beside_it_stay_alike_under_a_symmetric_pert_graph(
 }
 
 #[test]
+fn limbs_carry_at_most_max_children_limbs() {
+    // `max_children = 1` on the walker's template: random mutation chains grow legs as chains
+    // (a limb carries one limb at most; the torso any number); with 0 some thigh forks.
+    let template = nge::templates::get("walker").unwrap();
+    let (start, mut space) = (template.document().unwrap(), template.space().unwrap());
+    let most_carried = |d: &Document| {
+        let limbs = d.root().descendants().into_iter().filter(|e| e.tag() == "body");
+        let on_limbs = limbs.filter(|e| e.parent().is_some_and(|p| p.tag() == "body"));
+        on_limbs.map(|e| e.elements().into_iter().filter(|c| c.tag() == "body").count()).max().unwrap_or(0)
+    };
+    let mut forked = 0;
+    for most in [1, 0] {
+        space.limb.max_children = most;
+        for seed in 0..24u64 {
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            let mut doc = start.clone();
+            for step in 0..16 {
+                match mutate(&doc, &space, Request::default(), &mut rng) {
+                    Ok((next, _)) => doc = next,
+                    Err(nge::mjcf::MjcfError::Mutation { .. }) => continue,
+                    Err(e) => panic!("seed {seed} step {step}: {e}"),
+                }
+                if most == 1 {
+                    assert!(most_carried(&doc) <= 1, "seed {seed} step {step}: a limb forks:\n{}", doc.to_xml());
+                }
+            }
+            forked += usize::from(most == 0 && most_carried(&doc) > 1);
+        }
+    }
+    assert!(forked >= 3, "without the bound some chains fork a limb ({forked} of 24)");
+}
+
+#[test]
 fn add_node_grows_limbs_in_pairs_when_the_space_says_so() {
     // `pair = 1`: a limb grown on the hand walker's torso comes with its copy beside it (planar:
     // the same limb offset along y), one grown on a leg with the same limb on the other leg,

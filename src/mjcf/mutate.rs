@@ -257,6 +257,19 @@ impl Ctx<'_> {
         self.graph.nodes.iter().filter(|n| keep(n.kind)).map(|n| n.id).collect()
     }
 
+    /// Bodies a new limb may grow on: the root, and limbs that carry fewer limbs than the
+    /// space's `max_children` (any limb when it is 0).
+    fn with_room(&self, doc: &Document, nodes: Vec<usize>) -> Vec<usize> {
+        nodes.into_iter().filter(|&n| self.has_room(doc, self.element(n))).collect()
+    }
+
+    /// Whether the body can carry one more limb under the space's `max_children`.
+    fn has_room(&self, doc: &Document, body: ElementId) -> bool {
+        let most = self.space.limb.max_children;
+        let limbs = || doc.get(body).elements().into_iter().filter(|e| e.tag() == "body").count();
+        most == 0 || body == self.graph.nodes[0].element || limbs() < most
+    }
+
     fn name_of(&self, node: usize) -> String {
         self.graph.nodes[node].name.clone()
     }
@@ -351,7 +364,8 @@ impl Ctx<'_> {
                 return self.split_limb(doc, node, geom, rng);
             }
         }
-        let parent = pick(&self.body_nodes(true), rng).ok_or_else(|| fail("add-node", "no body"))?;
+        let parents = self.with_room(doc, self.body_nodes(true));
+        let parent = pick(&parents, rng).ok_or_else(|| fail("add-node", "no body has room for a limb"))?;
         let at = self.attach_point(doc, parent, rng)?;
         let most = if at.leg { self.space.limb.leg_segments.min(room) } else { 1 };
         let segments = if most > 1 { rng.random_range(1..=most) } else { 1 };
@@ -627,13 +641,20 @@ impl Ctx<'_> {
         let src =
             pick(&cands, rng).ok_or_else(|| fail("add-graph", format!("no sub-tree fits within {max} bodies")))?;
         let mirrored = mirror.unwrap_or_else(|| rng.random::<f64>() < self.space.mutation.mirror);
+
         let original = self.element(src);
         let (target, at) = if mirrored {
             let parent = doc.get(original).parent().ok_or_else(|| fail("add-graph", "the source has no parent"))?;
+            if !self.has_room(doc, parent.id()) {
+                return Err(fail("add-graph", "the source's parent has no room for its mirrored copy"));
+            }
             (parent.id(), None)
         } else {
-            let targets: Vec<usize> =
-                self.body_nodes(true).into_iter().filter(|&b| !self.in_subtree(doc, b, src)).collect();
+            let targets: Vec<usize> = self
+                .with_room(doc, self.body_nodes(true))
+                .into_iter()
+                .filter(|&b| !self.in_subtree(doc, b, src))
+                .collect();
             let t = pick(&targets, rng).ok_or_else(|| fail("add-graph", "no body to attach to"))?;
             (self.element(t), Some(self.attach_point(doc, t, rng)?.point))
         };

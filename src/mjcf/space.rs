@@ -85,6 +85,11 @@ pub struct Limb {
     /// and a right angle is then reached only by many small Pert-Graph turns.
     #[serde(default)]
     pub tip_turn_deg: f64,
+    /// Most limbs one limb (not the root) carries: 1 keeps every leg a chain (thigh, shin, foot),
+    /// as hand-made walkers' legs are, where a search otherwise forks a thigh into two or three
+    /// shins; Add-Node and Add-Graph then grow only on limbs with room. 0 or absent: any number.
+    #[serde(default)]
+    pub max_children: usize,
     /// Extra geom attributes (density, rgba, contype, ...).
     #[serde(default)]
     pub geom_attrs: BTreeMap<String, String>,
@@ -290,6 +295,7 @@ impl DesignSpace {
                 one_sided: 0.0,
                 split: 0.0,
                 tip_turn_deg: 0.0,
+                max_children: 0,
                 geom_attrs: BTreeMap::new(),
                 joint_attrs: BTreeMap::new(),
                 actuator,
