@@ -608,19 +608,11 @@ impl Ctx<'_> {
         let node = pick(&cands, rng)
             .ok_or_else(|| fail("del-graph", format!("no sub-tree can go without leaving fewer than {min} bodies")))?;
         let twin = self.symmetric_twin(doc, node, rng)?.filter(|_| n - 2 * self.subtree_size(doc, node) >= min);
-        let mut removed_bodies: Vec<String> = self
-            .body_nodes(false)
-            .into_iter()
-            .filter(|&b| self.in_subtree(doc, b, node))
-            .map(|b| self.name_of(b))
-            .collect();
-        let mut removed = Removed::default();
-        removed.add_subtree(doc.get(self.element(node)));
-        doc.remove(self.element(node));
-        if let Some(t) = &twin {
-            removed_bodies.extend(body_names(doc.get(t.body())));
-            removed.add_subtree(doc.get(t.body()));
-            doc.remove(t.body());
+        let (mut removed_bodies, mut removed) = (Vec::new(), Removed::default());
+        for gone in std::iter::once(self.element(node)).chain(twin.as_ref().map(twin::Twin::body)) {
+            removed_bodies.extend(body_names(doc.get(gone)));
+            removed.add_subtree(doc.get(gone));
+            doc.remove(gone);
         }
         refs::purge(doc, &mut removed);
         Ok(Mutation {
@@ -641,7 +633,6 @@ impl Ctx<'_> {
         let src =
             pick(&cands, rng).ok_or_else(|| fail("add-graph", format!("no sub-tree fits within {max} bodies")))?;
         let mirrored = mirror.unwrap_or_else(|| rng.random::<f64>() < self.space.mutation.mirror);
-
         let original = self.element(src);
         let (target, at) = if mirrored {
             let parent = doc.get(original).parent().ok_or_else(|| fail("add-graph", "the source has no parent"))?;
