@@ -6,7 +6,7 @@ mod common;
 use common::*;
 use nalgebra::Vector3;
 use nge::mjcf::mutate::{mutate, mutate_chain};
-use nge::mjcf::{BodyGraph, DesignSpace, Document, Op, Request, View};
+use nge::mjcf::{BodyGraph, DesignSpace, Document, ElementRef, Op, Request, View};
 use nge::sim;
 use proptest::prelude::*;
 use rand::SeedableRng;
@@ -891,6 +891,41 @@ fn limbs_carry_at_most_max_children_limbs() {
         }
     }
     assert!(forked >= 3, "without the bound some chains fork a limb ({forked} of 24)");
+}
+
+#[test]
+fn legs_reach_at_most_max_depth_limbs_from_the_torso() {
+    // `max_depth = 3` on the walker's template (thigh, shin, foot): random mutation chains, with
+    // Add-Graph copies and splits in the mix, never stack a fourth segment; with 0 some do.
+    let template = nge::templates::get("walker").unwrap();
+    let (start, mut space) = (template.document().unwrap(), template.space().unwrap());
+    let deepest = |d: &Document| {
+        let torso = d.root().descendants().into_iter().find(|e| e.tag() == "body").unwrap();
+        let limbs = torso.descendants().into_iter().filter(|e| e.tag() == "body" && e.id() != torso.id());
+        let depth = |e: ElementRef| std::iter::successors(Some(e), |b| b.parent()).position(|b| b.id() == torso.id());
+        limbs.filter_map(depth).max().unwrap_or(0)
+    };
+    (space.limb.split, space.mutation.add_graph, space.max_bodies) = (0.3, 0.3, 14);
+    let mut deeper = 0;
+    for most in [3, 0] {
+        space.limb.max_depth = most;
+        for seed in 0..24u64 {
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            let mut doc = start.clone();
+            for step in 0..20 {
+                match mutate(&doc, &space, Request::default(), &mut rng) {
+                    Ok((next, _)) => doc = next,
+                    Err(nge::mjcf::MjcfError::Mutation { .. }) => continue,
+                    Err(e) => panic!("seed {seed} step {step}: {e}"),
+                }
+                if most == 3 {
+                    assert!(deepest(&doc) <= 3, "seed {seed} step {step}: too deep:\n{}", doc.to_xml());
+                }
+            }
+            deeper += usize::from(most == 0 && deepest(&doc) > 3);
+        }
+    }
+    assert!(deeper >= 3, "without the bound some legs grow deeper than 3 ({deeper} of 24)");
 }
 
 #[test]

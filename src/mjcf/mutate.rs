@@ -258,9 +258,10 @@ impl Ctx<'_> {
     }
 
     /// Bodies a new limb may grow on: the root, and limbs that carry fewer limbs than the
-    /// space's `max_children` (any limb when it is 0).
+    /// space's `max_children` (any limb when it is 0) and lie less deep than its `max_depth`.
     fn with_room(&self, doc: &Document, nodes: Vec<usize>) -> Vec<usize> {
-        nodes.into_iter().filter(|&n| self.has_room(doc, self.element(n))).collect()
+        let room = |n: usize| self.has_room(doc, self.element(n)) && self.depth_left(doc, self.element(n)) > 0;
+        nodes.into_iter().filter(|&n| room(n)).collect()
     }
 
     /// Whether the body can carry one more limb under the space's `max_children`.
@@ -268,6 +269,32 @@ impl Ctx<'_> {
         let most = self.space.limb.max_children;
         let limbs = || doc.get(body).elements().into_iter().filter(|e| e.tag() == "body").count();
         most == 0 || body == self.graph.nodes[0].element || limbs() < most
+    }
+
+    /// Limbs from the root down to a body (the root 0, a limb on it 1).
+    fn depth(&self, doc: &Document, body: ElementId) -> usize {
+        let root = self.graph.nodes[0].element;
+        let mut at = doc.get(body);
+        let mut depth = 0;
+        while at.id() != root && at.tag() == "body" {
+            let Some(up) = at.parent() else { break };
+            (at, depth) = (up, depth + 1);
+        }
+        depth
+    }
+
+    /// Levels of limbs in the sub-tree a body roots (a limb carrying none: 1).
+    fn height(doc: &Document, body: ElementId) -> usize {
+        let below = doc.get(body).elements().into_iter().filter(|e| e.tag() == "body");
+        1 + below.map(|e| Self::height(doc, e.id())).max().unwrap_or(0)
+    }
+
+    /// Levels a body can still carry under the space's `max_depth` (`usize::MAX` when it is 0).
+    fn depth_left(&self, doc: &Document, body: ElementId) -> usize {
+        match self.space.limb.max_depth {
+            0 => usize::MAX,
+            most => most.saturating_sub(self.depth(doc, body)),
+        }
     }
 
     fn name_of(&self, node: usize) -> String {
@@ -367,7 +394,8 @@ impl Ctx<'_> {
         let parents = self.with_room(doc, self.body_nodes(true));
         let parent = pick(&parents, rng).ok_or_else(|| fail("add-node", "no body has room for a limb"))?;
         let at = self.attach_point(doc, parent, rng)?;
-        let most = if at.leg { self.space.limb.leg_segments.min(room) } else { 1 };
+        let deep = self.depth_left(doc, self.element(parent));
+        let most = if at.leg { self.space.limb.leg_segments.min(room).min(deep) } else { 1 };
         let segments = if most > 1 { rng.random_range(1..=most) } else { 1 };
         let on_limb = self.graph.nodes[parent].kind != NodeKind::Root;
         let pair = if 2 * segments <= room { self.pair_site(doc, parent, rng)? } else { None };
@@ -396,7 +424,11 @@ impl Ctx<'_> {
         if self.graph.nodes[parent].kind == NodeKind::Root {
             return Ok(Some(PairSite::Root));
         }
-        Ok(twin::find(doc, self.view, self.graph, self.space, self.element(parent))?.map(PairSite::Twin))
+        let at = self.element(parent);
+        let twin = twin::find(doc, self.view, self.graph, self.space, at)?;
+        // The twin carries the same limb only where the space lets the parent carry it.
+        let fits = |t: &twin::Twin| self.has_room(doc, t.body()) && self.depth(doc, t.body()) == self.depth(doc, at);
+        Ok(twin.filter(fits).map(PairSite::Twin))
     }
 
     /// Copies the limb just grown (`grown`, on `parent`) to its pair's site: mirrored onto the
@@ -434,7 +466,8 @@ impl Ctx<'_> {
             let Some(geom) = body.elements().into_iter().find(|e| e.tag() == "geom") else { continue };
             let shape = Shape::parse(self.view.get(geom, "type").unwrap_or("sphere"));
             let cut = matches!(shape, Shape::Capsule | Shape::Cylinder);
-            if cut && self.view.nums(geom, "fromto")?.is_some_and(|ft| ft.len() == 6) {
+            let deeper = self.depth_left(doc, body.id()) >= Self::height(doc, body.id());
+            if cut && deeper && self.view.nums(geom, "fromto")?.is_some_and(|ft| ft.len() == 6) {
                 out.push((node, geom.id()));
             }
         }
@@ -645,6 +678,7 @@ impl Ctx<'_> {
                 .with_room(doc, self.body_nodes(true))
                 .into_iter()
                 .filter(|&b| !self.in_subtree(doc, b, src))
+                .filter(|&b| self.depth_left(doc, self.element(b)) >= Self::height(doc, original))
                 .collect();
             let t = pick(&targets, rng).ok_or_else(|| fail("add-graph", "no body to attach to"))?;
             (self.element(t), Some(self.attach_point(doc, t, rng)?.point))

@@ -90,6 +90,12 @@ pub struct Limb {
     /// shins; Add-Node and Add-Graph then grow only on limbs with room. 0 or absent: any number.
     #[serde(default)]
     pub max_children: usize,
+    /// Most limbs from the root to a leg's end (a limb on the root is 1 deep): 3 holds the hand
+    /// walker's thigh, shin and foot, where a search otherwise stacks five segments into a stilt
+    /// that holds the torso metres up; Add-Node, Add-Graph and a split grow only within it.
+    /// 0 or absent: any depth.
+    #[serde(default)]
+    pub max_depth: usize,
     /// Extra geom attributes (density, rgba, contype, ...).
     #[serde(default)]
     pub geom_attrs: BTreeMap<String, String>,
@@ -296,6 +302,7 @@ impl DesignSpace {
                 split: 0.0,
                 tip_turn_deg: 0.0,
                 max_children: 0,
+                max_depth: 0,
                 geom_attrs: BTreeMap::new(),
                 joint_attrs: BTreeMap::new(),
                 actuator,
