@@ -169,7 +169,9 @@ fn mirrored_copies_are_exact_reflections_in_mujoco() {
     for path in assets() {
         let doc = load(&path);
         let mut space = space_for(&path);
-        space.max_bodies = 40;
+        // Any sub-tree may be copied, a shin beside a shin too (the walker's template keeps legs
+        // chains, where a thigh has no room for a second shin).
+        (space.max_bodies, space.limb.max_children) = (40, 0);
         let mut checked = 0;
         for seed in 0..6 {
             let req = Request { op: Some(Op::AddGraph), mirror: Some(true), keep_topology: false };

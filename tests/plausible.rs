@@ -247,7 +247,10 @@ fn a_leg_grown_under_a_robot_that_stood_lifts_it_as_far_as_the_leg_needs() {
 fn a_planar_legs_mirror_image_is_itself_so_its_copy_goes_beside_it_and_a_partners_place_stays_taken() {
     let task = TaskConfig::named("walker", None).unwrap();
     let template = nge::templates::get("walker").unwrap();
-    let space = template.space().unwrap();
+    // Any sub-tree may be copied (the template keeps legs chains, a thigh without room for a
+    // second shin).
+    let mut space = template.space().unwrap();
+    space.limb.max_children = 0;
     let mirror = Request { op: Some(Op::AddGraph), mirror: Some(true), keep_topology: false };
     // The template's torso standing on one leg in its own plane (y = 0).
     let torso = r#"<geom name="torso" type="capsule" fromto="0 0 0.3 0 0 -0.3" size="0.07"/>"#;
