@@ -415,12 +415,12 @@ fn a_finetunings_screening_gives_the_users_robot_its_place_beside_the_best() {
 #[test]
 fn finetuning_a_stronger_robot_than_the_template_allows_keeps_its_strength() {
     let dir = tempdir();
-    // The walker asset with motors of gear 100 and knees 150 degrees wide, as gymnasium's
-    // Walker2d has: beyond the walker template's gear 20-40 and hinge widths 30-120.
+    // The walker asset with motors of gear 100, as gymnasium's Walker2d has, and knees 170
+    // degrees wide: beyond the walker template's gear 20-40 and hinge widths 90-150.
     let hand = std::fs::read_to_string(&assets()[1]).unwrap();
     let strong = hand.replace("gear=\"35\"", "gear=\"100\"").replace("gear=\"30\"", "gear=\"100\"");
-    let strong = strong.replace("range=\"0 120\"", "range=\"0 150\"");
-    assert!(!strong.contains("gear=\"3") && strong.contains("0 150"), "the asset changed: {strong}");
+    let strong = strong.replace("range=\"0 120\"", "range=\"0 170\"");
+    assert!(!strong.contains("gear=\"3") && strong.contains("0 170"), "the asset changed: {strong}");
     let robot = write(dir.path(), "strong-walker.xml", &strong);
     let o = nge()
         .args(["finetune", robot.to_str().unwrap(), "--task", "walker", "--population", "3", "--eliminate", "0.67"])
@@ -431,7 +431,7 @@ fn finetuning_a_stronger_robot_than_the_template_allows_keeps_its_strength() {
         .unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "{err}");
-    assert!(err.contains("gear [20.0, 40.0] to [20.0, 100.0]") && err.contains("[30.0, 150.0]"), "{err}");
+    assert!(err.contains("gear [20.0, 40.0] to [20.0, 100.0]") && err.contains("[90.0, 170.0]"), "{err}");
     let space = std::fs::read_to_string(dir.path().join("ft/design.toml")).unwrap();
     assert!(space.contains("gear = [20.0, 100.0]"), "{space}");
     // Pert-Graph's small steps (σ 0.05) move each gear a little from 100; a template's bound
