@@ -862,6 +862,28 @@ fn a_planar_limb_and_its_copy_beside_it_stay_alike_under_a_symmetric_pert_graph(
     assert!(space.check().unwrap_err().contains("mutation.symmetric"), "a chance above 1 is refused");
 }
 
+/// `steps` random mutations of `start` under `space` (a mutation that cannot be made is skipped),
+/// calling `each` with the step and the robot after every one made. Returns the last robot.
+fn random_walk(
+    start: &Document,
+    space: &DesignSpace,
+    seed: u64,
+    steps: usize,
+    mut each: impl FnMut(usize, &Document),
+) -> Document {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut doc = start.clone();
+    for step in 0..steps {
+        match mutate(&doc, space, Request::default(), &mut rng) {
+            Ok((next, _)) => doc = next,
+            Err(nge::mjcf::MjcfError::Mutation { .. }) => continue,
+            Err(e) => panic!("seed {seed} step {step}: {e}"),
+        }
+        each(step, &doc);
+    }
+    doc
+}
+
 #[test]
 fn limbs_carry_at_most_max_children_limbs() {
     // `max_children = 1` on the walker's template: random mutation chains grow legs as chains
@@ -877,18 +899,11 @@ fn limbs_carry_at_most_max_children_limbs() {
     for most in [1, 0] {
         space.limb.max_children = most;
         for seed in 0..24u64 {
-            let mut rng = ChaCha8Rng::seed_from_u64(seed);
-            let mut doc = start.clone();
-            for step in 0..16 {
-                match mutate(&doc, &space, Request::default(), &mut rng) {
-                    Ok((next, _)) => doc = next,
-                    Err(nge::mjcf::MjcfError::Mutation { .. }) => continue,
-                    Err(e) => panic!("seed {seed} step {step}: {e}"),
-                }
+            let doc = random_walk(&start, &space, seed, 16, |step, doc| {
                 if most == 1 {
-                    assert!(most_carried(&doc) <= 1, "seed {seed} step {step}: a limb forks:\n{}", doc.to_xml());
+                    assert!(most_carried(doc) <= 1, "seed {seed} step {step}: a limb forks:\n{}", doc.to_xml());
                 }
-            }
+            });
             forked += usize::from(most == 0 && most_carried(&doc) > 1);
         }
     }
@@ -912,18 +927,11 @@ fn legs_reach_at_most_max_depth_limbs_from_the_torso() {
     for most in [3, 0] {
         space.limb.max_depth = most;
         for seed in 0..24u64 {
-            let mut rng = ChaCha8Rng::seed_from_u64(seed);
-            let mut doc = start.clone();
-            for step in 0..20 {
-                match mutate(&doc, &space, Request::default(), &mut rng) {
-                    Ok((next, _)) => doc = next,
-                    Err(nge::mjcf::MjcfError::Mutation { .. }) => continue,
-                    Err(e) => panic!("seed {seed} step {step}: {e}"),
-                }
+            let doc = random_walk(&start, &space, seed, 20, |step, doc| {
                 if most == 3 {
-                    assert!(deepest(&doc) <= 3, "seed {seed} step {step}: too deep:\n{}", doc.to_xml());
+                    assert!(deepest(doc) <= 3, "seed {seed} step {step}: too deep:\n{}", doc.to_xml());
                 }
-            }
+            });
             deeper += usize::from(most == 0 && deepest(&doc) > 3);
         }
     }

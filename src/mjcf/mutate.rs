@@ -274,13 +274,7 @@ impl Ctx<'_> {
     /// Limbs from the root down to a body (the root 0, a limb on it 1).
     fn depth(&self, doc: &Document, body: ElementId) -> usize {
         let root = self.graph.nodes[0].element;
-        let mut at = doc.get(body);
-        let mut depth = 0;
-        while at.id() != root && at.tag() == "body" {
-            let Some(up) = at.parent() else { break };
-            (at, depth) = (up, depth + 1);
-        }
-        depth
+        std::iter::successors(Some(doc.get(body)), |e| e.parent()).position(|e| e.id() == root).unwrap_or(0)
     }
 
     /// Levels of limbs in the sub-tree a body roots (a limb carrying none: 1).
