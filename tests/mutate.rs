@@ -626,6 +626,59 @@ fn knees_fold_one_way_from_where_they_were_born_as_often_as_the_space_says_and_k
 }
 
 #[test]
+fn hips_are_born_off_centre_as_often_as_the_space_says_and_pert_graph_moves_their_centre() {
+    // Legs of one segment under the walker's torso: every hip two-sided, centred with
+    // `off_centre = 0` (the template's), anywhere around the rest pose with 1.
+    let template = nge::templates::get("walker").unwrap();
+    let (doc, mut space) = (template.document().unwrap(), template.space().unwrap());
+    assert_eq!(space.limb.off_centre, 0.0, "the walker's template centres its hips");
+    (space.limb.down, space.limb.leg_segments, space.mutation.pair) = (1.0, 1, 0.0);
+    let b = space.bounds.joint_range_deg;
+    let (mut forward, mut backward) = (0, 0);
+    for off_centre in [0.0, 1.0] {
+        space.limb.off_centre = off_centre;
+        for seed in 0..30u64 {
+            let (grown, m) = mutate(&doc, &space, with_op(Op::AddNode), &mut ChaCha8Rng::seed_from_u64(seed)).unwrap();
+            compiles(&grown, "a leg with an off-centre hip");
+            let hip = joint_range(&grown, &m.added[0]);
+            let (width, centre) = (hip[1] - hip[0], (hip[0] + hip[1]) / 2.0);
+            assert!(
+                b[0] - 1e-9 <= width && width <= b[1] + 1e-9,
+                "seed {seed}: the width stays in the bounds: {hip:?}"
+            );
+            assert!(centre.abs() <= 0.45 * width + 1e-9, "seed {seed}: the rest pose stays inside: {hip:?}");
+            if off_centre == 0.0 {
+                assert!(centre.abs() < 1e-9, "seed {seed}: centred without off_centre: {hip:?}");
+            } else if centre.abs() > 0.05 * width {
+                *(if centre > 0.0 { &mut forward } else { &mut backward }) += 1;
+            }
+        }
+    }
+    assert!(forward >= 3 && backward >= 3, "both ways drawn: {forward} and {backward}");
+    // Pert-Graph on the hand walker: with off_centre its hips' centres (-40) move and the rest
+    // pose stays inside with a margin; its knees keep their stop.
+    let path = root().join("assets/walker.xml");
+    let (hand, mut space) = (load(&path), space_for(&path));
+    space.limb.off_centre = 1.0;
+    let mut moved = 0;
+    for seed in 0..20u64 {
+        let mut p = hand.clone();
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        for _ in 0..10 {
+            p = mutate(&p, &space, with_op(Op::PertGraph), &mut rng).unwrap().0;
+        }
+        let (knee, hip) = (joint_range(&p, "right_leg"), joint_range(&p, "right_thigh"));
+        assert_eq!(knee[0], 0.0, "seed {seed}: the knee's stop stays at 0: {knee:?}");
+        let (width, centre) = (hip[1] - hip[0], (hip[0] + hip[1]) / 2.0);
+        assert!(centre.abs() <= 0.45 * width + 1e-9, "seed {seed}: the hip holds its rest pose inside: {hip:?}");
+        moved += usize::from((centre + 40.0).abs() > 1.0);
+    }
+    assert!(moved >= 10, "Pert-Graph moved most hips' centres: {moved} of 20");
+    space.limb.off_centre = 1.5;
+    assert!(space.check().unwrap_err().contains("off_centre"), "a chance above 1 is refused");
+}
+
+#[test]
 fn pert_graph_slides_hips_along_the_torso_and_turns_limbs_in_the_plane() {
     let path = root().join("assets/cheetah.xml");
     let (doc, space) = (load(&path), space_for(&path));

@@ -582,14 +582,18 @@ impl Ctx<'_> {
     }
 
     /// A new hinge's range in the document's angle unit: a width from the bounds, centred on the
-    /// direction the limb was born in, or, for a limb on a limb as often as the space's
+    /// direction the limb was born in, or, as often as the space's `off_centre` says, around it
+    /// anywhere (a hip that swings mostly one way), or, for a limb on a limb as often as
     /// `one_sided` says, from that direction to one side (a knee's stop).
     fn new_range(&self, on_limb: bool, rng: &mut impl Rng) -> [f64; 2] {
+        let limb = &self.space.limb;
         let width = uniform(self.space.bounds.joint_range_deg, rng);
         let width = if self.view.compiler.degrees { width } else { width.to_radians() };
-        let one_sided = on_limb && self.space.limb.one_sided > 0.0 && rng.random_bool(self.space.limb.one_sided);
+        let one_sided = on_limb && limb.one_sided > 0.0 && rng.random_bool(limb.one_sided);
         if !one_sided {
-            [-width / 2.0, width / 2.0]
+            let off = limb.off_centre > 0.0 && rng.random_bool(limb.off_centre);
+            let shift = if off { 2.0 * OFF_CENTRE * width * (rng.random::<f64>() - 0.5) } else { 0.0 };
+            [shift - width / 2.0, shift + width / 2.0]
         } else if rng.random_bool(0.5) {
             [0.0, width]
         } else {
@@ -757,7 +761,7 @@ impl Ctx<'_> {
     fn perturb_body(&mut self, doc: &mut Document, node: usize, rng: &mut impl Rng) -> Result<()> {
         let sigma = self.space.mutation.pert_sigma;
         let b = self.space.bounds.clone();
-        let noise = Noise { view: self.view, bounds: &b, sigma };
+        let noise = Noise { view: self.view, bounds: &b, sigma, shift: self.space.limb.off_centre > 0.0 };
         let body = self.element(node);
         let mut moved_tip = None;
         let mut geom_done = false;
@@ -1040,15 +1044,21 @@ pub(super) fn mirror_element(
     Ok(edits)
 }
 
+/// How far off its rest pose an off-centre hinge's centre goes, as a share of its width: a
+/// twentieth of the range stays on the rest pose's near side, so it never turns into a stop.
+const OFF_CENTRE: f64 = 0.45;
+
 fn noisy(x: f64, sigma: f64, b: [f64; 2], rng: &mut impl Rng) -> f64 {
     (x * (sigma * gauss(rng)).exp()).clamp(b[0], b[1])
 }
 
-/// Pert-Graph's noise: the view to read attributes through, the bounds to clip to, the scale.
+/// Pert-Graph's noise: the view to read attributes through, the bounds to clip to, the scale,
+/// and whether a two-sided hinge's centre moves too (the space's `off_centre` above 0).
 struct Noise<'a> {
     view: &'a View,
     bounds: &'a super::space::Bounds,
     sigma: f64,
+    shift: bool,
 }
 
 impl Noise<'_> {
@@ -1107,9 +1117,9 @@ impl Noise<'_> {
         }
     }
 
-    /// Perturbs a hinge's range width: around its centre, or, for a hinge that stops at the
-    /// direction it was built in (an end at 0, a knee's), keeping that stop; a range that held
-    /// the rest pose keeps holding it.
+    /// Perturbs a hinge's range width: around its centre (which itself moves by σ × the width
+    /// when `shift`), or, for a hinge that stops at the direction it was built in (an end at 0, a
+    /// knee's), keeping that stop; a range that held the rest pose keeps holding it.
     fn range(&self, doc: &mut Document, id: ElementId, rng: &mut impl Rng) -> Result<()> {
         let (view, b, sigma) = (self.view, self.bounds, self.sigma);
         let e = doc.get(id);
@@ -1126,11 +1136,22 @@ impl Noise<'_> {
         } else if r[1].abs() <= stop {
             [r[1] - width, r[1]]
         } else {
-            let center = (r[0] + r[1]) / 2.0;
-            keep_rest([center - width / 2.0, center + width / 2.0], r[0] <= 0.0 && 0.0 <= r[1])
+            let held = r[0] <= 0.0 && 0.0 <= r[1];
+            let center = self.centre((r[0] + r[1]) / 2.0, width, held, rng);
+            keep_rest([center - width / 2.0, center + width / 2.0], held)
         };
         doc.set_attr(id, "range", fmt_nums(&range));
         Ok(())
+    }
+
+    /// A two-sided range's centre, moved by σ × its width when `shift` and it holds the rest
+    /// pose, within [`OFF_CENTRE`] of the width from it.
+    fn centre(&self, center: f64, width: f64, held: bool, rng: &mut impl Rng) -> f64 {
+        if !(self.shift && held) {
+            return center;
+        }
+        let most = OFF_CENTRE * width;
+        (center + self.sigma * width * gauss(rng)).clamp(-most, most)
     }
 }
 

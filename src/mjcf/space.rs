@@ -70,6 +70,14 @@ pub struct Limb {
     /// both ways. 0 or absent: every hinge centred on the direction it was born in.
     #[serde(default)]
     pub one_sided: f64,
+    /// Chance that a new hinge that is not one-sided is born off its centre, its rest pose (the
+    /// direction the limb was born in) drawn anywhere within its range: a hip that swings mostly
+    /// one way, as the hand walker's (−100° to 20°) and every public 2D walker's do, where a centred
+    /// hip swings half its width each way. With it above 0, Pert-Graph also moves a two-sided
+    /// range's centre by a Gaussian step of σ × its width, the rest pose kept inside. 0 or absent:
+    /// every such hinge centred, and Pert-Graph changes widths only.
+    #[serde(default)]
+    pub off_centre: f64,
     /// Chance that Add-Node, on a robot with a limb it can cut (a capsule or cylinder written as
     /// `fromto`), splits one instead of growing a new limb: the limb is cut at 35–65% of its
     /// length and its far part put on a new hinge with its actuator, so the body keeps its shape
@@ -222,6 +230,7 @@ impl DesignSpace {
         let chances = [
             ("limb.down", self.limb.down),
             ("limb.one_sided", self.limb.one_sided),
+            ("limb.off_centre", self.limb.off_centre),
             ("limb.split", self.limb.split),
             ("mutation.mirror", self.mutation.mirror),
             ("mutation.symmetric", self.mutation.symmetric),
@@ -299,6 +308,7 @@ impl DesignSpace {
                 down: 0.0,
                 leg_segments: 1,
                 one_sided: 0.0,
+                off_centre: 0.0,
                 split: 0.0,
                 tip_turn_deg: 0.0,
                 max_children: 0,
