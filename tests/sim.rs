@@ -204,14 +204,16 @@ fn rollout_and_bench_commands_print_json() {
     let controls = v["controls"].as_u64().unwrap();
     assert!(controls >= 2000 && controls.is_multiple_of(2000) && v["clipped"] == 0, "{v}");
     let out = nge()
-        .args(["bench", "sim", fish.to_str().unwrap(), "--task", "fish", "--envs", "2", "--seconds", "0.3", "--json"])
+        .args(["bench", "sim", fish.to_str().unwrap(), "--task", "fish", "--envs", "2", "--seconds", "1.5", "--json"])
         .output()
         .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let f = |k: &str| v[k].as_f64().unwrap_or_else(|| panic!("missing {k}: {v}"));
     assert_eq!((v["frame_skip"].as_u64(), v["envs"].as_u64()), (Some(10), Some(2)), "{v}");
-    // The fish steps at thousands of MuJoCo steps per second here; the VecEnv can only be slower.
+    // The fish steps at thousands of MuJoCo steps per second here; the VecEnv can only be slower
+    // (1.5 s: rounds of a quarter second, long enough that a loaded machine's time slices do not
+    // decide them; at 0.3 s a CI beside other jobs once measured the VecEnv 1.5x the raw rate).
     assert!(f("raw_mj_steps_per_s") > 1000.0 && f("env_steps_per_s") > 10.0, "{v}");
     assert!(f("env_steps_per_s") * 10.0 <= f("raw_mj_steps_per_s") * 1.5, "{v}");
     let overhead = 1.0 - f("env_steps_per_s") * 10.0 / f("raw_mj_steps_per_s");
