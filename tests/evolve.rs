@@ -416,7 +416,8 @@ fn a_finetunings_screening_gives_the_users_robot_its_place_beside_the_best() {
 fn finetuning_a_stronger_robot_than_the_template_allows_keeps_its_strength() {
     let dir = tempdir();
     // The walker asset with motors of gear 100, as gymnasium's Walker2d has, and knees 170
-    // degrees wide: beyond the walker template's gear 20-40 and hinge widths 90-150.
+    // degrees wide: beyond the walker template's gear 20-40 and its fine-tuning's hinge widths
+    // 30-120 (`finetune_joint_range_deg`; 90-150 to grow from scratch).
     let hand = std::fs::read_to_string(&assets()[1]).unwrap();
     let strong = hand.replace("gear=\"35\"", "gear=\"100\"").replace("gear=\"30\"", "gear=\"100\"");
     let strong = strong.replace("range=\"0 120\"", "range=\"0 170\"");
@@ -431,9 +432,9 @@ fn finetuning_a_stronger_robot_than_the_template_allows_keeps_its_strength() {
         .unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "{err}");
-    assert!(err.contains("gear [20.0, 40.0] to [20.0, 100.0]") && err.contains("[90.0, 170.0]"), "{err}");
+    assert!(err.contains("gear [20.0, 40.0] to [20.0, 100.0]") && err.contains("[30.0, 170.0]"), "{err}");
     let space = std::fs::read_to_string(dir.path().join("ft/design.toml")).unwrap();
-    assert!(space.contains("gear = [20.0, 100.0]"), "{space}");
+    assert!(space.contains("gear = [20.0, 100.0]") && space.contains("joint_range_deg = [30.0, 170.0]"), "{space}");
     // Pert-Graph's small steps (σ 0.05) move each gear a little from 100; a template's bound
     // would clamp a perturbed limb's to 40.
     let run = dir.path().join("ft");

@@ -676,6 +676,13 @@ fn hips_are_born_off_centre_as_often_as_the_space_says_and_pert_graph_moves_thei
     assert!(moved >= 10, "Pert-Graph moved most hips' centres: {moved} of 20");
     space.limb.off_centre = 1.5;
     assert!(space.check().unwrap_err().contains("off_centre"), "a chance above 1 is refused");
+    // The walker's template grows hinges 90-150 wide and fine-tunes them within 30-120.
+    let grow = template.space().unwrap();
+    assert_eq!(grow.bounds.joint_range_deg, [90.0, 150.0]);
+    assert_eq!(grow.clone().for_finetuning().bounds.joint_range_deg, [30.0, 120.0]);
+    let mut bad = grow;
+    bad.bounds.finetune_joint_range_deg = Some([120.0, 30.0]);
+    assert!(bad.check().unwrap_err().contains("finetune_joint_range_deg"), "an unordered bound is refused");
 }
 
 #[test]

@@ -123,6 +123,11 @@ pub struct Bounds {
     pub length: [f64; 2],
     /// Full width of a hinge's range, degrees.
     pub joint_range_deg: [f64; 2],
+    /// The hinge widths of `nge finetune` in this space, in place of `joint_range_deg`: a bound
+    /// wide enough to grow good hinges from scratch lets a fine-tuning widen a hand design's
+    /// (the walker's template: 90–150° to grow, 30–120° to fine-tune). Absent: the same bound.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub finetune_joint_range_deg: Option<[f64; 2]>,
     /// Actuator gear; `None` leaves the actuator's gear alone.
     #[serde(default)]
     pub gear: Option<[f64; 2]>,
@@ -221,6 +226,9 @@ impl DesignSpace {
         ordered("radius", self.bounds.radius)?;
         ordered("length", self.bounds.length)?;
         ordered("joint_range_deg", self.bounds.joint_range_deg)?;
+        if let Some(r) = self.bounds.finetune_joint_range_deg {
+            ordered("finetune_joint_range_deg", r)?;
+        }
         if let Some(g) = self.bounds.gear {
             ordered("gear", g)?;
         }
@@ -317,7 +325,7 @@ impl DesignSpace {
                 joint_attrs: BTreeMap::new(),
                 actuator,
             },
-            bounds: Bounds { radius, length, joint_range_deg: range, gear, kp },
+            bounds: Bounds { radius, length, joint_range_deg: range, finetune_joint_range_deg: None, gear, kp },
             min_bodies: 1.max(n / 2),
             max_bodies: (2 * n).max(n + 4),
             symmetry_normal: symmetry_normal(doc, view, graph, planar)?,
@@ -430,6 +438,17 @@ impl Quantity {
             Quantity::RangeWidth => v >= b[0] - 1e-6 && v <= b[1] + 1e-6,
             _ => v >= b[0] * (1.0 - 1e-9) && v <= b[1] * (1.0 + 1e-9),
         }
+    }
+}
+
+impl DesignSpace {
+    /// This space as `nge finetune` uses it: hinge widths from `finetune_joint_range_deg` when
+    /// the space names one.
+    pub fn for_finetuning(mut self) -> Self {
+        if let Some(r) = self.bounds.finetune_joint_range_deg {
+            self.bounds.joint_range_deg = r;
+        }
+        self
     }
 }
 
