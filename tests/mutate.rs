@@ -110,7 +110,7 @@ const BOOKKEEPING: &str = r#"<mujoco>
 </mujoco>"#;
 
 fn small_space() -> DesignSpace {
-    let mut s = nge::templates::get("walker").unwrap().space().unwrap();
+    let mut s = walker_template().1;
     s.limb.planar = false;
     s.min_bodies = 1;
     s.mutation.pair = 0.0;
@@ -504,12 +504,24 @@ fn limbs_born_on_a_tip_turn_from_their_parent_by_up_to_the_spaces_angle() {
     assert!(turned.iter().any(|&a| a > 45.0), "beyond the default's spread in 3D: {turned:?}");
 }
 
+/// The walker's template and its design space.
+fn walker_template() -> (Document, DesignSpace) {
+    let template = nge::templates::get("walker").unwrap();
+    (template.document().unwrap(), template.space().unwrap())
+}
+
+/// The walker's template with a space that grows every new limb on the torso as a single leg of
+/// `segments` limbs under it.
+fn walker_legs(segments: usize) -> (Document, DesignSpace) {
+    let (doc, mut space) = walker_template();
+    (space.limb.down, space.limb.leg_segments, space.mutation.pair) = (1.0, segments, 0.0);
+    (doc, space)
+}
+
 #[test]
 fn legs_born_under_the_torso_have_as_many_segments_as_the_space_allows_each_on_the_last_ones_tip() {
-    let template = nge::templates::get("walker").unwrap();
     let task = sim::TaskConfig::named("walker", None).unwrap();
-    let (doc, mut space) = (template.document().unwrap(), template.space().unwrap());
-    (space.limb.down, space.limb.leg_segments, space.mutation.pair) = (1.0, 3, 0.0);
+    let (doc, mut space) = walker_legs(3);
     let mut counts = [0usize; 4];
     for seed in 0..40u64 {
         let (grown, m) = mutate(&doc, &space, with_op(Op::AddNode), &mut ChaCha8Rng::seed_from_u64(seed)).unwrap();
@@ -558,10 +570,8 @@ fn joint_range(doc: &Document, body: &str) -> [f64; 2] {
 fn knees_fold_one_way_from_where_they_were_born_as_often_as_the_space_says_and_keep_their_stop() {
     // Two-segment legs under the walker's torso: the thigh grows on the root (centred range),
     // the shin on the thigh (one-sided with `one_sided = 1`, centred with 0).
-    let template = nge::templates::get("walker").unwrap();
-    let (doc, mut space) = (template.document().unwrap(), template.space().unwrap());
+    let (doc, mut space) = walker_legs(2);
     assert_eq!(space.limb.one_sided, 1.0, "the walker's template's knees fold one way");
-    (space.limb.down, space.limb.leg_segments, space.mutation.pair) = (1.0, 2, 0.0);
     let (mut folds_back, mut folds_forward) = (0, 0);
     for one_sided in [0.0, 1.0] {
         space.limb.one_sided = one_sided;
@@ -629,10 +639,8 @@ fn knees_fold_one_way_from_where_they_were_born_as_often_as_the_space_says_and_k
 fn hips_are_born_off_centre_as_often_as_the_space_says_and_pert_graph_moves_their_centre() {
     // Legs of one segment under the walker's torso: every hip two-sided, centred with
     // `off_centre = 0` (the template's), anywhere around the rest pose with 1.
-    let template = nge::templates::get("walker").unwrap();
-    let (doc, mut space) = (template.document().unwrap(), template.space().unwrap());
+    let (doc, mut space) = walker_legs(1);
     assert_eq!(space.limb.off_centre, 0.0, "the walker's template centres its hips");
-    (space.limb.down, space.limb.leg_segments, space.mutation.pair) = (1.0, 1, 0.0);
     let b = space.bounds.joint_range_deg;
     let (mut forward, mut backward) = (0, 0);
     for off_centre in [0.0, 1.0] {
@@ -676,8 +684,12 @@ fn hips_are_born_off_centre_as_often_as_the_space_says_and_pert_graph_moves_thei
     assert!(moved >= 10, "Pert-Graph moved most hips' centres: {moved} of 20");
     space.limb.off_centre = 1.5;
     assert!(space.check().unwrap_err().contains("off_centre"), "a chance above 1 is refused");
-    // The walker's template grows hinges 90-150 wide and fine-tunes them within 30-120.
-    let grow = template.space().unwrap();
+}
+
+#[test]
+fn the_walkers_template_fine_tunes_hinges_within_a_bound_of_its_own() {
+    // It grows hinges 90-150 wide and fine-tunes them within 30-120.
+    let grow = walker_template().1;
     assert_eq!(grow.bounds.joint_range_deg, [90.0, 150.0]);
     assert_eq!(grow.clone().for_finetuning().bounds.joint_range_deg, [30.0, 120.0]);
     let mut bad = grow;
@@ -890,8 +902,7 @@ fn del_graph_removes_a_mirror_twin_alike_when_the_space_says_so() {
 fn a_planar_limb_and_its_copy_beside_it_stay_alike_under_a_symmetric_pert_graph() {
     // A leg grown on the walker template's torso, then its mirrored copy (planar: beside it along
     // y): Pert-Graph with `symmetric = 1` keeps the copy the leg's, offset along y kept.
-    let template = nge::templates::get("walker").unwrap();
-    let (doc, mut space) = (template.document().unwrap(), template.space().unwrap());
+    let (doc, mut space) = walker_template();
     (space.limb.down, space.mutation.pair) = (1.0, 0.0);
     let mut rng = ChaCha8Rng::seed_from_u64(3);
     let (one, grown) = mutate(&doc, &space, with_op(Op::AddNode), &mut rng).unwrap();
@@ -948,8 +959,7 @@ fn random_walk(
 fn limbs_carry_at_most_max_children_limbs() {
     // `max_children = 1` on the walker's template: random mutation chains grow legs as chains
     // (a limb carries one limb at most; the torso any number); with 0 some thigh forks.
-    let template = nge::templates::get("walker").unwrap();
-    let (start, mut space) = (template.document().unwrap(), template.space().unwrap());
+    let (start, mut space) = walker_template();
     let most_carried = |d: &Document| {
         let limbs = d.root().descendants().into_iter().filter(|e| e.tag() == "body");
         let on_limbs = limbs.filter(|e| e.parent().is_some_and(|p| p.tag() == "body"));
@@ -974,8 +984,7 @@ fn limbs_carry_at_most_max_children_limbs() {
 fn legs_reach_at_most_max_depth_limbs_from_the_torso() {
     // `max_depth = 3` on the walker's template (thigh, shin, foot): random mutation chains, with
     // Add-Graph copies and splits in the mix, never stack a fourth segment; with 0 some do.
-    let template = nge::templates::get("walker").unwrap();
-    let (start, mut space) = (template.document().unwrap(), template.space().unwrap());
+    let (start, mut space) = walker_template();
     let deepest = |d: &Document| {
         let torso = d.root().descendants().into_iter().find(|e| e.tag() == "body").unwrap();
         let limbs = torso.descendants().into_iter().filter(|e| e.tag() == "body" && e.id() != torso.id());
@@ -1003,7 +1012,7 @@ fn add_node_grows_limbs_in_pairs_when_the_space_says_so() {
     // `pair = 1`: a limb grown on the hand walker's torso comes with its copy beside it (planar:
     // the same limb offset along y), one grown on a leg with the same limb on the other leg,
     // mirrored about y = 0 as the legs are.
-    let walker = nge::templates::get("walker").unwrap().space().unwrap();
+    let walker = walker_template().1;
     assert_eq!(walker.mutation.pair, 1.0, "the walker's template grows its legs in pairs");
     let path = root().join("assets/walker.xml");
     let (hand, mut space) = (load(&path), space_for(&path));

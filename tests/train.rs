@@ -54,18 +54,25 @@ fn learns_the_cart_with(
     learns_the_cart_in(net, greedy, Precision::Fp32)
 }
 
-/// As [`learns_the_cart_with`], with the matrix products in `precision`.
-fn learns_the_cart_in(
-    net: impl Fn(&nge::policy::GraphTensors) -> NetConfig,
-    greedy: bool,
-    precision: Precision,
-) -> (Trainer, Species, TaskConfig, f64, f64) {
+/// The cart on 50-step episodes of the forward task, with torch seeded and on one thread (its
+/// temp dir kept alive by the caller).
+fn cart_species() -> (tempfile::TempDir, TaskConfig, Species) {
     tch::manual_seed(0);
     tch::set_num_threads(1);
     let dir = tempdir();
     let f = write(dir.path(), "cart.xml", CART);
     let task = TaskConfig { episode_steps: 50, ..TaskConfig::named("forward", None).unwrap() };
     let species = Species::new(&Document::load(&f).unwrap(), &task).unwrap();
+    (dir, task, species)
+}
+
+/// As [`learns_the_cart_with`], with the matrix products in `precision`.
+fn learns_the_cart_in(
+    net: impl Fn(&nge::policy::GraphTensors) -> NetConfig,
+    greedy: bool,
+    precision: Precision,
+) -> (Trainer, Species, TaskConfig, f64, f64) {
+    let (_dir, task, species) = cart_species();
     let best = episode_return(&species, &task, &mut |_| vec![1.0]);
     let idle = episode_return(&species, &task, &mut |_| vec![0.0]);
     assert!(best > 30.0 && idle.abs() < 1.0, "best {best}, idle {idle}");
@@ -145,12 +152,7 @@ fn training_replays_exactly_what_the_rollout_did() {
     // a carried, non-zero GRU state. With the learning rate at zero the replayed log-probabilities
     // must equal the rollout's (KL 0), however the state was carried.
     let _rng = torch_rng();
-    tch::manual_seed(0);
-    tch::set_num_threads(1);
-    let dir = tempdir();
-    let f = write(dir.path(), "cart.xml", CART);
-    let task = TaskConfig { episode_steps: 50, ..TaskConfig::named("forward", None).unwrap() };
-    let species = Species::new(&Document::load(&f).unwrap(), &task).unwrap();
+    let (_dir, task, species) = cart_species();
     let cfg = PpoConfig { steps_per_update: 320, envs: 8, epochs: 2, ..PpoConfig::default() };
     for net in [NetConfig::Gnn(nge::policy::GnnConfig::default()), NetConfig::default()] {
         let mut trainer = Trainer::new(net, cfg.clone());

@@ -542,7 +542,7 @@ pub fn run_finetune(a: FinetuneArgs) -> Result<i32> {
     crate::sim::Species::new(&doc, &task).with_context(|| format!("{} cannot be simulated", a.file.display()))?;
     let space = match (&a.space, crate::templates::get(&a.task)) {
         (Some(p), _) => DesignSpace::load(p)?,
-        (None, Some(t)) => super::template_space_holding(t, &doc, &a.file, true)?,
+        (None, Some(t)) => super::template_space_holding(t, t.space()?.for_finetuning(), &doc, &a.file)?,
         (None, None) => {
             let view = View::new(&doc)?;
             DesignSpace::infer(&doc, &view, &BodyGraph::build(&doc, &view)?)?

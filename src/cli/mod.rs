@@ -185,18 +185,17 @@ pub fn write_atomic(path: &std::path::Path, bytes: &[u8]) -> anyhow::Result<()> 
     crate::evolve::rundir::write_atomic(path, bytes).with_context(|| format!("cannot write {}", path.display()))
 }
 
-/// A task template's design space (as a fine-tuning uses it when `finetune`), widened where the
-/// user's robot `doc` (from `file`) lies outside it, so Pert-Graph does not clamp the robot's own
-/// limbs into the template's bounds; the widened bounds are said on stderr.
+/// The design space `space` of the task template `tpl` (its own, or as a fine-tuning draws it),
+/// widened where the user's robot `doc` (from `file`) lies outside it, so Pert-Graph does not clamp
+/// the robot's own limbs into the template's bounds; the widened bounds are said on stderr.
 pub fn template_space_holding(
     tpl: &crate::templates::Template,
+    space: crate::mjcf::DesignSpace,
     doc: &crate::mjcf::Document,
     file: &std::path::Path,
-    finetune: bool,
 ) -> anyhow::Result<crate::mjcf::DesignSpace> {
     let view = crate::mjcf::View::new(doc)?;
     let graph = crate::mjcf::BodyGraph::build(doc, &view)?;
-    let space = if finetune { tpl.space()?.for_finetuning() } else { tpl.space()? };
     let (space, widened) = space.holding(doc, &view, &graph)?;
     if !widened.is_empty() {
         eprintln!(

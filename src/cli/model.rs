@@ -191,7 +191,7 @@ fn design_space(doc: &Document, file: &Path, space: Option<&Path>, task: Option<
     if let Some(t) = task {
         let names = crate::templates::names().join(", ");
         let tpl = crate::templates::get(t).with_context(|| format!("unknown task '{t}': expected one of {names}"))?;
-        return super::template_space_holding(tpl, doc, file, false);
+        return super::template_space_holding(tpl, tpl.space()?, doc, file);
     }
     let beside = file.parent().unwrap_or(Path::new(".")).join("design.toml");
     if beside.is_file() {
