@@ -459,6 +459,26 @@ fn finetuning_a_stronger_robot_than_the_template_allows_keeps_its_strength() {
 }
 
 #[test]
+fn finetuning_with_a_space_file_draws_hinges_within_its_finetuning_bound() {
+    // The walker template's design.toml given with --space: 90-150 to grow, 30-120 to fine-tune.
+    let dir = tempdir();
+    let text = std::fs::read_to_string(root().join("mjcf_templates/walker/design.toml")).unwrap();
+    assert!(text.contains("finetune_joint_range_deg = [30.0, 120.0]"), "{text}");
+    let space = write(dir.path(), "space.toml", &text);
+    let o = nge()
+        .args(["finetune", assets()[1].to_str().unwrap(), "--task", "walker", "--space", space.to_str().unwrap()])
+        .args(["--population", "2", "--envs", "1", "--steps-per-generation", "100", "--generations", "1"])
+        .args(["--epochs", "1", "--final-fraction", "0", "--out", dir.path().join("ft").to_str().unwrap()])
+        .args(["--task-config", write(dir.path(), "short.toml", "episode_steps = 50\n").to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let resolved = std::fs::read_to_string(dir.path().join("ft/design.toml")).unwrap();
+    assert!(!resolved.contains("joint_range_deg = [90.0, 150.0]"), "{resolved}");
+    assert!(resolved.contains("\njoint_range_deg = [30.0, 120.0]"), "{resolved}");
+}
+
+#[test]
 fn a_spaces_finetune_sigma_replaces_the_fast_presets_and_a_bad_one_is_refused() {
     let dir = tempdir();
     let sigma_of = |out: &Path| {

@@ -541,7 +541,7 @@ pub fn run_finetune(a: FinetuneArgs) -> Result<i32> {
     let doc = doc.relocated(None);
     crate::sim::Species::new(&doc, &task).with_context(|| format!("{} cannot be simulated", a.file.display()))?;
     let space = match (&a.space, crate::templates::get(&a.task)) {
-        (Some(p), _) => DesignSpace::load(p)?,
+        (Some(p), _) => DesignSpace::load(p)?.for_finetuning(),
         (None, Some(t)) => super::template_space_holding(t, t.space()?.for_finetuning(), &doc, &a.file)?,
         (None, None) => {
             let view = View::new(&doc)?;

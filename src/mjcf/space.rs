@@ -205,6 +205,15 @@ pub struct DesignSpace {
 }
 
 impl DesignSpace {
+    /// This space as `nge finetune` uses it: hinge widths from `finetune_joint_range_deg` when
+    /// the space names one.
+    pub fn for_finetuning(mut self) -> Self {
+        if let Some(r) = self.bounds.finetune_joint_range_deg {
+            self.bounds.joint_range_deg = r;
+        }
+        self
+    }
+
     /// Reads a `design.toml`.
     pub fn load(path: &Path) -> Result<DesignSpace> {
         let text = std::fs::read_to_string(path).map_err(|cause| MjcfError::Io { path: path.to_path_buf(), cause })?;
@@ -438,17 +447,6 @@ impl Quantity {
             Quantity::RangeWidth => v >= b[0] - 1e-6 && v <= b[1] + 1e-6,
             _ => v >= b[0] * (1.0 - 1e-9) && v <= b[1] * (1.0 + 1e-9),
         }
-    }
-}
-
-impl DesignSpace {
-    /// This space as `nge finetune` uses it: hinge widths from `finetune_joint_range_deg` when
-    /// the space names one.
-    pub fn for_finetuning(mut self) -> Self {
-        if let Some(r) = self.bounds.finetune_joint_range_deg {
-            self.bounds.joint_range_deg = r;
-        }
-        self
     }
 }
 
