@@ -391,6 +391,26 @@ fn a_walker_whose_torso_touches_the_floor_has_fallen() {
     assert!(r.lengths[0] > 10, "{r:?}");
 }
 
+#[test]
+fn a_robots_default_geom_does_not_become_the_floors() {
+    // Gymnasium's Hopper's default geom is frictionless (condim 1) and soft; in the walker's world
+    // its floor must keep the template's contact (condim 3, friction 0.7), its own geoms the robot's.
+    let xml = r#"<mujoco><default><geom condim="1" solref="0.05 1" friction="0.2 0.1 0.1" margin="0.001"/></default>
+      <worldbody><body name="torso" pos="0 0 1"><joint name="rootz" type="slide" axis="0 0 1"/>
+        <joint name="rootx" type="slide" axis="1 0 0"/><joint name="rooty" axis="0 1 0"/>
+        <geom type="capsule" fromto="0 0 0.2 0 0 -0.2" size="0.05"/></body></worldbody></mujoco>"#;
+    let doc = Document::parse_str(xml, "soft.xml").unwrap();
+    let s = Species::new(&doc, &short("walker", 10)).unwrap();
+    let m = &s.model;
+    let plane = |g: usize| m.geom_type()[g] == MjtGeomBase::mjGEOM_PLANE;
+    let floor = (0..m.ngeom() as usize).find(|&g| plane(g)).expect("the walker world has a floor");
+    let torso = (0..m.ngeom() as usize).find(|&g| !plane(g)).unwrap();
+    assert_eq!((m.geom_condim()[floor], m.geom_condim()[torso]), (3, 1));
+    assert_eq!((m.geom_friction()[floor][0], m.geom_friction()[torso][0]), (0.7, 0.2));
+    assert_eq!((m.geom_solref()[floor][0], m.geom_solref()[torso][0]), (0.02, 0.05));
+    assert_eq!((m.geom_margin()[floor], m.geom_margin()[torso]), (0.0, 0.001));
+}
+
 /// A robot of many overlapping spheres (every pair in contact) with `memory` in its `<size>`.
 fn crowded(memory: &str, bodies: usize) -> String {
     let spheres: String = (0..bodies)

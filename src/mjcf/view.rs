@@ -133,6 +133,22 @@ impl Defaults {
         self.classes.contains_key(class)
     }
 
+    /// The attributes a class (or its ancestors) gives elements with this tag, by name.
+    pub fn set_for(&self, class: &str, tag: &str) -> Vec<&str> {
+        let mut out: Vec<&str> = Vec::new();
+        let mut cur = Some(class);
+        while let Some(name) = cur {
+            let Some(c) = self.classes.get(name) else { break };
+            for (k, _) in c.attrs.get(slot(tag)).into_iter().flatten() {
+                if !out.contains(&k.as_str()) {
+                    out.push(k);
+                }
+            }
+            cur = c.parent.as_deref().or(if name == "main" { None } else { Some("main") });
+        }
+        out
+    }
+
     /// The value a class (or its ancestors) gives an attribute of elements with this tag.
     pub fn lookup(&self, class: &str, tag: &str, attr: &str) -> Option<&str> {
         let mut cur = Some(class);

@@ -204,6 +204,7 @@ fn into_world(species: &Document, world: &Document) -> Result<Document, MjcfErro
     let parent = doc.get(template_root).parent().map(|p| p.id()).unwrap_or(doc.root().id());
     let at = doc.get(parent).children().iter().position(|c| *c == Child::Element(template_root)).unwrap_or(0);
     doc.remove(template_root);
+    keep_world_contacts(&mut doc, world, species)?;
     doc.insert(parent, at, species.extract(robot_id));
     for b in bodies_kept_beside(species, robot_id) {
         doc.append(parent, species.extract(b));
@@ -224,6 +225,52 @@ fn into_world(species: &Document, world: &Document) -> Result<Document, MjcfErro
         doc.insert(top, 0, species.extract(asset.id()));
     }
     Ok(doc)
+}
+
+/// MuJoCo's own values of the geom attributes a robot's `<default>` may set, for the world's
+/// geoms to fall back on (those it has no value for, such as a material, only change the look).
+const GEOM_BUILTINS: &[(&str, &str)] = &[
+    ("contype", "1"),
+    ("conaffinity", "1"),
+    ("condim", "3"),
+    ("group", "0"),
+    ("priority", "0"),
+    ("friction", "1 0.005 0.0001"),
+    ("solmix", "1"),
+    ("solref", "0.02 1"),
+    ("solimp", "0.9 0.95 0.001 0.5 2"),
+    ("margin", "0"),
+    ("gap", "0"),
+    ("rgba", "0.5 0.5 0.5 1"),
+];
+
+/// Pins the world's own geoms (the floor) to the template's values of every geom attribute the
+/// robot's top-level `<default>` sets: the robot's defaults replace the template's in the composed
+/// file, and an imported robot's default geom would otherwise become the floor's too (gymnasium's
+/// Hopper sets `condim="1"`, which made the floor frictionless under it).
+fn keep_world_contacts(doc: &mut Document, world: &Document, species: &Document) -> Result<(), MjcfError> {
+    let ours = crate::mjcf::view::Defaults::from_doc(world)?;
+    let theirs = crate::mjcf::view::Defaults::from_doc(species)?;
+    let keys = theirs.set_for("main", "geom");
+    let geoms: Vec<(ElementId, String)> = doc
+        .sections("worldbody")
+        .into_iter()
+        .flat_map(|wb| wb.descendants())
+        .filter(|e| e.tag() == "geom")
+        .map(|e| (e.id(), e.class().to_string()))
+        .collect();
+    for (id, class) in geoms {
+        for &key in &keys {
+            if doc.get(id).attr(key).is_some() {
+                continue;
+            }
+            let builtin = GEOM_BUILTINS.iter().find(|(k, _)| *k == key).map(|(_, v)| *v);
+            if let Some(v) = ours.lookup(&class, "geom", key).or(builtin) {
+                doc.set_attr(id, key, v.to_string());
+            }
+        }
+    }
+    Ok(())
 }
 
 /// The species' other top-level bodies that must come along into a task's world: those with a
