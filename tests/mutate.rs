@@ -1060,3 +1060,54 @@ fn add_node_grows_limbs_in_pairs_when_the_space_says_so() {
     space.mutation.pair = -0.5;
     assert!(space.check().unwrap_err().contains("mutation.pair"), "a negative chance is refused");
 }
+
+/// A 2D hopper written as gymnasium's robots are: capsules as `pos` and `size`, each limb's hinge
+/// at its top, away from its body's origin (the shin's origin is its middle).
+const POS_SIZE_HOPPER: &str = r#"<mujoco><compiler angle="degree"/>
+  <worldbody><geom name="floor" type="plane" size="5 5 0.1"/>
+    <body name="torso" pos="0 0 1.25"><joint name="rootx" type="slide" axis="1 0 0" pos="0 0 -1.25"/>
+      <joint name="rootz" type="slide" axis="0 0 1" pos="0 0 -1.25"/><joint name="rooty" axis="0 1 0"/>
+      <geom type="capsule" size="0.05 0.2"/>
+      <body name="thigh" pos="0 0 -0.2"><joint name="hip" axis="0 -1 0" range="-150 0"/>
+        <geom type="capsule" pos="0 0 -0.225" size="0.05 0.225"/>
+        <body name="leg" pos="0 0 -0.7"><joint name="knee" axis="0 -1 0" pos="0 0 0.25" range="-150 0"/>
+          <geom type="capsule" size="0.04 0.25"/>
+          <body name="foot" pos="0.13 0 -0.35"><joint name="ankle" axis="0 -1 0" pos="-0.13 0 0.1" range="-45 45"/>
+            <geom type="capsule" pos="-0.065 0 0.1" quat="0.7071068 0 -0.7071068 0" size="0.06 0.195"/>
+          </body></body></body></body></worldbody>
+  <actuator><motor joint="hip" gear="30"/><motor joint="knee" gear="30"/><motor joint="ankle" gear="30"/></actuator>
+</mujoco>"#;
+
+#[test]
+fn pert_graph_changes_a_pos_size_limbs_length_joint_to_joint() {
+    use mujoco_rs::prelude::*;
+    let hopper = Document::parse_str(POS_SIZE_HOPPER, "hopper.xml").unwrap();
+    let mut space = nge::templates::get("walker").unwrap().space().unwrap();
+    space.mutation.pert_sigma = 0.3;
+    let (mut longer, mut shorter) = (0, 0);
+    for seed in 0..12u64 {
+        let (p, _) = mutate(&hopper, &space, with_op(Op::PertGraph), &mut ChaCha8Rng::seed_from_u64(seed)).unwrap();
+        let model = compiles(&p, "Pert-Graph on a pos/size hopper");
+        let mut data = MjData::new(&model);
+        data.forward();
+        // Each limb's capsule runs from its own hinge to its child's (MuJoCo's frames, world
+        // coordinates): the knee at the thigh's lower end, the ankle at the shin's.
+        let end = |g: usize, sign: f64| {
+            let m = data.geom_xmat()[g];
+            let (c, h) = (Vector3::from(data.geom_xpos()[g]), model.geom_size()[g][1]);
+            c + Vector3::new(m[2], m[5], m[8]) * (sign * h)
+        };
+        let anchor = |j: usize| Vector3::from(data.xanchor()[j]);
+        let (thigh, leg) = (2, 3);
+        let (hip, knee, ankle) = (3, 4, 5);
+        let xml = p.to_xml();
+        assert!((end(thigh, 1.0) - anchor(hip)).norm() < 1e-6, "seed {seed}: the thigh starts at the hip\n{xml}");
+        assert!((end(thigh, -1.0) - anchor(knee)).norm() < 1e-6, "seed {seed}: the knee at the thigh's end\n{xml}");
+        assert!((end(leg, 1.0) - anchor(knee)).norm() < 1e-6, "seed {seed}: the shin starts at the knee\n{xml}");
+        assert!((end(leg, -1.0) - anchor(ankle)).norm() < 1e-6, "seed {seed}: the ankle at the shin's end\n{xml}");
+        let thigh_len = (anchor(knee) - anchor(hip)).norm();
+        longer += usize::from(thigh_len > 0.451);
+        shorter += usize::from(thigh_len < 0.449);
+    }
+    assert!(longer > 0 && shorter > 0, "the thigh's joint-to-joint length changes: {longer} longer, {shorter} shorter");
+}

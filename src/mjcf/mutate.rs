@@ -763,7 +763,7 @@ impl Ctx<'_> {
         let b = self.space.bounds.clone();
         let noise = Noise { view: self.view, bounds: &b, sigma, shift: self.space.limb.off_centre > 0.0 };
         let body = self.element(node);
-        let mut moved_tip = None;
+        let mut moved_ends = Vec::new();
         let mut geom_done = false;
         let mut joint_names = Vec::new();
         let parts: Vec<(ElementId, String)> =
@@ -772,7 +772,7 @@ impl Ctx<'_> {
             match tag.as_str() {
                 "geom" if !geom_done => {
                     geom_done = GeomInfo::read(self.view, doc.get(id))?.shape != Shape::Other;
-                    moved_tip = noise.geom(doc, id, rng)?;
+                    moved_ends = noise.geom(doc, id, rng)?;
                 }
                 "joint" => {
                     noise.range(doc, id, rng)?;
@@ -781,8 +781,8 @@ impl Ctx<'_> {
                 _ => {}
             }
         }
-        if let Some((old_tip, new_tip)) = moved_tip {
-            move_children_at(doc, body, &old_tip, &new_tip);
+        for (old, new) in moved_ends {
+            move_children_at(doc, self.view, body, &old, &new)?;
         }
         self.slide(doc, node, rng)?;
         self.turn(doc, node, rng)?;
@@ -825,10 +825,11 @@ impl Ctx<'_> {
         Ok(())
     }
 
-    /// Pert-Graph's noise on a limb's direction: its frame turns about its origin (the joint) by a
-    /// Gaussian angle of σ radians, about the plane's normal in a planar space, else about a
-    /// random axis; everything in it (geoms, joints, child limbs) turns along. A body oriented by
-    /// `euler`, `axisangle`, `xyaxes` or `zaxis` is left as it is.
+    /// Pert-Graph's noise on a limb's direction: its frame turns about its joint (its first
+    /// joint's `pos`, the origin for the limbs nge grows) by a Gaussian angle of σ radians, about
+    /// the plane's normal in a planar space, else about a random axis; everything in it (geoms,
+    /// joints, child limbs) turns along. A body oriented by `euler`, `axisangle`, `xyaxes` or
+    /// `zaxis` is left as it is.
     fn turn(&self, doc: &mut Document, node: usize, rng: &mut impl Rng) -> Result<()> {
         let body = self.element(node);
         let e = doc.get(body);
@@ -845,6 +846,12 @@ impl Ctx<'_> {
         let angle = self.space.mutation.pert_sigma * gauss(rng);
         let turned = UnitQuaternion::from_axis_angle(&nalgebra::Unit::new_normalize(axis), angle) * q;
         let c = turned.coords;
+        let pivot = joint_place(self.view, doc.get(body))?;
+        if pivot.norm() > 0.0 {
+            // The joint stays where it was in the parent's frame: pos + q·j = pos' + q'·j.
+            let pos = body_pos(doc.get(body)) + q * pivot - turned * pivot;
+            doc.set_attr(body, "pos", fmt_nums(pos.as_slice()));
+        }
         doc.set_attr(body, "quat", fmt_nums(&[c.w, c.x, c.y, c.z]));
         Ok(())
     }
@@ -1062,13 +1069,9 @@ struct Noise<'a> {
 }
 
 impl Noise<'_> {
-    /// Perturbs a geom's sizes; returns (old tip, new tip) when its far end moved.
-    fn geom(
-        &self,
-        doc: &mut Document,
-        id: ElementId,
-        rng: &mut impl Rng,
-    ) -> Result<Option<(Vector3<f64>, Vector3<f64>)>> {
+    /// Perturbs a geom's sizes; returns the (old, new) places of the ends that may have moved,
+    /// where child limbs attached there move with them.
+    fn geom(&self, doc: &mut Document, id: ElementId, rng: &mut impl Rng) -> Result<Vec<(Vector3<f64>, Vector3<f64>)>> {
         let (view, b, sigma) = (self.view, self.bounds, self.sigma);
         let e = doc.get(id);
         let g = GeomInfo::read(view, e)?;
@@ -1087,14 +1090,24 @@ impl Noise<'_> {
                     let new_end = a + (end - a) * (h / h_old.max(1e-9));
                     doc.set_attr(id, "fromto", fmt_nums(&[a.x, a.y, a.z, new_end.x, new_end.y, new_end.z]));
                     doc.set_attr(id, "size", fmt_num(r));
-                    return Ok(Some((end, new_end)));
+                    return Ok(vec![(end, new_end)]);
                 }
+                // A capsule written as `pos` and `size` (gymnasium's and dm_control's limbs)
+                // keeps the end at its body's joint, so the limb's length is joint to joint.
+                // Its ends scale about the joint's place on its axis: a thigh hinged at one end
+                // keeps that end, a foot hinged a third of the way along keeps its proportions.
+                let axis = g.main_axis();
+                let joint = doc.get(id).parent().map_or(Ok(Vector3::zeros()), |b| joint_place(view, b))?;
+                let pivot = g.pos + axis * (joint - g.pos).dot(&axis);
+                let scale = h / h_old.max(1e-9);
+                let ends = [g.pos + axis * h_old, g.pos - axis * h_old];
                 doc.set_attr(id, "size", fmt_nums(&[r, h]));
-                Ok(None)
+                doc.set_attr(id, "pos", fmt_nums((pivot + (g.pos - pivot) * scale).as_slice()));
+                Ok(ends.iter().map(|&e| (e, pivot + (e - pivot) * scale)).collect())
             }
             Shape::Sphere => {
                 doc.set_attr(id, "size", fmt_num(noisy(s(0), sigma, b.radius, rng)));
-                Ok(None)
+                Ok(Vec::new())
             }
             Shape::Ellipsoid | Shape::Box => {
                 let main = g.main_index();
@@ -1103,7 +1116,7 @@ impl Noise<'_> {
                     *x = noisy(*x, sigma, if i == main { b.length } else { b.radius }, rng);
                 }
                 if has_fromto {
-                    return Ok(None);
+                    return Ok(Vec::new());
                 }
                 let old_tip = g.tip();
                 let scale = ext[main] / g.extents[main].max(1e-9);
@@ -1111,9 +1124,9 @@ impl Noise<'_> {
                 doc.set_attr(id, "size", fmt_nums(&ext));
                 doc.set_attr(id, "pos", fmt_nums(center.as_slice()));
                 let new_tip = center + (old_tip - g.pos) * scale;
-                Ok(Some((old_tip, new_tip)))
+                Ok(vec![(old_tip, new_tip)])
             }
-            Shape::Other => Ok(None),
+            Shape::Other => Ok(Vec::new()),
         }
     }
 
@@ -1167,13 +1180,39 @@ fn keep_rest(r: [f64; 2], held: bool) -> [f64; 2] {
     }
 }
 
-/// Child bodies that sat at the old far end of a geom move to its new far end.
-fn move_children_at(doc: &mut Document, body: ElementId, old: &Vector3<f64>, new: &Vector3<f64>) {
-    let at_tip = |c: &ElementRef| (body_pos(*c) - old).norm() < 1e-4 + 1e-3 * old.norm();
-    let moved: Vec<ElementId> =
-        doc.get(body).elements().iter().filter(|c| c.tag() == "body" && at_tip(c)).map(|c| c.id()).collect();
-    for c in moved {
-        doc.set_attr(c, "pos", fmt_nums(new.as_slice()));
+/// Child bodies attached (by their joint, else their origin) at a geom's end that moved from
+/// `old` to `new` move with it.
+fn move_children_at(
+    doc: &mut Document,
+    view: &View,
+    body: ElementId,
+    old: &Vector3<f64>,
+    new: &Vector3<f64>,
+) -> Result<()> {
+    let at_tip = |p: &Vector3<f64>| (p - old).norm() < 1e-4 + 1e-3 * old.norm();
+    let mut moved = Vec::new();
+    for c in doc.get(body).elements().into_iter().filter(|c| c.tag() == "body") {
+        if at_tip(&attachment(view, c)?) {
+            moved.push((c.id(), body_pos(c) + (new - old)));
+        }
+    }
+    for (c, pos) in moved {
+        doc.set_attr(c, "pos", fmt_nums(pos.as_slice()));
+    }
+    Ok(())
+}
+
+/// Where a child body turns on its parent, in the parent's frame: its joint's place.
+fn attachment(view: &View, child: ElementRef) -> Result<Vector3<f64>> {
+    Ok(body_pos(child) + view.orientation(child)? * joint_place(view, child)?)
+}
+
+/// Where a body turns, in its own frame: its first joint's `pos` (a gymnasium shin's knee sits at
+/// its top, away from its origin), the origin without a joint and for the limbs nge grows.
+fn joint_place(view: &View, body: ElementRef) -> Result<Vector3<f64>> {
+    match body.elements().into_iter().find(|e| e.tag() == "joint") {
+        Some(j) => Ok(Vector3::from(view.vec(j, "pos", [0.0; 3])?)),
+        None => Ok(Vector3::zeros()),
     }
 }
 
