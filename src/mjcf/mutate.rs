@@ -1092,10 +1092,10 @@ impl Noise<'_> {
                     doc.set_attr(id, "size", fmt_num(r));
                     return Ok(vec![(end, new_end)]);
                 }
-                // A capsule written as `pos` and `size` (gymnasium's and dm_control's limbs)
-                // keeps the end at its body's joint, so the limb's length is joint to joint.
-                // Its ends scale about the joint's place on its axis: a thigh hinged at one end
-                // keeps that end, a foot hinged a third of the way along keeps its proportions.
+                // A capsule written as `pos` and `size` (gymnasium's and dm_control's limbs):
+                // its ends scale about its joint's place on its axis, so its length is joint to
+                // joint (a thigh hinged at one end keeps that end, a foot hinged a third of the
+                // way along keeps its proportions).
                 let axis = g.main_axis();
                 let joint = doc.get(id).parent().map_or(Ok(Vector3::zeros()), |b| joint_place(view, b))?;
                 let pivot = g.pos + axis * (joint - g.pos).dot(&axis);
