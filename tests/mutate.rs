@@ -555,6 +555,52 @@ fn legs_born_under_the_torso_have_as_many_segments_as_the_space_allows_each_on_t
     assert!(space.check().unwrap_err().contains("leg_segments"), "a leg of no segments is refused");
 }
 
+#[test]
+fn legs_born_with_a_foot_end_in_a_short_limb_at_a_right_angle_on_an_ankle_that_swings_both_ways() {
+    // `foot = 1`: every leg under the walker's torso (1 or 2 segments, knees one-sided) carries
+    // one more limb on its last tip, turned 90° forward or back, half-length 0.1-0.2 (the
+    // bounds' 0.1-0.3), its hinge centred; with `foot = 0` no leg does.
+    let task = sim::TaskConfig::named("walker", None).unwrap();
+    let (doc, mut space) = walker_legs(2);
+    space.limb.foot = 1.0;
+    let (mut forward, mut back) = (0, 0);
+    for seed in 0..30u64 {
+        let (grown, m) = mutate(&doc, &space, with_op(Op::AddNode), &mut ChaCha8Rng::seed_from_u64(seed)).unwrap();
+        compiles(&grown, "a leg with a foot");
+        let grown = sim::plausible::lift_onto_floor(&doc, &grown, &task).unwrap();
+        let reasons = sim::plausible::judge(&doc, &grown, &task).unwrap();
+        assert!(reasons.is_empty(), "seed {seed}: a leg with a foot is implausible: {reasons:?}");
+        assert!((2..=3).contains(&m.added.len()), "seed {seed}: a leg of 1-2 segments and a foot: {:?}", m.added);
+        let (shin, foot) = (&m.added[m.added.len() - 2], &m.added[m.added.len() - 1]);
+        assert_eq!(body_named(&grown, foot).unwrap().parent().and_then(|p| p.attr("name")), Some(shin.as_str()));
+        let (down, along) = (limb_direction(&grown, shin), limb_direction(&grown, foot));
+        assert!(
+            down.dot(&along).abs() < 1e-6 && along.y.abs() < 1e-9,
+            "seed {seed}: a right angle in the plane: {down:?} {along:?}"
+        );
+        if along.x > 0.0 {
+            forward += 1
+        } else {
+            back += 1
+        }
+        let geom = body_named(&grown, foot).unwrap().elements().into_iter().find(|e| e.tag() == "geom").unwrap();
+        let f: Vec<f64> = geom.attr("fromto").unwrap().split_whitespace().map(|x| x.parse().unwrap()).collect();
+        let half = 0.5 * Vector3::new(f[3] - f[0], f[4] - f[1], f[5] - f[2]).norm();
+        assert!((0.1 - 1e-9..=0.2 + 1e-9).contains(&half), "seed {seed}: a short foot, half-length {half}");
+        let [lo, hi] = joint_range(&grown, foot);
+        assert!((lo + hi).abs() < 1e-9 && hi > 0.0, "seed {seed}: an ankle swings both ways: {lo} {hi}");
+    }
+    assert!(forward >= 5 && back >= 5, "feet point forward ({forward}) and back ({back})");
+    space.limb.foot = 0.0;
+    for seed in 0..10u64 {
+        let (grown, m) = mutate(&doc, &space, with_op(Op::AddNode), &mut ChaCha8Rng::seed_from_u64(seed)).unwrap();
+        let ends = m.added.windows(2).map(|p| limb_direction(&grown, &p[0]).dot(&limb_direction(&grown, &p[1])));
+        assert!(ends.into_iter().all(|d| d > 0.7), "seed {seed}: without feet a leg continues its segments");
+    }
+    space.limb.foot = 1.5;
+    assert!(space.check().unwrap_err().contains("limb.foot"), "a chance above 1 is refused");
+}
+
 fn parse_pair(text: &str) -> [f64; 2] {
     let r: Vec<f64> = text.split_whitespace().map(|x| x.parse().unwrap()).collect();
     [r[0], r[1]]

@@ -81,10 +81,7 @@ impl GeomInfo {
         let has_fromto = fromto.is_some();
         let (pos, rot, half) = match fromto {
             Some(ft) => from_to(e, &ft)?,
-            None => {
-                let p = view.vec(e, "pos", [0.0; 3])?;
-                (Vector3::from(p), view.orientation(e)?, s(1))
-            }
+            None => (view.pos(e)?, view.orientation(e)?, s(1)),
         };
         let extents = match shape {
             Shape::Sphere => [s(0); 3],

@@ -202,9 +202,9 @@ impl<'a> Contents<'a> {
     }
 }
 
+/// An element's pose in its parent's frame.
 fn local_pose(view: &View, e: ElementRef) -> Result<Pose> {
-    let pos = view.vec(e, "pos", [0.0; 3])?;
-    Ok(Pose { pos: Vector3::from(pos), rot: view.orientation(e)? })
+    Ok(Pose { pos: view.pos(e)?, rot: view.orientation(e)? })
 }
 
 /// A joint node's element, its body's pose and its anchor in the root's frame.

@@ -388,12 +388,14 @@ impl Ctx<'_> {
         let parents = self.with_room(doc, self.body_nodes(true));
         let parent = pick(&parents, rng).ok_or_else(|| fail("add-node", "no body has room for a limb"))?;
         let at = self.attach_point(doc, parent, rng)?;
-        let deep = self.depth_left(doc, self.element(parent));
-        let most = if at.leg { self.space.limb.leg_segments.min(room).min(deep) } else { 1 };
+        let cap = room.min(self.depth_left(doc, self.element(parent)));
+        let most = if at.leg { self.space.limb.leg_segments.min(cap) } else { 1 };
         let segments = if most > 1 { rng.random_range(1..=most) } else { 1 };
+        let foot = at.leg && segments < cap && self.space.limb.foot > 0.0 && rng.random_bool(self.space.limb.foot);
         let on_limb = self.graph.nodes[parent].kind != NodeKind::Root;
-        let pair = if 2 * segments <= room { self.pair_site(doc, parent, rng)? } else { None };
-        let (body, actuators, added) = self.new_chain(segments, on_limb, at.point, at.dir, rng);
+        let bodies = segments + usize::from(foot);
+        let pair = if 2 * bodies <= room { self.pair_site(doc, parent, rng)? } else { None };
+        let (body, actuators, added) = self.new_chain(segments, foot, on_limb, at.point, at.dir, rng);
         let top = doc.append(self.element(parent), body);
         let section = doc.section("actuator");
         for a in actuators {
@@ -511,27 +513,52 @@ impl Ctx<'_> {
     }
 
     /// A chain of `segments` limbs, each born on the last one's tip and continuing it (a leg's
-    /// thigh, shin, ...), its actuators, and the names of its bodies; `on_limb`: its first
-    /// segment grows on a limb, not on the root.
+    /// thigh, shin, ...), with a foot on the last when `foot`, its actuators, and the names of
+    /// its bodies; `on_limb`: its first segment grows on a limb, not on the root.
     fn new_chain(
         &mut self,
         segments: usize,
+        foot: bool,
         on_limb: bool,
         point: Vector3<f64>,
         dir: Vector3<f64>,
         rng: &mut impl Rng,
     ) -> (Element, Vec<Element>, Vec<String>) {
         let name = self.names.fresh("limb");
-        let (mut body, mut actuators, tip) = self.new_limb(&name, on_limb, point, dir, rng);
+        let length = self.space.bounds.length;
+        let (mut body, mut actuators, tip) = self.new_limb(&name, on_limb, point, dir, length, rng);
         let mut names = vec![name];
-        if segments > 1 {
+        let child = if segments > 1 {
             let dir = spread(dir, 0.3, self.space.limb.planar, rng);
-            let (child, acts, more) = self.new_chain(segments - 1, true, tip, dir, rng);
+            Some(self.new_chain(segments - 1, foot, true, tip, dir, rng))
+        } else {
+            foot.then(|| self.new_foot(tip, dir, rng))
+        };
+        if let Some((child, acts, more)) = child {
             body.children.push(Node::Element(child));
             actuators.extend(acts);
             names.extend(more);
         }
         (body, actuators, names)
+    }
+
+    /// A foot on a leg's tip (`point`, the leg's last segment growing along `dir`): a limb turned
+    /// a right angle off `dir`, in the shorter half of the length bounds, on a hinge that is not
+    /// one-sided (an ankle swings both ways).
+    fn new_foot(
+        &mut self,
+        point: Vector3<f64>,
+        dir: Vector3<f64>,
+        rng: &mut impl Rng,
+    ) -> (Element, Vec<Element>, Vec<String>) {
+        let about = if self.space.limb.planar { Vector3::y() } else { dir.cross(&direction(false, rng)) };
+        let sign = if rng.random_bool(0.5) { 1.0 } else { -1.0 };
+        let turned = nalgebra::Unit::try_new(about, 1e-6)
+            .map_or(dir, |about| UnitQuaternion::from_axis_angle(&about, sign * std::f64::consts::FRAC_PI_2) * dir);
+        let [short, long] = self.space.bounds.length;
+        let name = self.names.fresh("limb");
+        let (body, actuators, _) = self.new_limb(&name, false, point, turned, [short, (short + long) / 2.0], rng);
+        (body, actuators, vec![name])
     }
 
     /// A limb body (geom, joints), the actuators of its joints, and its geom's far end (body frame).
@@ -541,12 +568,13 @@ impl Ctx<'_> {
         on_limb: bool,
         point: Vector3<f64>,
         dir: Vector3<f64>,
+        length: [f64; 2],
         rng: &mut impl Rng,
     ) -> (Element, Vec<Element>, Vector3<f64>) {
         let mut body = Element::new("body").with("name", name).with("pos", fmt_nums(point.as_slice()));
         let (joints, actuators) = self.new_joints(name, on_limb, rng);
         body.children.extend(joints.into_iter().map(Node::Element));
-        let (geom, tip) = self.limb_geom(name, dir, rng);
+        let (geom, tip) = self.limb_geom(name, dir, length, rng);
         body.children.push(Node::Element(geom));
         (body, actuators, tip)
     }
@@ -601,11 +629,18 @@ impl Ctx<'_> {
         }
     }
 
-    /// A new limb's geom growing along `dir` from its body's origin, and its far end.
-    fn limb_geom(&mut self, name: &str, dir: Vector3<f64>, rng: &mut impl Rng) -> (Element, Vector3<f64>) {
+    /// A new limb's geom growing along `dir` from its body's origin, its half-length drawn within
+    /// `length`, and its far end.
+    fn limb_geom(
+        &mut self,
+        name: &str,
+        dir: Vector3<f64>,
+        length: [f64; 2],
+        rng: &mut impl Rng,
+    ) -> (Element, Vector3<f64>) {
         let b = &self.space.bounds;
         let shape = self.space.limb.geom.clone();
-        let h = uniform(b.length, rng);
+        let h = uniform(length, rng);
         let r = uniform(b.radius, rng);
         let mut g = Element::new("geom").with("name", self.names.fresh(&format!("{name}_geom"))).with("type", &shape);
         let tip = match Shape::parse(&shape) {
@@ -1211,7 +1246,7 @@ fn attachment(view: &View, child: ElementRef) -> Result<Vector3<f64>> {
 /// its top, away from its origin), the origin without a joint and for the limbs nge grows.
 fn joint_place(view: &View, body: ElementRef) -> Result<Vector3<f64>> {
     match body.elements().into_iter().find(|e| e.tag() == "joint") {
-        Some(j) => Ok(Vector3::from(view.vec(j, "pos", [0.0; 3])?)),
+        Some(j) => view.pos(j),
         None => Ok(Vector3::zeros()),
     }
 }

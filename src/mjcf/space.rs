@@ -86,6 +86,14 @@ pub struct Limb {
     /// parent's return. 0 or absent: every Add-Node grows a new limb.
     #[serde(default)]
     pub split: f64,
+    /// Chance that a leg born under the root ends in a foot: one more limb on its last segment's
+    /// tip, turned a right angle forward or back (either way in the plane, about a random axis
+    /// across the leg otherwise), in the shorter half of the length bounds, on a hinge that
+    /// swings both ways, as the hand walker's shin carries its foot (0.2 m on a 90° ankle). 0 or absent: legs
+    /// end in their last segment, and a foot is born only by chance, as a limb grown on a tip
+    /// whose turn is drawn near `tip_turn_deg`, on a knee's one-sided hinge.
+    #[serde(default)]
+    pub foot: f64,
     /// Largest angle, in degrees, by which a limb born on another limb's tip turns away from
     /// that limb's axis, drawn uniformly (either way in a planar space, about a random
     /// perpendicular axis otherwise): 90 lets a foot or a bent knee be born, as hand-made
@@ -249,6 +257,7 @@ impl DesignSpace {
             ("limb.one_sided", self.limb.one_sided),
             ("limb.off_centre", self.limb.off_centre),
             ("limb.split", self.limb.split),
+            ("limb.foot", self.limb.foot),
             ("mutation.mirror", self.mutation.mirror),
             ("mutation.symmetric", self.mutation.symmetric),
             ("mutation.pair", self.mutation.pair),
@@ -327,6 +336,7 @@ impl DesignSpace {
                 one_sided: 0.0,
                 off_centre: 0.0,
                 split: 0.0,
+                foot: 0.0,
                 tip_turn_deg: 0.0,
                 max_children: 0,
                 max_depth: 0,

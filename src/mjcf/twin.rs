@@ -86,7 +86,7 @@ pub fn restore(doc: &mut Document, view: &View, twin: &Twin) -> Result<()> {
             && twin.top
             && i == 0
         {
-            let pos = pos_of(view, doc.get(o))? + offset;
+            let pos = view.pos(doc.get(o))? + offset;
             set(&mut attrs, "pos", Some(fmt_nums(pos.as_slice())));
         }
         edits.push((t, attrs));
@@ -133,7 +133,7 @@ fn relation(
     if matches(doc, view, pairs, &mirror)? {
         return Ok(Some(mirror));
     }
-    let offset = pos_of(view, doc.get(pairs[0].1))? - pos_of(view, doc.get(pairs[0].0))?;
+    let offset = view.pos(doc.get(pairs[0].1))? - view.pos(doc.get(pairs[0].0))?;
     let along_normal = offset.norm() > 1e-9 && offset.cross(n).norm() < 1e-6 * offset.norm().max(1.0);
     let beside = Relation::Beside(offset);
     Ok((planar && along_normal && matches(doc, view, pairs, &beside)?).then_some(beside))
@@ -189,11 +189,6 @@ fn same_value(a: Option<&str>, b: Option<&str>) -> bool {
         },
         _ => false,
     }
-}
-
-/// An element's `pos` (resolved; zero when absent).
-fn pos_of(view: &View, e: ElementRef) -> Result<Vector3<f64>> {
-    Ok(Vector3::from(view.vec(e, "pos", [0.0; 3])?))
 }
 
 /// The joint names paired between the limb and its twin.

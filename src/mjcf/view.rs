@@ -223,6 +223,11 @@ impl View {
         Ok(out)
     }
 
+    /// An element's `pos` (resolved through its defaults; zero when absent).
+    pub fn pos(&self, e: ElementRef) -> Result<Vector3<f64>> {
+        Ok(Vector3::from(self.vec(e, "pos", [0.0; 3])?))
+    }
+
     /// The orientation an element's attributes give (quat, axisangle, euler, xyaxes, zaxis).
     pub fn orientation(&self, e: ElementRef) -> Result<UnitQuaternion<f64>> {
         if let Some(q) = self.nums(e, "quat")? {
