@@ -349,8 +349,13 @@ impl Ctx<'_> {
             return spread(axis, 0.7, planar, rng);
         }
         let angle = rng.random_range(-most..=most);
-        // Across a random direction: a perpendicular uniform about the axis.
-        let about = if planar { Vector3::y() } else { axis.cross(&direction(false, rng)) };
+        self.turned(axis, angle, rng)
+    }
+
+    /// `axis` turned by `angle` (radians): about y in a planar space, else about a direction
+    /// across it drawn uniformly about it.
+    fn turned(&self, axis: Vector3<f64>, angle: f64, rng: &mut impl Rng) -> Vector3<f64> {
+        let about = if self.space.limb.planar { Vector3::y() } else { axis.cross(&direction(false, rng)) };
         let Some(about) = nalgebra::Unit::try_new(about, 1e-6) else { return axis };
         UnitQuaternion::from_axis_angle(&about, angle) * axis
     }
@@ -551,10 +556,8 @@ impl Ctx<'_> {
         dir: Vector3<f64>,
         rng: &mut impl Rng,
     ) -> (Element, Vec<Element>, Vec<String>) {
-        let about = if self.space.limb.planar { Vector3::y() } else { dir.cross(&direction(false, rng)) };
         let sign = if rng.random_bool(0.5) { 1.0 } else { -1.0 };
-        let turned = nalgebra::Unit::try_new(about, 1e-6)
-            .map_or(dir, |about| UnitQuaternion::from_axis_angle(&about, sign * std::f64::consts::FRAC_PI_2) * dir);
+        let turned = self.turned(dir, sign * std::f64::consts::FRAC_PI_2, rng);
         let [short, long] = self.space.bounds.length;
         let name = self.names.fresh("limb");
         let (body, actuators, _) = self.new_limb(&name, false, point, turned, [short, (short + long) / 2.0], rng);

@@ -89,9 +89,9 @@ pub struct Limb {
     /// Chance that a leg born under the root ends in a foot: one more limb on its last segment's
     /// tip, turned a right angle forward or back (either way in the plane, about a random axis
     /// across the leg otherwise), in the shorter half of the length bounds, on a hinge that
-    /// swings both ways, as the hand walker's shin carries its foot (0.2 m on a 90° ankle). 0 or absent: legs
-    /// end in their last segment, and a foot is born only by chance, as a limb grown on a tip
-    /// whose turn is drawn near `tip_turn_deg`, on a knee's one-sided hinge.
+    /// swings both ways, as the hand walker's shin carries its foot (0.2 m on a 90° ankle).
+    /// 0 or absent: legs end in their last segment, and a foot is born only by chance, as a limb
+    /// grown on a tip whose turn is drawn near `tip_turn_deg`, on a knee's one-sided hinge.
     #[serde(default)]
     pub foot: f64,
     /// Largest angle, in degrees, by which a limb born on another limb's tip turns away from
