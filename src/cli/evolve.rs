@@ -637,14 +637,21 @@ fn drive(mut evo: Evolution, a: &SearchArgs) -> Result<i32> {
         }
     };
     let history = evo.run(exec.as_ref(), &on)?;
+    rec.flush_blocking().map_err(|e| anyhow!("{e}"))?;
+    report_run(&evo, &history, a.json)?;
+    Ok(0)
+}
+
+/// The closing report of a run: its best species, the steps spent and the final design, as a line
+/// or as JSON; an error when no species was valid.
+fn report_run(evo: &Evolution, history: &[GenerationRecord], json: bool) -> Result<()> {
     let best = history
         .iter()
         .filter_map(|r| r.best().map(|b| (r.generation, b)))
         .max_by(|x, y| x.1.fitness.partial_cmp(&y.1.fitness).unwrap_or(std::cmp::Ordering::Equal));
     let fin = crate::evolve::finish::read_final(&evo.dir);
     let steps = history.last().map_or(0, |r| r.steps_total) + fin.as_ref().map_or(0, |f| f.used_steps() as u64);
-    rec.flush_blocking().map_err(|e| anyhow!("{e}"))?;
-    if a.json {
+    if json {
         let eval = history.last().and_then(|r| r.best_eval.clone());
         let v = serde_json::json!({"run": evo.dir.root, "generations": history.len(), "steps": steps,
             "best": best.map(|(g, s)| serde_json::json!({"generation": g, "id": s.id, "fitness": s.fitness})),
@@ -665,7 +672,7 @@ fn drive(mut evo: Evolution, a: &SearchArgs) -> Result<i32> {
             report(&format!("{}; `nge export {} -o robot.xml` takes it", final_line(f), evo.dir.root.display()));
         }
     }
-    Ok(0)
+    Ok(())
 }
 
 /// Prints a run's closing line on stdout; a reader that has gone (`| head`) loses it, and the

@@ -3,7 +3,7 @@
 use crate::policy::net::NetKind;
 use crate::policy::train::{PpoConfig, Trainer};
 use crate::policy::{GraphTensors, Precision, checkpoint};
-use crate::sim::VecEnv;
+use crate::sim::{Species, VecEnv};
 use anyhow::{Context, Result};
 use clap::Args;
 use std::io::Write;
@@ -150,19 +150,7 @@ pub fn run(a: TrainArgs) -> Result<i32> {
     );
     // One process per output folder: a second one would interleave checkpoints and metrics.
     let _lock = crate::evolve::rundir::lock_folder(&a.out, "train")?;
-    let (mut trainer, mut steps, mut updates) = if a.resume {
-        let (t, s) = checkpoint::load(&a.out).context("--resume needs a checkpoint in --out")?;
-        (t, s.steps, s.updates)
-    } else if let Some(dir) = &a.init {
-        let (mut t, _) = checkpoint::load(dir).with_context(|| format!("--init {}", dir.display()))?;
-        let lr = t.lr;
-        t.configure(ppo);
-        t.set_lr(lr);
-        (t, 0, 0)
-    } else {
-        let g = GraphTensors::new(&species.graph, crate::policy::gnn::Aggregation::Mean);
-        (Trainer::new(net_config(a.net, &g, a.net_config.as_deref())?, ppo), 0, 0)
-    };
+    let (mut trainer, mut steps, mut updates) = start_trainer(&a, &species, ppo)?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
     let envs = trainer.cfg.envs;
     let mut env = VecEnv::new(&species, &task, envs, a.seed.wrapping_add(updates as u64));
@@ -209,6 +197,25 @@ pub fn run(a: TrainArgs) -> Result<i32> {
     rec.flush_blocking().map_err(|e| anyhow::anyhow!("{e}"))?;
     println!("trained {steps} steps; checkpoint in {} (curves in train.rrd)", a.out.display());
     Ok(0)
+}
+
+/// The trainer a training starts from, with the steps and updates already done: the checkpoint
+/// in `--out` (`--resume`), the policy of `--init` with this run's PPO settings (its learning
+/// rate kept), or a fresh network.
+fn start_trainer(a: &TrainArgs, species: &Species, ppo: PpoConfig) -> Result<(Trainer, usize, usize)> {
+    if a.resume {
+        let (t, s) = checkpoint::load(&a.out).context("--resume needs a checkpoint in --out")?;
+        return Ok((t, s.steps, s.updates));
+    }
+    if let Some(dir) = &a.init {
+        let (mut t, _) = checkpoint::load(dir).with_context(|| format!("--init {}", dir.display()))?;
+        let lr = t.lr;
+        t.configure(ppo);
+        t.set_lr(lr);
+        return Ok((t, 0, 0));
+    }
+    let g = GraphTensors::new(&species.graph, crate::policy::gnn::Aggregation::Mean);
+    Ok((Trainer::new(net_config(a.net, &g, a.net_config.as_deref())?, ppo), 0, 0))
 }
 
 /// How many twentieths of `total` steps `steps` has done: when output is not a terminal (the bar

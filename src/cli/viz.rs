@@ -306,26 +306,7 @@ fn manifest(
         .flat_map(|&k| graph.nodes.iter().filter(move |n| n.kind == k).map(|n| n.id))
         .collect();
     let index_of = |id: usize| order.iter().position(|&x| x == id);
-    let mut joint_k = 0;
-    let nodes: Vec<serde_json::Value> = order
-        .iter()
-        .enumerate()
-        .map(|(i, &id)| {
-            let n = &graph.nodes[id];
-            let mut v = serde_json::json!({"index": i, "kind": n.kind, "name": n.name, "mujoco_id": n.mj_id,
-                "attributes": n.attributes});
-            if n.kind == NodeKind::Joint {
-                let j = &layout.joints[joint_k];
-                joint_k += 1;
-                v["qpos_address"] = j.qpos.into();
-                v["dof_address"] = j.dof.into();
-                v["joint_type"] = format!("{:?}", j.kind).to_lowercase().into();
-                v["range_center"] = j.range.0.into();
-                v["range_half_width"] = j.range.1.into();
-            }
-            v
-        })
-        .collect();
+    let nodes = manifest_nodes(species, &order);
     let edges: Vec<[usize; 2]> =
         graph.edges.iter().filter_map(|&(a, b, _)| Some([index_of(a)?, index_of(b)?])).collect();
     let mut used = vec![0usize; graph.nodes.len()];
@@ -338,8 +319,6 @@ fn manifest(
             serde_json::json!({"index": a.index, "name": a.name, "tag": a.tag, "node": index_of(a.node), "slot": slot})
         })
         .collect();
-    let health = crate::sim::health::Health::new(&species.model, task, layout.root_body);
-    let (min_z, upright) = health.thresholds();
     let geom_body_node: Vec<Option<usize>> =
         layout.geom_node.iter().map(|b| b.and_then(|bi| index_of(graph.of_kind(NodeKind::Body)[bi]))).collect();
     serde_json::json!({
@@ -370,16 +349,47 @@ fn manifest(
         },
         "action": "ctrl = the mean, clipped to ctrlrange where ctrllimited (non-finite: 0); held for frame_skip mj_step calls",
         "task": task,
-        "task_derived": {
-            "action_dt": task.action_dt(species.model.opt().timestep),
-            "progress": "per action: (p_after - p_before) / action_dt of xpos[root] (root-velocity) or subtree_com[root] (subtree-velocity, clipped to ±clip) along the axis; reward = progress - ctrl_cost · Σ ctrl² + alive_bonus (when the step did not end in a fall)",
-            "fallen_below_z": min_z,
-            "upright": upright.map(|(up, cos)| serde_json::json!({"up_in_root_frame": up, "cos_limit": cos,
-                "rule": "fallen when (xmat[root] · up).z < cos_limit"})),
-            "root_contact": health.root_contact().map(|(root, floor)| serde_json::json!({"root_geoms": root, "floor_geoms": floor,
-                "rule": "fallen when a contact d.contact[i] (i < ncon) pairs a root geom with a floor geom (geom[0], geom[1] either way)"})),
-            "termination": "fallen (any rule), or unstable physics; truncated after episode_steps actions",
-        },
+        "task_derived": task_derived(species, task),
+    })
+}
+
+/// The manifest's nodes in the policy's node order, each joint with its addresses and range.
+fn manifest_nodes(species: &Species, order: &[usize]) -> Vec<serde_json::Value> {
+    use crate::mjcf::graph::NodeKind;
+    let mut joints = species.layout.joints.iter();
+    order
+        .iter()
+        .enumerate()
+        .map(|(i, &id)| {
+            let n = &species.graph.nodes[id];
+            let mut v = serde_json::json!({"index": i, "kind": n.kind, "name": n.name, "mujoco_id": n.mj_id,
+                "attributes": n.attributes});
+            // The layout lists the joints in the graph's joint order, as `order` visits them.
+            if let Some(j) = (n.kind == NodeKind::Joint).then(|| joints.next()).flatten() {
+                v["qpos_address"] = j.qpos.into();
+                v["dof_address"] = j.dof.into();
+                v["joint_type"] = format!("{:?}", j.kind).to_lowercase().into();
+                v["range_center"] = j.range.0.into();
+                v["range_half_width"] = j.range.1.into();
+            }
+            v
+        })
+        .collect()
+}
+
+/// What the task derives from the robot: the action's time step, the reward, the fall rules.
+fn task_derived(species: &Species, task: &TaskConfig) -> serde_json::Value {
+    let health = crate::sim::health::Health::new(&species.model, task, species.layout.root_body);
+    let (min_z, upright) = health.thresholds();
+    serde_json::json!({
+        "action_dt": task.action_dt(species.model.opt().timestep),
+        "progress": "per action: (p_after - p_before) / action_dt of xpos[root] (root-velocity) or subtree_com[root] (subtree-velocity, clipped to ±clip) along the axis; reward = progress - ctrl_cost · Σ ctrl² + alive_bonus (when the step did not end in a fall)",
+        "fallen_below_z": min_z,
+        "upright": upright.map(|(up, cos)| serde_json::json!({"up_in_root_frame": up, "cos_limit": cos,
+            "rule": "fallen when (xmat[root] · up).z < cos_limit"})),
+        "root_contact": health.root_contact().map(|(root, floor)| serde_json::json!({"root_geoms": root, "floor_geoms": floor,
+            "rule": "fallen when a contact d.contact[i] (i < ncon) pairs a root geom with a floor geom (geom[0], geom[1] either way)"})),
+        "termination": "fallen (any rule), or unstable physics; truncated after episode_steps actions",
     })
 }
 

@@ -314,30 +314,7 @@ impl Evolution {
     ) -> Result<GenerationRecord, EvolveError> {
         let t0 = std::time::Instant::now();
         let tmp = self.dir.generation_tmp(g);
-        std::fs::create_dir_all(&tmp).map_err(|e| file_error(&tmp, e))?;
-        remove_strangers(&tmp, pop);
-        let mut jobs = Vec::new();
-        for (i, m) in pop.iter().enumerate() {
-            let d = tmp.join(&m.id);
-            std::fs::create_dir_all(&d).map_err(|e| file_error(&d, e))?;
-            // A folder left by an interrupted run keeps its result only for the same species.
-            let xml = m.doc.to_xml();
-            if std::fs::read_to_string(d.join("species.xml")).is_ok_and(|old| old != xml) {
-                let _ = std::fs::remove_file(d.join(super::job::JOB_FILE));
-            }
-            save(&d.join("species.xml"), xml.as_bytes())?;
-            jobs.push(Job {
-                id: m.id.clone(),
-                dir: d,
-                init_policy: m.policy.as_ref().map(|p| p.dir.clone()),
-                net: self.cfg.net(),
-                task: self.cfg.task.clone(),
-                ppo: self.cfg.ppo.clone(),
-                steps: self.cfg.steps_per_generation,
-                seed: seeded(self.cfg.seed, g as u64 + 1, i as u64),
-                score: self.scoring(g),
-            });
-        }
+        let mut jobs = self.write_jobs(g, pop, &tmp)?;
         on(Event::GenerationStart { generation: g, species: jobs.len() });
         let t_exec = std::time::Instant::now();
         let results = match self.cfg.shared_chains {
@@ -345,33 +322,7 @@ impl Evolution {
             chains => run_chains(exec, &mut jobs, chains, on)?,
         };
         let exec_secs = t_exec.elapsed().as_secs_f64();
-        // Along shared chains a species starts from the one before it, named by its folder.
-        let started_from = |m: &Species, j: &Job| match self.cfg.shared_chains {
-            0 => m.policy.as_ref().map(|p| p.owner.clone()),
-            _ => j.init_policy.as_ref().and_then(|d| d.file_name()).map(|n| n.to_string_lossy().to_string()),
-        };
-        let species: Vec<SpeciesRecord> = pop
-            .iter()
-            .zip(&results)
-            .zip(&jobs)
-            .map(|((m, r), j)| SpeciesRecord {
-                id: m.id.clone(),
-                parent: m.parent.clone(),
-                mutation: m.lineage.clone(),
-                born: m.born,
-                grown: Some(m.grown),
-                generation: g,
-                fitness: r.fitness.is_finite().then_some(r.fitness),
-                train_return: r.train_return,
-                invalid: r.invalid.clone(),
-                predicted: m.predicted,
-                policy_from: started_from(m, j),
-                steps: r.steps,
-                secs: r.secs,
-                // A robot whose graph cannot be built is recorded without a plan.
-                plan: body_plan(&m.doc).ok(),
-            })
-            .collect();
+        let species = self.records(g, pop, &results, &jobs);
         if self.cfg.shared_chains > 1 {
             let base = chains_start(&jobs, self.cfg.shared_chains).filter(|_| self.cfg.chain_merge == ChainMerge::Sum);
             merge_chains(&species, self.cfg.shared_chains, &tmp, base.as_deref())?;
@@ -392,6 +343,66 @@ impl Evolution {
             surrogate_secs,
             best_eval: best_eval.map(|(e, _)| e),
         })
+    }
+
+    /// Generation `g`'s training jobs, one per species, each in its folder under `tmp` with its
+    /// `species.xml` written; a folder left by an interrupted run keeps its result only for the
+    /// same species, and folders of species no longer in `pop` are removed.
+    fn write_jobs(&self, g: usize, pop: &[Species], tmp: &std::path::Path) -> Result<Vec<Job>, EvolveError> {
+        std::fs::create_dir_all(tmp).map_err(|e| file_error(tmp, e))?;
+        remove_strangers(tmp, pop);
+        let mut jobs = Vec::new();
+        for (i, m) in pop.iter().enumerate() {
+            let d = tmp.join(&m.id);
+            std::fs::create_dir_all(&d).map_err(|e| file_error(&d, e))?;
+            let xml = m.doc.to_xml();
+            if std::fs::read_to_string(d.join("species.xml")).is_ok_and(|old| old != xml) {
+                let _ = std::fs::remove_file(d.join(super::job::JOB_FILE));
+            }
+            save(&d.join("species.xml"), xml.as_bytes())?;
+            jobs.push(Job {
+                id: m.id.clone(),
+                dir: d,
+                init_policy: m.policy.as_ref().map(|p| p.dir.clone()),
+                net: self.cfg.net(),
+                task: self.cfg.task.clone(),
+                ppo: self.cfg.ppo.clone(),
+                steps: self.cfg.steps_per_generation,
+                seed: seeded(self.cfg.seed, g as u64 + 1, i as u64),
+                score: self.scoring(g),
+            });
+        }
+        Ok(jobs)
+    }
+
+    /// The records of generation `g`'s species from their jobs' results.
+    fn records(&self, g: usize, pop: &[Species], results: &[JobResult], jobs: &[Job]) -> Vec<SpeciesRecord> {
+        // Along shared chains a species starts from the one before it, named by its folder.
+        let started_from = |m: &Species, j: &Job| match self.cfg.shared_chains {
+            0 => m.policy.as_ref().map(|p| p.owner.clone()),
+            _ => j.init_policy.as_ref().and_then(|d| d.file_name()).map(|n| n.to_string_lossy().to_string()),
+        };
+        pop.iter()
+            .zip(results)
+            .zip(jobs)
+            .map(|((m, r), j)| SpeciesRecord {
+                id: m.id.clone(),
+                parent: m.parent.clone(),
+                mutation: m.lineage.clone(),
+                born: m.born,
+                grown: Some(m.grown),
+                generation: g,
+                fitness: r.fitness.is_finite().then_some(r.fitness),
+                train_return: r.train_return,
+                invalid: r.invalid.clone(),
+                predicted: m.predicted,
+                policy_from: started_from(m, j),
+                steps: r.steps,
+                secs: r.secs,
+                // A robot whose graph cannot be built is recorded without a plan.
+                plan: body_plan(&m.doc).ok(),
+            })
+            .collect()
     }
 
     /// How generation `g`'s species are scored: the mean action on `fitness_episodes` episodes from

@@ -229,27 +229,7 @@ impl Executor for SlurmExecutor {
             let id = self.submit(&folder, &paths, attempt)?;
             arrays.0.push(id.clone());
             note_array(&folder, &id);
-            let t0 = Instant::now();
-            loop {
-                if INTERRUPTED.load(Ordering::SeqCst) {
-                    return Err(executor_error(
-                        "slurm",
-                        format!(
-                            "interrupted: Slurm array {id} cancelled; finished species are kept and `--resume` runs the rest"
-                        ),
-                    ));
-                }
-                collect(jobs, &batch, &mut results, done);
-                let finished = batch.iter().filter(|&&i| results[i].is_some()).count();
-                let alive = Self::alive(&id);
-                if let Some((queued, running)) = alive {
-                    status(&format!("slurm {id}: {queued} queued, {running} running, {finished} done"));
-                    if queued + running == 0 {
-                        break;
-                    }
-                }
-                std::thread::sleep(self.cfg.poll.min(Duration::from_millis(200) + t0.elapsed() / 10));
-            }
+            self.wait_for(&id, jobs, &batch, &mut results, done, status)?;
             arrays.0.retain(|a| *a != id);
             // A task's result is written last; give the file system a moment, then count failures.
             std::thread::sleep(Duration::from_millis(200));
@@ -263,31 +243,77 @@ impl Executor for SlurmExecutor {
                     }
                 }
             }
-            let started = jobs.iter().any(|j| j.dir.join("train.jsonl").exists());
-            if attempt == 0 && !started && results.iter().all(Option::is_none) {
-                let log = folder.join(format!("slurm-{id}_0.out"));
-                let text = std::fs::read_to_string(&log).unwrap_or_default();
-                let why = text.lines().last().unwrap_or("the task wrote nothing");
-                return Err(executor_error(
-                    "slurm",
-                    format!("the cluster could not run `nge job run` for any species: {why} ({})", log.display()),
-                ));
+            if attempt == 0 {
+                nothing_ran(&folder, &id, jobs, &results)?;
             }
             attempt += 1;
         }
-        Ok(jobs
-            .iter()
-            .zip(results)
-            .zip(&failures)
-            .map(|((j, r), &n)| {
-                r.unwrap_or_else(|| {
-                    let why = format!(
-                        "the Slurm task failed {n} times without a result (see {}/slurm-*.out)",
-                        folder.display()
-                    );
-                    JobResult::invalid(&j.id, why)
-                })
-            })
-            .collect())
+        Ok(or_failed(&folder, jobs, results, &failures))
     }
+}
+
+impl SlurmExecutor {
+    /// Polls array `id` until none of its tasks is queued or running, collecting the results of
+    /// `batch` as they land; an interrupt (Ctrl-C) ends the wait with an error.
+    fn wait_for(
+        &self,
+        id: &str,
+        jobs: &[Job],
+        batch: &[usize],
+        results: &mut [Option<JobResult>],
+        done: &(dyn Fn(&JobResult) + Sync),
+        status: &(dyn Fn(&str) + Sync),
+    ) -> Result<(), EvolveError> {
+        let t0 = Instant::now();
+        loop {
+            if INTERRUPTED.load(Ordering::SeqCst) {
+                return Err(executor_error(
+                    "slurm",
+                    format!(
+                        "interrupted: Slurm array {id} cancelled; finished species are kept and `--resume` runs the rest"
+                    ),
+                ));
+            }
+            collect(jobs, batch, results, done);
+            let finished = batch.iter().filter(|&&i| results[i].is_some()).count();
+            if let Some((queued, running)) = Self::alive(id) {
+                status(&format!("slurm {id}: {queued} queued, {running} running, {finished} done"));
+                if queued + running == 0 {
+                    return Ok(());
+                }
+            }
+            std::thread::sleep(self.cfg.poll.min(Duration::from_millis(200) + t0.elapsed() / 10));
+        }
+    }
+}
+
+/// An error when the first array `id` ran nothing at all (no species started training, none has
+/// a result): the cluster cannot run `nge job run`, and its first task's log says why.
+fn nothing_ran(folder: &Path, id: &str, jobs: &[Job], results: &[Option<JobResult>]) -> Result<(), EvolveError> {
+    let started = jobs.iter().any(|j| j.dir.join("train.jsonl").exists());
+    if started || results.iter().any(Option::is_some) {
+        return Ok(());
+    }
+    let log = folder.join(format!("slurm-{id}_0.out"));
+    let text = std::fs::read_to_string(&log).unwrap_or_default();
+    let why = text.lines().last().unwrap_or("the task wrote nothing");
+    Err(executor_error(
+        "slurm",
+        format!("the cluster could not run `nge job run` for any species: {why} ({})", log.display()),
+    ))
+}
+
+/// Every job's result, a job left without one after its retries marked invalid with the count.
+fn or_failed(folder: &Path, jobs: &[Job], results: Vec<Option<JobResult>>, failures: &[usize]) -> Vec<JobResult> {
+    jobs.iter()
+        .zip(results)
+        .zip(failures)
+        .map(|((j, r), &n)| {
+            r.unwrap_or_else(|| {
+                let why =
+                    format!("the Slurm task failed {n} times without a result (see {}/slurm-*.out)", folder.display());
+                JobResult::invalid(&j.id, why)
+            })
+        })
+        .collect()
 }
