@@ -211,11 +211,12 @@ fn rollout_and_bench_commands_print_json() {
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let f = |k: &str| v[k].as_f64().unwrap_or_else(|| panic!("missing {k}: {v}"));
     assert_eq!((v["frame_skip"].as_u64(), v["envs"].as_u64()), (Some(10), Some(2)), "{v}");
-    // The fish steps at thousands of MuJoCo steps per second here; the VecEnv can only be slower
-    // (1.5 s: rounds of a quarter second, long enough that a loaded machine's time slices do not
-    // decide them; at 0.3 s a CI beside other jobs once measured the VecEnv 1.5x the raw rate).
+    // The fish steps at thousands of MuJoCo steps per second here; the VecEnv's two environments
+    // step on up to two threads against the raw loop's one, so it can be at most twice as fast
+    // (an idle CI measured 1.58x; 1.5 s: rounds of a quarter second, long enough that a loaded
+    // machine's time slices do not decide them).
     assert!(f("raw_mj_steps_per_s") > 1000.0 && f("env_steps_per_s") > 10.0, "{v}");
-    assert!(f("env_steps_per_s") * 10.0 <= f("raw_mj_steps_per_s") * 1.5, "{v}");
+    assert!(f("env_steps_per_s") * 10.0 <= f("raw_mj_steps_per_s") * 2.0 * 1.5, "{v}");
     let overhead = 1.0 - f("env_steps_per_s") * 10.0 / f("raw_mj_steps_per_s");
     assert!((f("overhead") - overhead).abs() < 1e-9 && f("overhead") < 0.9, "{v}");
     let walker = root().join("assets/walker.xml");
